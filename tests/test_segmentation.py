@@ -1,0 +1,136 @@
+"""Crossing segmentation: the same crossings whatever the message interleaving, and broken data
+is flagged rather than analysed."""
+import numpy as np
+import pytest
+
+from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig
+
+FS = 2000.0
+L = 15.0
+
+
+def stream_messages(speed=5.0, approach=2.0, runout=2.0, position_rate=100.0, t0=0.0,
+                    bridge="sim_bridge"):
+    """Messages of one pass as (kind, stamp_ns, payload), IMU and position interleaved by time."""
+    duration = (approach + L + runout) / speed
+    n = int(duration * FS)
+    t = t0 + np.arange(n) / FS
+    x = -approach + speed * (t - t0)
+    msgs = []
+    every = int(FS / position_rate)
+    for i in range(n):
+        ns = int(round(t[i] * 1e9))
+        msgs.append(("body", ns, np.sin(2 * np.pi * 5.6 * t[i]) + 9.81))
+        msgs.append(("axle", ns, np.cos(2 * np.pi * 5.6 * t[i]) + 9.81))
+        if i % every == 0:
+            msgs.append(("pos", ns, (bridge, x[i])))
+    return msgs
+
+
+def feed(seg, msgs):
+    out = []
+    for kind, ns, payload in msgs:
+        if kind == "pos":
+            out += seg.add_position(ns, *payload)
+        else:
+            seg.add_imu(kind, ns, payload)
+    return out + seg.flush()
+
+
+def test_one_clean_crossing_is_cut_at_entry_and_exit():
+    segments = feed(CrossingSegmenter(), stream_messages(speed=5.0))
+    assert len(segments) == 1
+    s = segments[0]
+    assert s.complete, s.problems
+    assert s.t_enter_s == pytest.approx(2.0 / 5.0, abs=1 / FS)
+    assert s.t_exit_s - s.t_enter_s == pytest.approx(L / 5.0, abs=2 / FS)
+    assert s.speed_mps == pytest.approx(5.0, rel=1e-6)
+    assert s.t_s.size == pytest.approx(L / 5.0 * FS, abs=2)
+    assert s.t_s[0] >= 0 and np.all(np.diff(s.t_s) > 0)
+
+
+def test_position_arriving_late_gives_the_same_crossing():
+    msgs = stream_messages(speed=5.0)
+    # Delay every position message by 0.3 s of IMU traffic (it arrives after newer IMU samples).
+    imu = [m for m in msgs if m[0] != "pos"]
+    pos = [m for m in msgs if m[0] == "pos"]
+    delayed = sorted(imu + [("pos", ns, p) for _, ns, p in pos],
+                     key=lambda m: m[1] + (int(0.3e9) if m[0] == "pos" else 0))
+    a = feed(CrossingSegmenter(), msgs)[0]
+    b = feed(CrossingSegmenter(), delayed)[0]
+    assert b.complete
+    np.testing.assert_array_equal(a.t_s, b.t_s)
+    np.testing.assert_array_equal(a.body, b.body)
+
+
+def test_passes_are_counted_per_bridge():
+    msgs = stream_messages(t0=0.0) + stream_messages(t0=10.0)
+    segments = feed(CrossingSegmenter(), msgs)
+    assert [s.crossing_index for s in segments] == [0, 1]
+    assert all(s.complete for s in segments)
+
+
+def test_gap_is_reported_invalid():
+    msgs = stream_messages(speed=5.0)
+    # Drop 20 ms of both IMU streams in the middle of the bridge.
+    mid = int(1.9e9)
+    msgs = [m for m in msgs if m[0] == "pos" or not (mid <= m[1] < mid + int(0.02e9))]
+    s = feed(CrossingSegmenter(), msgs)[0]
+    assert not s.complete
+    assert "missing" in s.reason
+
+
+def test_missing_axle_stream_is_reported():
+    msgs = [m for m in stream_messages() if m[0] != "axle"]
+    s = feed(CrossingSegmenter(), msgs)[0]
+    assert "no axle samples" in s.reason
+
+
+def test_nan_duplicates_and_disorder_are_reported():
+    msgs = stream_messages()
+    i = next(k for k, m in enumerate(msgs) if m[0] == "body" and m[1] > 1.5e9)
+    msgs[i] = ("body", msgs[i][1], float("nan"))
+    assert "non-finite" in feed(CrossingSegmenter(), msgs)[0].reason
+    dup = stream_messages()
+    j = next(k for k, m in enumerate(dup) if m[0] == "axle" and m[1] > 1.5e9)
+    dup.insert(j + 1, dup[j])
+    assert "duplicated axle" in feed(CrossingSegmenter(), dup)[0].reason
+    swapped = stream_messages()
+    k = next(k for k, m in enumerate(swapped) if m[0] == "body" and m[1] > 1.5e9)
+    k2 = next(n for n in range(k + 1, len(swapped)) if swapped[n][0] == "body")
+    swapped[k], swapped[k2] = swapped[k2], swapped[k]
+    assert "out of order" in feed(CrossingSegmenter(), swapped)[0].reason
+
+
+def test_cut_short_and_backwards_and_unknown_bridge():
+    msgs = stream_messages()
+    stop = int(2.0e9)
+    cut = [m for m in msgs if m[0] != "pos" or m[1] < stop]
+    s = feed(CrossingSegmenter(), cut)[0]
+    assert "cut short" in s.reason
+    back = [m if m[0] != "pos" or m[1] < stop else ("pos", m[1], ("sim_bridge", 3.0)) for m in msgs]
+    assert "went back" in feed(CrossingSegmenter(), back)[0].reason
+    unknown = feed(CrossingSegmenter(), stream_messages(bridge="elsewhere"))
+    assert len(unknown) == 1 and "unknown bridge id 'elsewhere'" in unknown[0].reason
+
+
+def test_joining_mid_crossing_reports_it_and_the_next_is_clean():
+    msgs = stream_messages(t0=0.0) + stream_messages(t0=10.0)
+    late = [m for m in msgs if m[1] > 1.5e9]
+    segments = feed(CrossingSegmenter(), late)
+    assert "joined mid-crossing" in segments[0].reason
+    assert segments[1].complete
+
+
+def test_too_long_crossing_is_abandoned_and_memory_is_released():
+    seg = CrossingSegmenter(SegmenterConfig(max_crossing_s=1.0))
+    s = feed(seg, stream_messages(speed=2.0))[0]
+    assert "longer than max_crossing_s" in s.reason
+    assert all(len(st.samples) <= 1.1 * FS * seg.config.margin_s + 10 for st in seg.streams.values())
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="bridge length for 'b'"):
+        SegmenterConfig(bridge_lengths_m={"b": -1.0})
+    with pytest.raises(ValueError, match="max_missing_fraction"):
+        SegmenterConfig(max_missing_fraction=2.0)
