@@ -1,0 +1,495 @@
+"""Coupled vehicle–bridge interaction (VBI) solver (paper Fig. 1, Eqs 2–3).
+
+Model (z up; vehicle displacements y about its static equilibrium on flat rigid ground;
+bridge deflection w = Σ φ_i(x) q_i with mass-normalised modes φ_i):
+
+* road input h(x) at the wheel centre x and contact location x_c(x) from wheel.py;
+* contact-point displacement u_cp = w(x_c) + h (w = 0 off the bridge: rigid ground);
+* tyre force (compression, incl. static)  P = W + kT (u_cp − yW) + cT (u̇_cp − ẏW);
+* axle (Eq. 3):  Mw ÿW + cV(ẏW − ẏV) + kV(yW − yV) = P − W;  body as in Eq. 2;
+* bridge:        q̈_i + 2ζ_iω_i q̇_i + ω_i² q_i = −φ_i(x_c) P   (load −P at x_c).
+
+With z = [q; y] and g = [φ(x_c); −e_W] (so gᵀz = w(x_c) − yW) this is
+
+    M z̈ + (C0 + cT g gᵀ) ż + (K0 + kT g gᵀ) z = −W [φ(x_c); 0] − g (kT h + cT ḣ),
+
+K0 = diag(ω², Kv without tyre), C0 = diag(2ζω, Cv), M = diag(I, Mv). (The tyre dashpot
+uses gᵀż, i.e. it neglects the convective v φ'(x_c) q part of u̇_cp; cT is 0 for the
+paper's vehicles.) Newmark average acceleration (γ = ½, β = ¼) on this coupled system
+gives an effective stiffness K̂_k = K̂0 + α g_k g_kᵀ, α = kT + 2cT/Δt, a rank-1 update
+of a constant matrix. Because the speed is constant the contact kinematics g_k, h_k are
+known before integrating, so Sherman–Morrison with K̂0⁻¹ precomputed turns each step into
+a few small matvecs (``simulate_batch`` runs many crossings in one vectorised loop).
+
+``dense_reference.py`` integrates the same equations on the full FE DOFs by assembling
+and solving the coupled matrix every step; tests/test_vbi.py checks the two agree.
+
+Defaults: the vehicle starts ``approach_m`` = 10 m before the bridge on the same rough
+road (rigid ground), at rest in its static equilibrium; ≥ 10 m lets the body-bounce
+transient (ζ ≈ 0.15, τ ≈ 0.56 s) decay by e⁻⁹ at 2 m/s before the bridge. ``n_modes`` = 10
+bridge modes (up to ≈ 570 Hz) — against all 40 FE modes (tests/test_vbi.py) the vehicle
+and CP accelerations differ by ≈ 3e-5 of their peak, the bridge acceleration under the tyre
+by ≈ 1 % (higher modes feed it). The tyre is a linear spring that may pull (no lift-off):
+check ``tyre_force_n > 0`` for very rough roads.
+
+Derived signals: ``cp_acc_mps2`` and ``profile_acc_mps2`` are second central differences
+of the sampled u_cp(t) and h(x(t)) — independent of the vehicle equations (so the Eq. 5
+estimator is not tested against itself) and consistent for every wheel model, including
+the disk's contact jumps; ``bridge_acc_at_contact_mps2`` = Σ φ_i(x_c) q̈_i from Newmark.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence, Union
+
+import numpy as np
+
+from cp_sim import bridge_fe
+from cp_sim.bridge_fe import BridgeParams
+from cp_sim.damage import Crack
+from cp_sim.noise import add_noise
+from cp_sim.road import RoadParams, generate_profile
+from cp_sim.vehicle import MovingForce, QuarterCar, SprungMass
+from cp_sim.wheel import Wheel, contact
+
+Vehicle = Union[QuarterCar, SprungMass, MovingForce]
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One crossing at constant speed. ``road=None`` is a perfectly smooth road.
+
+    Defaults: the paper's 2 m/s passage of the Table 2 quarter car over the Table 1 bridge
+    on a class-A road (Gd(n0) = 32e-6 m³, seed 0) with the 0.8 m rigid disk, fs = 2 kHz,
+    10 m approach and 5 m run-out on rigid ground, 10 bridge modes, no noise.
+    """
+
+    speed_mps: float = 2.0
+    bridge: BridgeParams = field(default_factory=BridgeParams)
+    crack: Optional[Crack] = None
+    vehicle: Vehicle = field(default_factory=QuarterCar)
+    road: Optional[RoadParams] = field(default_factory=RoadParams)
+    wheel: Wheel = field(default_factory=Wheel)
+    noise_ratio: float = 0.0
+    noise_seed: int = 0
+    fs_hz: float = 2000.0
+    approach_m: float = 10.0
+    runout_m: float = 5.0
+    n_modes: int = 10
+    gravity_mps2: float = GRAVITY_MPS2
+
+    def __post_init__(self):
+        if not np.isfinite(self.speed_mps) or not 0.01 <= self.speed_mps <= 100:
+            raise ValueError(f"speed_mps={self.speed_mps!r}: must be in [0.01, 100] m/s")
+        if not np.isfinite(self.fs_hz) or not 100 <= self.fs_hz <= 100_000:
+            raise ValueError(f"fs_hz={self.fs_hz!r}: must be in [100, 100000] Hz")
+        if not np.isfinite(self.noise_ratio) or not 0 <= self.noise_ratio <= 1:
+            raise ValueError(f"noise_ratio={self.noise_ratio!r}: must be in [0, 1] (fraction of rms)")
+        if not np.isfinite(self.approach_m) or not 0 <= self.approach_m <= 1000:
+            raise ValueError(f"approach_m={self.approach_m!r}: must be in [0, 1000] m")
+        if not np.isfinite(self.runout_m) or not 0 <= self.runout_m <= 1000:
+            raise ValueError(f"runout_m={self.runout_m!r}: must be in [0, 1000] m")
+        n_free = 2 * self.bridge.n_elements
+        if not isinstance(self.n_modes, (int, np.integer)) or not 1 <= self.n_modes <= n_free:
+            raise ValueError(f"n_modes={self.n_modes!r}: must be an integer in [1, {n_free}]")
+        if not np.isfinite(self.gravity_mps2) or self.gravity_mps2 < 0:
+            raise ValueError(f"gravity_mps2={self.gravity_mps2!r}: must be >= 0")
+        if not isinstance(self.vehicle, (QuarterCar, SprungMass, MovingForce)):
+            raise ValueError(f"vehicle={self.vehicle!r}: must be QuarterCar, SprungMass or MovingForce")
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.fs_hz
+
+    @property
+    def n_steps(self) -> int:
+        """Samples from x = −approach to x = L + runout inclusive."""
+        track = self.approach_m + self.bridge.length_m + self.runout_m
+        return int(np.floor(track / (self.speed_mps * self.dt_s) + 1e-9)) + 1
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """One crossing, one sample per time step. Accelerations exclude gravity (the ROS node
+    adds +g per REP-145); ``*_meas_*`` carry the measurement noise, the rest are true."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray                      # axle position past the bridge entry (neg. before)
+    contact_x_m: np.ndarray              # where the tyre touches the road
+    on_bridge: np.ndarray                # 0 <= x_m <= L (axle position, as /vehicle/position)
+    body_acc_mps2: Optional[np.ndarray]  # None for SprungMass / MovingForce
+    axle_acc_mps2: Optional[np.ndarray]  # None for MovingForce
+    body_acc_meas_mps2: Optional[np.ndarray]
+    axle_acc_meas_mps2: Optional[np.ndarray]
+    cp_disp_m: np.ndarray                # w(x_c) + h: contact-point displacement
+    cp_acc_mps2: np.ndarray              # d²u_cp/dt² (second central difference of cp_disp_m)
+    bridge_acc_at_contact_mps2: np.ndarray   # Σ φ_i(x_c) q̈_i (paper Fig. 7)
+    bridge_disp_at_contact_m: np.ndarray     # Σ φ_i(x_c) q_i
+    profile_m: np.ndarray                # h(x(t)), road input of the wheel model
+    profile_acc_mps2: np.ndarray         # d²h/dt² (second central difference, any wheel model)
+    tyre_force_n: np.ndarray             # P, total incl. static weight (compression > 0)
+    bridge_midspan_disp_m: np.ndarray
+    frequencies_hz: np.ndarray           # bridge (damaged) natural frequencies, n_modes kept
+    fs_hz: float
+    speed_mps: float
+    scenario: Scenario
+
+
+# ---------------------------------------------------------------------------
+# Building blocks shared with the dense reference
+# ---------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=64)
+def _modal(bridge: BridgeParams, crack: Optional[Crack], n_modes: int) -> bridge_fe.ModalModel:
+    return bridge_fe.modal_model(bridge, crack, n_modes)
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Contact kinematics known before integration (constant speed)."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    contact_x_m: np.ndarray
+    contact_on_bridge: np.ndarray
+    h_m: np.ndarray
+    hdot_mps: np.ndarray
+
+
+def kinematics(sc: Scenario) -> Kinematics:
+    n = sc.n_steps
+    t = np.arange(n) * sc.dt_s
+    x = -sc.approach_m + sc.speed_mps * t
+    reach = sc.wheel.reach_m
+    prof = generate_profile(sc.road, x[0] - reach - 0.05, x[-1] + reach + 0.05)
+    c = contact(sc.wheel, prof, x)
+    L = sc.bridge.length_m
+    onb = (c.contact_x_m >= 0.0) & (c.contact_x_m <= L)
+    return Kinematics(t, x, c.contact_x_m, onb, c.h_m, sc.speed_mps * c.dh_dx)
+
+
+def vehicle_blocks(v: Vehicle):
+    """(Mv, Cv, Kv without tyre, kT, cT) of the vehicle DOFs."""
+    return (v.mass_matrix(), v.damping_matrix_without_tyre(), v.stiffness_matrix_without_tyre(),
+            float(v.tyre_stiffness_n_per_m), float(v.tyre_damping_n_s_per_m))
+
+
+def _second_difference(y: np.ndarray, fs: float) -> np.ndarray:
+    """Central second difference × fs²; end samples copy their neighbours."""
+    out = np.empty_like(y)
+    if y.size < 3:
+        out[:] = 0.0
+        return out
+    out[1:-1] = (y[2:] - 2 * y[1:-1] + y[:-2]) * fs * fs
+    out[0], out[-1] = out[1], out[-2]
+    return out
+
+
+def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.ndarray,
+                   Z: np.ndarray, V: Optional[np.ndarray], A: np.ndarray, nb: int,
+                   freqs_hz: np.ndarray) -> Crossing:
+    """Derive the reported signals from state histories Z, V, A (n, nb + nv).
+
+    ``gb`` (n, nb) maps bridge coordinates to the deflection at the contact (zero rows off
+    the bridge), ``mid_row`` (nb,) to the midspan deflection.
+    """
+    veh = sc.vehicle
+    nv = veh.n_dof
+    W = veh.gross_weight_n(sc.gravity_mps2)
+    kT, cT = float(veh.tyre_stiffness_n_per_m), float(veh.tyre_damping_n_s_per_m)
+    w_c = np.einsum("ki,ki->k", gb, Z[:, :nb])
+    acc_c = np.einsum("ki,ki->k", gb, A[:, :nb])
+    cp_disp = w_c + kin.h_m
+    if nv > 0:
+        yW = Z[:, nb + nv - 1]
+        P = W + kT * (cp_disp - yW)
+        if cT != 0.0 and V is not None:
+            P = P + cT * (np.einsum("ki,ki->k", gb, V[:, :nb]) + kin.hdot_mps - V[:, nb + nv - 1])
+        axle = A[:, nb + nv - 1].copy()
+    else:
+        P = np.full(kin.t_s.size, W)
+        axle = None
+    body = A[:, nb].copy() if nv == 2 else None
+    rng = np.random.default_rng(sc.noise_seed)
+    body_meas = add_noise(body, sc.noise_ratio, rng) if body is not None else None
+    axle_meas = add_noise(axle, sc.noise_ratio, rng) if axle is not None else None
+    L = sc.bridge.length_m
+    return Crossing(
+        t_s=kin.t_s, x_m=kin.x_m, contact_x_m=kin.contact_x_m,
+        on_bridge=(kin.x_m >= 0.0) & (kin.x_m <= L),
+        body_acc_mps2=body, axle_acc_mps2=axle,
+        body_acc_meas_mps2=body_meas, axle_acc_meas_mps2=axle_meas,
+        cp_disp_m=cp_disp, cp_acc_mps2=_second_difference(cp_disp, sc.fs_hz),
+        bridge_acc_at_contact_mps2=acc_c, bridge_disp_at_contact_m=w_c,
+        profile_m=kin.h_m, profile_acc_mps2=_second_difference(kin.h_m, sc.fs_hz),
+        tyre_force_n=P, bridge_midspan_disp_m=Z[:, :nb] @ mid_row,
+        frequencies_hz=np.asarray(freqs_hz), fs_hz=float(sc.fs_hz), speed_mps=float(sc.speed_mps),
+        scenario=sc)
+
+
+def initial_state(M, K0, C0, g0, b0, W, kT, cT, h0, hdot0, nb, nv):
+    """Vehicle at rest in static equilibrium at road level h0; consistent acceleration."""
+    m = nb + nv
+    z0 = np.zeros(m)
+    z0[nb:] = h0
+    v0 = np.zeros(m)
+    F0 = -W * b0 - g0 * (kT * h0 + cT * hdot0)
+    r = F0 - K0 @ z0 - kT * g0 * (g0 @ z0) - C0 @ v0 - cT * g0 * (g0 @ v0)
+    a0 = np.linalg.solve(M, r)
+    return z0, v0, a0
+
+
+# ---------------------------------------------------------------------------
+# Fast modal solver
+# ---------------------------------------------------------------------------
+
+class _Prepared:
+    """Per-crossing constant matrices and precomputed contact rows (modal coordinates)."""
+
+    def __init__(self, sc: Scenario):
+        self.sc = sc
+        mm = _modal(sc.bridge, sc.crack, sc.n_modes)
+        self.modal = mm
+        nb = sc.n_modes
+        veh = sc.vehicle
+        nv = veh.n_dof
+        self.nb, self.nv, self.m = nb, nv, nb + nv
+        Mv, Cv, Kv, kT, cT = vehicle_blocks(veh)
+        m = self.m
+        M = np.zeros((m, m)); C0 = np.zeros((m, m)); K0 = np.zeros((m, m))
+        M[:nb, :nb] = np.eye(nb)
+        C0[:nb, :nb] = np.diag(2 * mm.damping_ratios * mm.omega_rad_s)
+        K0[:nb, :nb] = np.diag(mm.omega_rad_s ** 2)
+        M[nb:, nb:], C0[nb:, nb:], K0[nb:, nb:] = Mv, Cv, Kv
+        dt = sc.dt_s
+        self.c0, self.c1, self.c2 = 4 / dt**2, 4 / dt, 2 / dt
+        Khat0 = K0 + self.c2 * C0 + self.c0 * M
+        Ainv = np.linalg.inv(Khat0)
+        self.Ainv = Ainv
+        self.P = np.hstack([Ainv @ (self.c0 * M + self.c2 * C0), Ainv @ (self.c1 * M + C0), Ainv @ M])
+        self.kT, self.cT = kT, cT
+        self.alpha = kT + self.c2 * cT
+        self.W = veh.gross_weight_n(sc.gravity_mps2)
+        kin = kinematics(sc)
+        self.kin = kin
+        gb = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, kin.contact_x_m)
+        gb[~kin.contact_on_bridge] = 0.0
+        self.gb = gb
+        self.mid_row = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, [0.5 * sc.bridge.length_m])[0]
+        self.n = kin.t_s.size
+        self.M, self.K0, self.C0 = M, K0, C0
+        g0 = self.g_rows(0, 1)[0]
+        b0 = np.concatenate([gb[0], np.zeros(nv)])
+        self.z0, self.v0, self.a0 = initial_state(M, K0, C0, g0, b0, self.W, kT, cT,
+                                                  kin.h_m[0], kin.hdot_mps[0], nb, nv)
+
+    def g_rows(self, k0, k1):
+        g = np.zeros((k1 - k0, self.m))
+        g[:, :self.nb] = self.gb[k0:k1]
+        if self.nv:
+            g[:, -1] = -1.0
+        return g
+
+    def chunk(self, k0, k1):
+        """Per-step vectors of the folded update for steps k0..k1-1 (zero-padded past the end).
+
+        With y = P x + f_k (x = [z; v; a]), Sherman–Morrison z⁺ = y − s_k u_k (g_kᵀ y) and the
+        Newmark updates x⁺ = E z⁺ + D x, E = [I; 2/Δt I; 4/Δt² I], the whole step is
+
+            x⁺ = Q x + e_k − w_k (p_kᵀ x),   Q = E P + D,  p_k = Pᵀ g_k,  w_k = s_k E u_k,
+            e_k = E f_k − w_k (g_kᵀ f_k)
+
+        (cT = 0). Returns (g, u, s, f, p, w, e) with leading axis = step.
+        """
+        k1c = min(k1, self.n)
+        nk = k1 - k0
+        g = np.zeros((nk, self.m))
+        F = np.zeros((nk, self.m))
+        if k1c > k0:
+            gg = self.g_rows(k0, k1c)
+            g[:k1c - k0] = gg
+            kin = self.kin
+            F[:k1c - k0, :self.nb] = -self.W * self.gb[k0:k1c]
+            F[:k1c - k0] -= gg * (self.kT * kin.h_m[k0:k1c] + self.cT * kin.hdot_mps[k0:k1c])[:, None]
+        u = g @ self.Ainv.T
+        s = self.alpha / (1.0 + self.alpha * np.einsum("ki,ki->k", g, u))
+        f = F @ self.Ainv.T
+        p = g @ self.P                                   # rows = (Pᵀ g_k)ᵀ
+        w = s[:, None] * self._E(u)
+        e = self._E(f) - w * np.einsum("ki,ki->k", g, f)[:, None]
+        return g, u, s, f, p, w, e
+
+    def _E(self, z):
+        return np.concatenate([z, self.c2 * z, self.c0 * z], axis=1)
+
+    @property
+    def Q(self):
+        m = self.m
+        I = np.eye(m)
+        E = np.vstack([I, self.c2 * I, self.c0 * I])
+        D = np.zeros((3 * m, 3 * m))
+        D[m:2 * m, :m] = -self.c2 * I
+        D[m:2 * m, m:2 * m] = -I
+        D[2 * m:, :m] = -self.c0 * I
+        D[2 * m:, m:2 * m] = -self.c1 * I
+        D[2 * m:, 2 * m:] = -I
+        return E @ self.P + D
+
+
+def simulate(scenario: Scenario) -> Crossing:
+    """Simulate one crossing (fast modal solver)."""
+    return simulate_batch([scenario])[0]
+
+
+def simulate_batch(scenarios: Sequence[Scenario], chunk_steps: int = 4096) -> List[Crossing]:
+    """Simulate many crossings together, one vectorised Newmark loop per group of equal
+    state size. Crossings of different length share the loop: they are sorted by step count
+    and the loop advances only the still-running prefix."""
+    scenarios = list(scenarios)
+    out: List[Optional[Crossing]] = [None] * len(scenarios)
+    preps = [_Prepared(sc) for sc in scenarios]
+    groups: dict = {}
+    for i, p in enumerate(preps):
+        groups.setdefault((p.nb, p.nv), []).append(i)
+    for idx in groups.values():
+        idx = sorted(idx, key=lambda i: -preps[i].n)
+        res = _run_group([preps[i] for i in idx], chunk_steps)
+        for i, r in zip(idx, res):
+            out[i] = r
+    return out
+
+
+class _GroupConstants:
+    """Per-crossing constants stacked over a group (same bridge-mode and vehicle DOF counts),
+    so the per-step vectors of the folded update can be built for all crossings at once."""
+
+    def __init__(self, preps: List[_Prepared]):
+        nb, nv, m = preps[0].nb, preps[0].nv, preps[0].m
+        self.nb, self.nv, self.m = nb, nv, m
+        P = np.stack([p.P for p in preps])                    # (B, m, 3m)
+        Ainv = np.stack([p.Ainv for p in preps])              # (B, m, m)
+        self.Pg = np.ascontiguousarray(P[:, :nb, :])          # p = gbᵀ P_b − P_W
+        self.AbT = np.ascontiguousarray(Ainv[:, :, :nb].transpose(0, 2, 1))
+        if nv:
+            self.pc = -P[:, m - 1, :]
+            self.uc = -Ainv[:, :, m - 1]
+        else:
+            self.pc = np.zeros((len(preps), 3 * m))
+            self.uc = np.zeros((len(preps), m))
+        self.alpha = np.array([p.alpha for p in preps])
+        self.W = np.array([p.W for p in preps])
+        self.kT = np.array([p.kT for p in preps])
+        self.c0 = np.array([p.c0 for p in preps])
+        self.c2 = np.array([p.c2 for p in preps])
+        self.Q = np.stack([p.Q for p in preps])               # (B, 3m, 3m)
+
+    def chunk(self, preps, k0, k1):
+        """(p, w, e), each (k1−k0, na, 3m), for the first na = len(preps) crossings; steps past
+        a crossing's end keep the vehicle on flat ground (results discarded)."""
+        na, nk, nb, nv, m = len(preps), k1 - k0, self.nb, self.nv, self.m
+        GB = np.zeros((na, nk, nb))
+        H = np.zeros((na, nk))
+        for i, pr in enumerate(preps):
+            e = min(k1, pr.n)
+            GB[i, :e - k0] = pr.gb[k0:e]
+            H[i, :e - k0] = pr.kin.h_m[k0:e]
+        H *= self.kT[:na, None]
+        ub = np.matmul(GB, self.AbT[:na])                     # K̂0⁻¹ [gb; 0]
+        u = ub + self.uc[:na, None, :]                        # K̂0⁻¹ g
+        f = -self.W[:na, None, None] * ub - u * H[:, :, None]  # K̂0⁻¹ F (cT = 0)
+
+        def gdot(v):  # gᵀv with g = [gb; −e_W]
+            r = np.einsum("bki,bki->bk", GB, v[:, :, :nb])
+            return r - v[:, :, m - 1] if nv else r
+
+        a = self.alpha[:na, None]
+        s = a / (1.0 + a * gdot(u))
+        gf = gdot(f)
+        p = np.matmul(GB, self.Pg[:na]) + self.pc[:na, None, :]
+        c2 = self.c2[:na, None, None]
+        c0 = self.c0[:na, None, None]
+        w = np.concatenate([u, c2 * u, c0 * u], axis=2) * s[:, :, None]
+        e = np.concatenate([f, c2 * f, c0 * f], axis=2) - w * gf[:, :, None]
+        tr = lambda z: np.ascontiguousarray(z.transpose(1, 0, 2))  # noqa: E731
+        return tr(p), tr(w), tr(e)
+
+
+def _run_group(preps: List[_Prepared], chunk_steps: int) -> List[Crossing]:
+    m = preps[0].m
+    lengths = np.array([p.n for p in preps])
+    any_ct = any(p.cT != 0 for p in preps)
+    X = np.stack([np.concatenate([p.z0, p.v0, p.a0]) for p in preps])  # (B, 3m)
+    hist = [np.empty((p.n, 3 * m)) for p in preps]
+    for i, p in enumerate(preps):
+        hist[i][0] = X[i]
+    if any_ct:
+        P = np.stack([p.P for p in preps])
+        consts = [np.array([getattr(p, c) for p in preps])[:, None] for c in ("c0", "c1", "c2", "cT")]
+    else:
+        gc = _GroupConstants(preps)
+        chunk_steps = min(chunk_steps, max(64, 32768 // len(preps)))  # keep chunks cache-sized
+    n_max = int(lengths.max())
+    k0 = 1
+    while k0 < n_max:
+        k1 = min(k0 + chunk_steps, n_max)
+        na = int(np.sum(lengths > k0))
+        buf = np.empty((k1 - k0, na, 3 * m))
+        if any_ct:
+            parts = [preps[i].chunk(k0, k1) for i in range(na)]
+
+            def stacked(j):
+                return np.ascontiguousarray(np.stack([q[j] for q in parts], axis=1))
+
+            _loop_damped_tyre(P[:na], *(c[:na] for c in consts), stacked(0), stacked(1),
+                              stacked(2), stacked(3), X[:na], buf, m)
+        else:
+            p, w, e = gc.chunk(preps[:na], k0, k1)
+            if na == 1:
+                _loop_single(gc.Q[0], p[:, 0], w[:, 0], e[:, 0], X[0], buf[:, 0])
+            else:
+                _loop_batch(gc.Q[:na], p, w, e, X[:na], buf)
+        X[:na] = buf[-1]
+        for i in range(na):
+            e_ = min(k1, preps[i].n)
+            hist[i][k0:e_] = buf[:e_ - k0, i]
+        k0 = k1
+    res = []
+    for p, H in zip(preps, hist):
+        Z, V, A = H[:, :m], H[:, m:2 * m], H[:, 2 * m:]
+        res.append(build_crossing(p.sc, p.kin, p.gb, p.mid_row, Z, V, A, p.nb,
+                                  p.modal.frequencies_hz))
+    return res
+
+
+def _loop_single(Q, p, w, e, x, buf):
+    """One crossing: x⁺ = Q x + e_k − w_k (p_k · x); three numpy calls per step."""
+    for j in range(p.shape[0]):
+        x = Q @ x + e[j] - w[j] * (p[j] @ x)
+        buf[j] = x
+
+
+def _loop_batch(Q, p, w, e, X, buf):
+    """Many crossings (B, ·): batched matvec per step, same folded update."""
+    x = X[:, :, None].copy()
+    for j in range(p.shape[0]):
+        px = np.matmul(p[j][:, None, :], x)                 # (B, 1, 1)
+        x = np.matmul(Q, x) + e[j][:, :, None] - w[j][:, :, None] * px
+        buf[j] = x[:, :, 0]
+
+
+def _loop_damped_tyre(P, c0, c1, c2, cT, G, U, S, Fh, X, buf, m):
+    """Tyre dashpot (cT ≠ 0, sprung mass only): unfolded update, as in the module docstring."""
+    x = X.copy()
+    for j in range(G.shape[0]):
+        y = np.matmul(P, x[:, :, None])[:, :, 0] + Fh[j]
+        # RHS part of the time-varying tyre dashpot: cT g gᵀ (2z/Δt + v), through K̂0⁻¹.
+        y += cT * U[j] * np.einsum("bi,bi->b", G[j], c2 * x[:, :m] + x[:, m:2 * m])[:, None]
+        y -= (S[j] * np.einsum("bi,bi->b", G[j], y))[:, None] * U[j]   # Sherman–Morrison
+        dz = y - x[:, :m]
+        xn = buf[j]
+        xn[:, :m] = y
+        xn[:, m:2 * m] = c2 * dz - x[:, m:2 * m]             # v = 2Δz/Δt − v
+        xn[:, 2 * m:] = c0 * dz - c1 * x[:, m:2 * m] - x[:, 2 * m:]   # a = 4Δz/Δt² − 4v/Δt − a
+        x = xn

@@ -1,0 +1,153 @@
+"""Wheel–road contact: the effective road input h(x) seen by the tyre spring.
+
+For a wheel centre (axle) at x the models give h(x) (the path of the wheel bottom: the
+wheel-centre height minus the radius) and the contact location x_c(x):
+
+* ``point`` — h = r(x), x_c = x (the usual VBI assumption).
+* ``patch`` — moving average of r over a contact length l (default 0.2 m, González 2010),
+  h = (1/l) ∫ r over [x − l/2, x + l/2]; x_c = x.
+* ``disk`` — rigid disk of radius R (Chang et al. 2011; paper Figs 8–9, 0.8 m diameter):
+
+      h(x) = max_{ξ ∈ [x−R, x+R]} r(ξ) + sqrt(R² − (ξ − x)²) − R,   x_c = argmax,
+
+  so the tyre rides over the crests and the contact is not under the centre. The maximum
+  is found on a coarse grid of ξ (``search_spacing_m``), then the best few local maxima are
+  polished by Newton on F'(ξ) = r'(ξ) − (ξ−x)/sqrt(R² − (ξ−x)²) = 0 using the smooth spline
+  derivatives, so h is exact to round-off (a grid maximum alone would leave O(δ²/R)
+  steps that the second time-derivative turns into noise). By the envelope theorem
+  h'(x) = (x_c − x)/s with s = sqrt(R² − (x_c − x)²), and
+  h''(x) = (R²/s³) r''(x_c) / (R²/s³ − r''(x_c)) away from contact jumps.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WHEEL_MODELS = ("point", "patch", "disk")
+
+
+@dataclass(frozen=True)
+class Wheel:
+    """Contact model and its size."""
+
+    model: str = "disk"
+    diameter_m: float = 0.8
+    patch_length_m: float = 0.2
+    search_spacing_m: float = 0.02  # coarse ξ grid for the disk; Newton polishes after
+
+    def __post_init__(self):
+        if self.model not in WHEEL_MODELS:
+            raise ValueError(f"wheel={self.model!r}: must be one of {', '.join(WHEEL_MODELS)}")
+        if not np.isfinite(self.diameter_m) or not 0.05 <= self.diameter_m <= 5.0:
+            raise ValueError(f"wheel_diameter={self.diameter_m!r}: must be in [0.05, 5] m")
+        if not np.isfinite(self.patch_length_m) or not 0.0 < self.patch_length_m <= 2.0:
+            raise ValueError(f"patch_length={self.patch_length_m!r}: must be in (0, 2] m")
+        if not 0.0 < self.search_spacing_m <= self.diameter_m / 8:
+            raise ValueError(f"search_spacing_m={self.search_spacing_m!r}: must be in (0, diameter/8]")
+
+    @property
+    def reach_m(self) -> float:
+        """How far from the centre the model reads the road (for the profile extent)."""
+        if self.model == "disk":
+            return 0.5 * self.diameter_m
+        if self.model == "patch":
+            return 0.5 * self.patch_length_m
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Road input at wheel-centre positions x: h, dh/dx, d²h/dx² and contact location."""
+
+    h_m: np.ndarray
+    dh_dx: np.ndarray
+    d2h_dx2_per_m: np.ndarray
+    contact_x_m: np.ndarray
+
+
+def contact(wheel: Wheel, profile, x_m, chunk: int = 8192) -> Contact:
+    """Evaluate the contact model at wheel-centre positions (vectorised, chunked for the disk).
+
+    ``profile`` is anything with ``r(x, derivative)`` (road.RoadProfile), plus ``integral(a, b)``
+    for the patch model and ``is_smooth``.
+    """
+    x = np.asarray(x_m, dtype=float).ravel()
+    if getattr(profile, "is_smooth", False):
+        z = np.zeros_like(x)
+        return Contact(z, z.copy(), z.copy(), x.copy())
+    if wheel.model == "point":
+        return Contact(profile.r(x, 0), profile.r(x, 1), profile.r(x, 2), x.copy())
+    if wheel.model == "patch":
+        half = 0.5 * wheel.patch_length_m
+        lo, hi = x - half, x + half
+        h = profile.integral(lo, hi) / wheel.patch_length_m
+        dh = (profile.r(hi, 0) - profile.r(lo, 0)) / wheel.patch_length_m
+        d2h = (profile.r(hi, 1) - profile.r(lo, 1)) / wheel.patch_length_m
+        return Contact(h, dh, d2h, x.copy())
+    parts = [_disk_chunk(wheel, profile, x[i:i + chunk]) for i in range(0, x.size, chunk)]
+    if not parts:
+        e = np.zeros(0)
+        return Contact(e, e, e, e)
+    return Contact(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+
+
+def _disk_chunk(wheel: Wheel, profile, x: np.ndarray, n_newton: int = 5):
+    R = 0.5 * wheel.diameter_m
+    sp = wheel.search_spacing_m
+    # Coarse search on one global ξ grid (the road is read once per grid point, not once per
+    # wheel position); every wheel position looks at the K grid points inside [x − R, x + R].
+    xi0 = np.floor((x.min() - R) / sp) * sp
+    n_grid = int(np.floor((x.max() + R - xi0) / sp + 1e-9)) + 1
+    xi = xi0 + sp * np.arange(n_grid)
+    r_grid = profile.r(xi, 0)
+    K = int(np.floor(2 * R / sp)) + 2
+    j_lo = np.ceil((x - R - xi0) / sp - 1e-12).astype(np.intp)
+    j = j_lo[:, None] + np.arange(K)
+    inside = j < n_grid
+    j = np.minimum(j, n_grid - 1)
+    d_grid = xi[j] - x[:, None]
+    inside &= np.abs(d_grid) <= R
+    F = np.where(inside, r_grid[j] + np.sqrt(np.maximum(R * R - d_grid**2, 0.0)) - R, -np.inf)
+
+    # Candidates: the two highest coarse local maxima (ends count when above their neighbour).
+    pad = np.full((x.size, 1), -np.inf)
+    left = np.concatenate([pad, F[:, :-1]], axis=1)
+    right = np.concatenate([F[:, 1:], pad], axis=1)
+    score = np.where((F >= left) & (F >= right), F, -np.inf)
+    rows = np.arange(x.size)
+    i1 = np.argmax(score, axis=1)
+    score[rows, i1] = -np.inf
+    i2 = np.argmax(score, axis=1)
+    cand = np.stack([i1, i2], axis=1)
+    valid = np.isfinite(np.stack([F[rows, i1], score[rows, i2]], axis=1))
+
+    lim = R * (1.0 - 1e-9)
+    d0 = np.clip(np.take_along_axis(d_grid, cand, axis=1), -lim, lim)
+    lo = np.maximum(d0 - sp, -lim)
+    hi = np.minimum(d0 + sp, lim)
+    d = d0
+    xx = x[:, None]
+    for _ in range(n_newton):
+        s = np.sqrt(R * R - d * d)
+        g = profile.r(xx + d, 1) - d / s
+        gp = profile.r(xx + d, 2) - R * R / s**3
+        # Safeguard: where F is not locally concave, nudge uphill instead of a Newton step.
+        step = np.where(gp < 0, -g / np.where(gp < 0, gp, -1.0), np.sign(g) * 0.25 * sp)
+        d = np.clip(d + step, lo, hi)
+    Fr = profile.r(xx + d, 0) + np.sqrt(R * R - d * d) - R
+    Fc = np.take_along_axis(F, cand, axis=1)
+    use_coarse = Fc > Fr  # polishing must never lose height
+    d = np.where(use_coarse, d0, d)
+    Fr = np.where(use_coarse, Fc, Fr)
+    Fr = np.where(valid, Fr, -np.inf)
+    best = np.argmax(Fr, axis=1)
+    d_best = d[rows, best]
+    h = Fr[rows, best]
+    s = np.sqrt(R * R - d_best**2)
+    xc = x + d_best
+    dh = d_best / s
+    r2 = profile.r(xc, 2)
+    a = R * R / s**3
+    d2h = a * r2 / (a - r2)
+    return h, dh, d2h, xc
