@@ -20,3 +20,7 @@ if "CP_TEST_DOMAIN_FIXED" not in os.environ:
     os.environ["ROS_DOMAIN_ID"] = str(1 + (os.getpid() * 7919 + int.from_bytes(os.urandom(2), "little")) % 200)
     os.environ["CP_TEST_DOMAIN_FIXED"] = "1"
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "ros: starts ROS 2 processes (ros2 run) on an isolated DDS domain")

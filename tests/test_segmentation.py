@@ -63,6 +63,17 @@ def test_position_arriving_late_gives_the_same_crossing():
     np.testing.assert_array_equal(a.body, b.body)
 
 
+def test_imu_arriving_late_gives_the_same_crossing():
+    """The IMU streams (10x the messages) may reach the node seconds behind the position."""
+    msgs = stream_messages(speed=5.0)
+    lagged = sorted(msgs, key=lambda m: m[1] + (int(2.0e9) if m[0] != "pos" else 0))
+    a = feed(CrossingSegmenter(), msgs)[0]
+    b = feed(CrossingSegmenter(), lagged)[0]
+    assert b.complete, b.problems
+    np.testing.assert_array_equal(a.t_s, b.t_s)
+    np.testing.assert_array_equal(a.axle, b.axle)
+
+
 def test_passes_are_counted_per_bridge():
     msgs = stream_messages(t0=0.0) + stream_messages(t0=10.0)
     segments = feed(CrossingSegmenter(), msgs)

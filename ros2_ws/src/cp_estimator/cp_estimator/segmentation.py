@@ -41,8 +41,12 @@ class SegmenterConfig:
     position_timeout_s: float = 1.0
     # While on the bridge: x decreasing by more than this means the vehicle went back.
     backwards_tolerance_m: float = 0.05
-    # After the exit, wait at most this long (stamp time) for the IMU streams to catch up.
+    # After the exit, once one IMU stream has passed it, wait at most this long (stamp time)
+    # for the other to catch up.
     exit_wait_s: float = 0.5
+    # The IMU streams may arrive behind the position stream (10x the messages, one executor):
+    # an exit is finalised without IMU data only once the position is this far past it.
+    max_imu_lag_s: float = 5.0
 
     def __post_init__(self):
         if not self.bridge_lengths_m:
@@ -55,6 +59,7 @@ class SegmenterConfig:
         _positive("max_crossing_s", self.max_crossing_s)
         _positive("position_timeout_s", self.position_timeout_s)
         _positive("exit_wait_s", self.exit_wait_s)
+        _positive("max_imu_lag_s", self.max_imu_lag_s)
         if not 0.0 <= self.max_missing_fraction < 1.0:
             raise ValueError(f"max_missing_fraction={self.max_missing_fraction}: must be in [0, 1)")
         if self.backwards_tolerance_m < 0:
@@ -239,11 +244,14 @@ class CrossingSegmenter:
                 self._abandon(self.crossing, "crossing cut short: the position stream stopped on the bridge")
         while self.pending:
             c = self.pending[0]
-            caught_up = all(s.latest_ns is not None and s.latest_ns >= c.t_exit_ns for s in self.streams.values())
-            newest = max([(s.latest_ns or 0) for s in self.streams.values()]
-                         + [self.last_position[0] if self.last_position else 0])
-            waited_out = newest - c.t_exit_ns > self.config.exit_wait_s * 1e9
-            if not (caught_up or waited_out or idle):
+            latest = [s.latest_ns for s in self.streams.values() if s.latest_ns is not None]
+            caught_up = len(latest) == len(self.streams) and min(latest) >= c.t_exit_ns
+            # One stream is past the exit and the other did not follow in time (it is missing).
+            waited_out = bool(latest) and max(latest) - c.t_exit_ns > self.config.exit_wait_s * 1e9
+            # No IMU data is coming at all, while the vehicle has long left the bridge.
+            abandoned = (self.last_position is not None
+                         and self.last_position[0] - c.t_exit_ns > self.config.max_imu_lag_s * 1e9)
+            if not (caught_up or waited_out or abandoned or idle):
                 break
             self.pending.pop(0)
             out.append(self._finalise(c))

@@ -1,0 +1,60 @@
+# Parameters of `ros2 run cp_estimator estimator` and of `ros2 run cp_estimator replay`
+# (--params-file); every value here is the default. Names mirror the configuration
+# dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
+# derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
+# segmentation = SegmenterConfig. Units are in the names.
+#   ros2 run cp_estimator estimator --ros-args --params-file \
+#       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
+# Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
+estimator:
+  ros__parameters:
+    vehicle:
+      body_mass_kg: 8900.0
+      axle_mass_kg: 1100.0
+      suspension_stiffness_n_per_m: 2000000.0
+      suspension_damping_n_s_per_m: 40000.0
+      tyre_stiffness_n_per_m: 3500000.0
+    derivative:
+      cutoff_hz: 30.0
+      method: butter
+      filter_order: 4
+      pad_cycles: 3.0
+      end_fit_s: 0.02
+      end_fit_degree: 3
+      detrend: linear
+      savgol_polyorder: 4
+    spectrum:
+      window: hann
+      zero_pad_factor: 8
+      band_low_hz: 1.0
+      band_high_hz: 20.0
+      plot_max_hz: 20.0
+      min_prominence_ratio: 2.0
+      min_peak_to_median: 8.0
+      min_separation_bins: 2.0
+    pipeline:
+      formula: eq5
+      remove_discontinuities: true
+      discontinuity_cutoff_hz: 300.0
+      discontinuity_threshold_factor: 10.0
+      discontinuity_window_s: 0.2
+      min_samples: 256
+      max_dt_jitter_ratio: 0.05
+    segmentation:
+      sample_rate_hz: 2000.0
+      margin_s: 1.0
+      max_crossing_s: 120.0
+      max_missing_fraction: 0.0
+      position_timeout_s: 1.0
+      backwards_tolerance_m: 0.05
+      exit_wait_s: 0.5
+      max_imu_lag_s: 5.0
+    bridges:
+      ids:
+      - sim_bridge
+      lengths_m:
+      - 15.0
+      file: ''
+    baseline_crossings: 3
+    idle_timeout_s: 2.0
+    report_jsonl: ''

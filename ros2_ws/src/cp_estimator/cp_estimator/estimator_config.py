@@ -1,0 +1,233 @@
+"""The estimator's parameters in one table, shared by the live node and bag replay.
+
+Parameter names mirror the configuration dataclasses, so there is one source of truth:
+``vehicle.*`` are the `QuarterCar` fields, ``derivative.*`` the `DerivativeConfig` fields,
+``spectrum.*`` the `SpectrumConfig` fields, ``pipeline.*`` the scalar `PipelineConfig` fields,
+``segmentation.*`` the `SegmenterConfig` fields, plus ``bridges.ids`` / ``bridges.lengths_m``
+(or ``bridges.file``, a YAML mapping id -> length in m) and ``baseline_crossings``.
+
+The node declares every entry as a ROS parameter; replay reads the same params YAML
+(``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
+Both then call `build_configs`, so a value means the same thing in both.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, Mapping, Tuple
+
+import yaml
+
+from .cp_response import QuarterCar
+from .derivatives import DerivativeConfig
+from .pipeline import PipelineConfig
+from .segmentation import SegmenterConfig
+from .spectrum import SpectrumConfig
+
+NODE_NAME = "estimator"
+
+_SECTIONS = {
+    "vehicle": QuarterCar,
+    "derivative": DerivativeConfig,
+    "spectrum": SpectrumConfig,
+}
+_PIPELINE_SCALARS = [f.name for f in dataclasses.fields(PipelineConfig) if f.name not in _SECTIONS]
+_SEGMENTATION_SCALARS = [f.name for f in dataclasses.fields(SegmenterConfig) if f.name != "bridge_lengths_m"]
+
+DEFAULT_BRIDGES = {"sim_bridge": 15.0}
+
+# Parameters of the live node only (replay ignores them when it reads the same YAML).
+NODE_PARAMS = {
+    "idle_timeout_s": (2.0, "wall seconds without any message after which an open crossing is closed"),
+    "report_jsonl": ("", "if set, append every report as one JSON line to this file"),
+}
+DEFAULT_BASELINE_CROSSINGS = 3
+
+_DESCRIPTIONS = {
+    "vehicle.body_mass_kg": "Mv, vehicle body mass, kg (summed form only)",
+    "vehicle.axle_mass_kg": "Mw, axle/wheel mass, kg",
+    "vehicle.suspension_stiffness_n_per_m": "kV, suspension stiffness, N/m",
+    "vehicle.suspension_damping_n_s_per_m": "cV, suspension damping, N s/m",
+    "vehicle.tyre_stiffness_n_per_m": "kT, tyre stiffness, N/m",
+    "derivative.cutoff_hz": "band limit of the derivatives, Hz (noise grows as (2 pi f)^2)",
+    "spectrum.band_low_hz": "lowest frequency searched for the bridge peak, Hz",
+    "spectrum.band_high_hz": "highest frequency searched for the bridge peak, Hz",
+    "pipeline.formula": "CP formula: eq5 (quarter car), summed, eq6 (sprung mass)",
+    "bridges.ids": "bridge ids (header.frame_id of /vehicle/position)",
+    "bridges.lengths_m": "bridge lengths in m, one per id",
+    "bridges.file": "YAML file mapping bridge id -> length in m (overrides ids/lengths_m)",
+    "baseline_crossings": "valid crossings averaged into each bridge's baseline f_cp",
+}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    description: str
+
+
+def parameter_table() -> Tuple[ParamSpec, ...]:
+    """Every estimator parameter with its default (the dataclass defaults)."""
+    specs = []
+    for section, cls in _SECTIONS.items():
+        defaults = cls()
+        for f in dataclasses.fields(cls):
+            specs.append(_spec(f"{section}.{f.name}", getattr(defaults, f.name)))
+    pipeline = PipelineConfig()
+    for name in _PIPELINE_SCALARS:
+        specs.append(_spec(f"pipeline.{name}", getattr(pipeline, name)))
+    segmentation = SegmenterConfig()
+    for name in _SEGMENTATION_SCALARS:
+        specs.append(_spec(f"segmentation.{name}", getattr(segmentation, name)))
+    specs.append(_spec("bridges.ids", list(DEFAULT_BRIDGES)))
+    specs.append(_spec("bridges.lengths_m", [float(v) for v in DEFAULT_BRIDGES.values()]))
+    specs.append(_spec("bridges.file", ""))
+    specs.append(_spec("baseline_crossings", DEFAULT_BASELINE_CROSSINGS))
+    return tuple(specs)
+
+
+def _spec(name, default):
+    return ParamSpec(name, default, _DESCRIPTIONS.get(name, name.split(".")[-1].replace("_", " ")))
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    segmenter: SegmenterConfig
+    pipeline: PipelineConfig
+    baseline_crossings: int
+
+
+def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
+    """Configs from flat parameter values; unknown names and bad values raise ValueError."""
+    table = {spec.name: spec for spec in parameter_table()}
+    unknown = sorted(set(values) - set(table))
+    if unknown:
+        raise ValueError(f"unknown parameter '{unknown[0]}' (known: see `--help` or config/estimator.yaml)")
+    merged = {name: values.get(name, spec.default) for name, spec in table.items()}
+    for name, value in merged.items():
+        _check_type(name, value, table[name].default)
+    sections = {
+        section: cls(**{f.name: _cast(merged[f"{section}.{f.name}"], getattr(cls(), f.name))
+                        for f in dataclasses.fields(cls)})
+        for section, cls in _SECTIONS.items()
+    }
+    pipeline = PipelineConfig(**sections, **{n: _cast(merged[f"pipeline.{n}"], getattr(PipelineConfig(), n))
+                                             for n in _PIPELINE_SCALARS})
+    bridges = bridge_lengths(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
+    segmenter = SegmenterConfig(bridge_lengths_m=bridges,
+                                **{n: _cast(merged[f"segmentation.{n}"], getattr(SegmenterConfig(), n))
+                                   for n in _SEGMENTATION_SCALARS})
+    baseline = merged["baseline_crossings"]
+    if not (isinstance(baseline, int) and baseline >= 1):
+        raise ValueError(f"baseline_crossings={baseline!r}: must be an integer >= 1")
+    return EstimatorConfig(segmenter, pipeline, baseline)
+
+
+def _check_type(name, value, default):
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, list):
+        ok = isinstance(value, (list, tuple))
+    else:
+        ok = True
+    if not ok:
+        raise ValueError(f"{name}={value!r}: must be of type {type(default).__name__} (default {default!r})")
+
+
+def _cast(value, default):
+    return float(value) if isinstance(default, float) else value
+
+
+def bridge_lengths(ids, lengths, path="") -> Dict[str, float]:
+    """Bridge id -> length in m, from the ids/lengths parameters or a YAML file."""
+    if path:
+        if not os.path.isfile(path):
+            raise ValueError(f"bridges.file={path!r}: no such file")
+        with open(path, "r", encoding="utf-8") as fh:
+            try:
+                data = yaml.safe_load(fh)
+            except yaml.YAMLError as exc:
+                raise ValueError(f"bridges.file={path!r}: not valid YAML ({exc.__class__.__name__})") from None
+        if not isinstance(data, dict) or not data:
+            raise ValueError(f"bridges.file={path!r}: must map bridge ids to lengths in m")
+        ids, lengths = list(data.keys()), list(data.values())
+    if len(ids) != len(lengths):
+        raise ValueError(f"bridges.ids has {len(ids)} entries but bridges.lengths_m has {len(lengths)}")
+    out = {}
+    for bridge_id, length in zip(ids, lengths):
+        if not isinstance(length, (int, float)) or isinstance(length, bool) or not math.isfinite(length) \
+                or length <= 0:
+            raise ValueError(f"length of bridge '{bridge_id}'={length!r}: must be a positive number of metres")
+        out[str(bridge_id)] = float(length)
+    return out
+
+
+def load_params_file(path: str, node_name: str = NODE_NAME) -> Dict[str, Any]:
+    """Flat parameter values from a ROS 2 params YAML (``node: ros__parameters: {...}``)."""
+    if not os.path.isfile(path):
+        raise ValueError(f"params file {path!r}: no such file")
+    with open(path, "r", encoding="utf-8") as fh:
+        try:
+            data = yaml.safe_load(fh)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"params file {path!r}: not valid YAML ({exc.__class__.__name__})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {path!r}: expected '{node_name}: ros__parameters: ...'")
+    section = None
+    for key in (node_name, "/" + node_name, "/**"):
+        if isinstance(data.get(key), dict) and "ros__parameters" in data[key]:
+            section = data[key]["ros__parameters"]
+            break
+    if not isinstance(section, dict):
+        raise ValueError(f"params file {path!r}: no '{node_name}: ros__parameters:' section")
+    return _flatten(section)
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> Dict[str, Any]:
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+YAML_HEADER = """\
+# Parameters of `ros2 run cp_estimator estimator` and of `ros2 run cp_estimator replay`
+# (--params-file); every value here is the default. Names mirror the configuration
+# dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
+# derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
+# segmentation = SegmenterConfig. Units are in the names.
+#   ros2 run cp_estimator estimator --ros-args --params-file \\
+#       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
+# Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
+"""
+
+
+def default_params_yaml() -> str:
+    """The params YAML with every default, nested as ROS 2 expects (config/estimator.yaml)."""
+    tree: Dict[str, Any] = {}
+    entries = [(spec.name, spec.default) for spec in parameter_table()]
+    entries += [(name, default) for name, (default, _) in NODE_PARAMS.items()]
+    for name, default in entries:
+        node = tree
+        *parents, leaf = name.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = default
+    return YAML_HEADER + yaml.safe_dump({NODE_NAME: {"ros__parameters": tree}}, sort_keys=False)
+
+
+if __name__ == "__main__":
+    print(default_params_yaml(), end="")

@@ -1,0 +1,156 @@
+"""`ros2 run cp_estimator estimator` — the live node.
+
+Subscribes to the body and axle IMU streams and the position stream, cuts crossings with the
+shared `CrossingSegmenter`, runs the shared `analyse_segment` on each (exactly what replay
+runs), and publishes per crossing a Float64 on /cp/bridge_frequency (valid crossings only) and
+a DiagnosticArray on /cp/crossing_report with the change of f_cp against the bridge's baseline.
+
+Throughput: the IMU topics carry 2 x 2000 msg/s. They are taken as raw CDR bytes and only the
+stamp and linear_acceleration.z are read (cp_msgs_py's fixed-offset extractor), so a message
+costs one callback and a struct unpack, on the events executor (cp_msgs_py.rx, measured ~4x
+less CPU per message than the default executor).
+"""
+import json
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+from sensor_msgs.msg import Imu
+from geometry_msgs.msg import PointStamped
+
+from cp_msgs_py import qos, topics
+from cp_msgs_py.imu import imu_stamp_z_cdr
+from cp_msgs_py.position import parse_position_cdr
+from cp_msgs_py.report import build_bridge_frequency, build_crossing_report
+from cp_msgs_py.rx import make_executor
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import Float64
+
+from .crossing_analysis import BaselineTracker, analyse_segment, report_line
+from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
+from .segmentation import CrossingSegmenter
+
+class ParameterError(Exception):
+    pass
+
+
+class Estimator(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        values = {}
+        for spec in parameter_table():
+            values[spec.name] = self.declare_parameter(
+                spec.name, spec.default, ParameterDescriptor(description=spec.description)).value
+        for name, (default, description) in NODE_PARAMS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        declared = set(values) | set(NODE_PARAMS) | {"use_sim_time", "start_type_description_service"}
+        unknown = sorted(set(getattr(self, "_parameter_overrides", {})) - declared)
+        if unknown:
+            raise ParameterError(f"unknown parameter '{unknown[0]}' for the estimator "
+                                 f"(see config/estimator.yaml for the known ones)")
+        try:
+            self.config = build_configs(values)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.idle_timeout_s = float(self.get_parameter("idle_timeout_s").value)
+        if not self.idle_timeout_s > 0:
+            raise ParameterError(f"idle_timeout_s={self.idle_timeout_s}: must be > 0 s")
+        self.report_path = self.get_parameter("report_jsonl").value
+        self.segmenter = CrossingSegmenter(self.config.segmenter)
+        self.baseline = BaselineTracker(self.config.baseline_crossings)
+        self.counts = {"body": 0, "axle": 0, "position": 0, "reports": 0}
+        self.last_message = time.monotonic()
+
+        self.freq_pub = self.create_publisher(Float64, topics.BRIDGE_FREQUENCY_TOPIC, qos.results_qos())
+        self.report_pub = self.create_publisher(DiagnosticArray, topics.CROSSING_REPORT_TOPIC, qos.results_qos())
+        self.create_subscription(Imu, topics.BODY_IMU_TOPIC, self._imu_callback("body"), qos.imu_qos(), raw=True)
+        self.create_subscription(Imu, topics.AXLE_IMU_TOPIC, self._imu_callback("axle"), qos.imu_qos(), raw=True)
+        self.create_subscription(PointStamped, topics.POSITION_TOPIC, self._on_position, qos.position_qos(),
+                                 raw=True)
+        self.create_timer(0.1, self._on_timer)
+        bridges = ", ".join(f"{k} ({v:g} m)" for k, v in self.config.segmenter.bridge_lengths_m.items())
+        self.get_logger().info(f"estimating CP response for bridges: {bridges}; "
+                               f"formula {self.config.pipeline.formula}, "
+                               f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz")
+
+    def _imu_callback(self, stream):
+        add = self.segmenter.add_imu
+        counts = self.counts
+
+        def callback(raw):
+            stamp_ns, z = imu_stamp_z_cdr(raw)
+            add(stream, stamp_ns, z)
+            counts[stream] += 1
+        return callback
+
+    def _on_position(self, raw):
+        sample = parse_position_cdr(raw)
+        self.counts["position"] += 1
+        self.last_message = time.monotonic()
+        self._publish(self.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m))
+
+    def _on_timer(self):
+        idle = time.monotonic() - self.last_message > self.idle_timeout_s
+        self._publish(self.segmenter.poll(idle=idle))
+
+    def _publish(self, segments):
+        for segment in segments:
+            report, _ = analyse_segment(segment, self.config.pipeline)
+            self.baseline.update(report)
+            stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
+            self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
+            if report.valid:
+                self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
+            self.counts["reports"] += 1
+            log = self.get_logger().info if report.valid else self.get_logger().warning
+            log(report_line(report))
+            if self.report_path:
+                with open(self.report_path, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(_jsonable(report.to_dict())) + "\n")
+
+    def finish(self):
+        """Close what is open (reported as cut short) and log the message counts."""
+        self._publish(self.segmenter.flush())
+        self.get_logger().info("received: " + json.dumps(self.counts))
+
+
+def _jsonable(d):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and v != v:
+            v = None
+        out[k] = v
+    return out
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Estimator()
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once in a loop: EventsExecutor.spin() dispatched nothing to raw subscriptions here.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as exc:
+        print(f"estimator: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.finish()
+            except Exception:  # shutting down: the context may be gone already
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

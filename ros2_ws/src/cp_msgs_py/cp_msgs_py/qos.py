@@ -1,0 +1,92 @@
+"""QoS profiles of the contract topics. Use the same profile on both ends.
+
+Why these choices (measured on the 2-core dev machine, rclpy + Fast DDS, Jazzy):
+
+* IMU streams (2 x 2 kHz): RELIABLE + KEEP_LAST with a deep history
+  (``IMU_HISTORY_S`` seconds of samples). A Python subscriber takes ~5-7k Imu msg/s,
+  so a short burst from the publisher (GC pause, scheduler, a batch published at
+  once) is absorbed by the writer/reader histories and re-sent by the reliability
+  protocol instead of being overwritten. KEEP_ALL was measured to collapse to ~1.3k
+  msg/s (the writer blocks on every full resource limit) and is not used. KEEP_LAST
+  can still lose silently if a reader falls more than the history behind: the
+  simulator therefore paces its output (real-time factor) and reports how many it
+  published so tests can assert that nothing was dropped.
+* VOLATILE durability for the streams: a late joiner does not want seconds of stale
+  samples; the simulator waits for its subscribers before the first pass instead.
+* ``/vehicle/position``: same policy, depth sized to the same seconds at 200 Hz.
+* results (``/cp/bridge_frequency``, ``/cp/crossing_report``): RELIABLE, KEEP_LAST 100,
+  VOLATILE (a result is an event; a recorder started later must not get old ones).
+* ``/sim/bridge_modes``: latched = RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1, so a
+  subscriber that starts after the simulator still gets the true frequencies. A
+  subscriber must also ask for TRANSIENT_LOCAL to receive the latched sample.
+"""
+from __future__ import annotations
+
+from cp_msgs_py import topics
+
+#: seconds of samples a reader may fall behind before KEEP_LAST overwrites.
+IMU_HISTORY_S = 4.0
+IMU_DEPTH = int(IMU_HISTORY_S * topics.SAMPLE_RATE_HZ)          # 8000
+POSITION_DEPTH = int(IMU_HISTORY_S * topics.POSITION_RATE_HZ)   # 800
+RESULTS_DEPTH = 100
+
+#: the profiles as plain data (usable without rclpy, e.g. for bag metadata).
+PROFILE_SPECS = {
+    'imu': dict(history='keep_last', depth=IMU_DEPTH, reliability='reliable',
+                durability='volatile'),
+    'position': dict(history='keep_last', depth=POSITION_DEPTH, reliability='reliable',
+                     durability='volatile'),
+    'results': dict(history='keep_last', depth=RESULTS_DEPTH, reliability='reliable',
+                    durability='volatile'),
+    'latched': dict(history='keep_last', depth=1, reliability='reliable',
+                    durability='transient_local'),
+}
+
+
+def _profile(kind: str):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    p = PROFILE_SPECS[kind]
+    return QoSProfile(history=HistoryPolicy[p['history'].upper()], depth=p['depth'],
+                      reliability=ReliabilityPolicy[p['reliability'].upper()],
+                      durability=DurabilityPolicy[p['durability'].upper()])
+
+
+def imu_qos():
+    """RELIABLE, KEEP_LAST ``IMU_DEPTH``, VOLATILE: the 2 kHz IMU streams."""
+    return _profile('imu')
+
+
+def position_qos():
+    """RELIABLE, KEEP_LAST ``POSITION_DEPTH``, VOLATILE: /vehicle/position."""
+    return _profile('position')
+
+
+def results_qos():
+    """RELIABLE, KEEP_LAST 100, VOLATILE: per-crossing results."""
+    return _profile('results')
+
+
+def latched_qos():
+    """RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: /sim/bridge_modes."""
+    return _profile('latched')
+
+
+def _spec(topic):
+    return topic if isinstance(topic, topics.TopicSpec) else topics.BY_NAME[topic]
+
+
+def profile_for(topic):
+    """rclpy QoSProfile of a contract topic, given its TopicSpec or name."""
+    return _profile(_spec(topic).qos)
+
+
+def spec_for(topic) -> dict:
+    """Plain-data profile (history, depth, reliability, durability) of a contract topic."""
+    return dict(PROFILE_SPECS[_spec(topic).qos])
+
+
+def describe(profile) -> dict:
+    """Plain dict of a profile (for logs, bag metadata and tests)."""
+    return {'history': profile.history.name.lower(), 'depth': profile.depth,
+            'reliability': profile.reliability.name.lower(),
+            'durability': profile.durability.name.lower()}

@@ -1,0 +1,198 @@
+"""Per-crossing results: /cp/crossing_report (DiagnosticArray) and /cp/bridge_frequency.
+
+Report schema (one ``DiagnosticStatus`` per crossing in ``status``):
+
+* ``name`` = bridge id; ``hardware_id`` = producer (e.g. ``cp_estimator``);
+  ``level`` = OK (valid peak), WARN (no valid peak, incomplete data) or ERROR;
+  ``message`` = a one-line human summary.
+* ``values`` (KeyValue, all strings) in this order, then any extra keys:
+
+  ==================  =====  ====================================================
+  key                 type   meaning
+  ==================  =====  ====================================================
+  crossing_index      int    0-based index of the crossing in the run
+  speed_mps           float  vehicle speed over the bridge, m/s
+  f_cp_hz             float  bridge frequency identified from the CP response, Hz
+  f_axle_hz           float  peak frequency of the axle response, Hz
+  f_body_hz           float  peak frequency of the body response, Hz
+  n_samples           int    IMU sample pairs used for the crossing
+  t_enter             float  time the axle passed the entry joint, s (stamp clock)
+  t_exit              float  time the axle passed the exit joint, s (stamp clock)
+  valid               bool   ``true`` / ``false``
+  reason              str    why not valid ('' when valid)
+  ==================  =====  ====================================================
+
+Floats are written with ``repr`` (exact round trip; missing = ``nan``), bools as
+``true``/``false``. Parsers accept rclpy messages, rosbags messages and raw CDR bytes
+and return typed :class:`CrossingReport` objects.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from cp_msgs_py import _cdr, stamps, topics
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+
+REPORT_KEYS = ('crossing_index', 'speed_mps', 'f_cp_hz', 'f_axle_hz', 'f_body_hz',
+               'n_samples', 't_enter', 't_exit', 'valid', 'reason')
+_INT_KEYS = {'crossing_index', 'n_samples'}
+_FLOAT_KEYS = {'speed_mps', 'f_cp_hz', 'f_axle_hz', 'f_body_hz', 't_enter', 't_exit'}
+
+
+@dataclass
+class CrossingReport:
+    """One crossing's result; the typed side of the DiagnosticStatus schema above."""
+
+    crossing_index: int
+    speed_mps: float
+    f_cp_hz: float = math.nan
+    f_axle_hz: float = math.nan
+    f_body_hz: float = math.nan
+    n_samples: int = 0
+    t_enter: float = math.nan
+    t_exit: float = math.nan
+    valid: bool = False
+    reason: str = ''
+    bridge_id: str = topics.DEFAULT_BRIDGE_ID
+    level: int = OK
+    message: str = ''
+    hardware_id: str = ''
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'CrossingReport':
+        """From a flat dict; unknown keys go to ``extra``; values are coerced."""
+        names = {f.name for f in dataclasses.fields(cls)} - {'extra'}
+        known = {k: v for k, v in d.items() if k in names}
+        extra = dict(d.get('extra', {}))
+        extra.update({k: v for k, v in d.items() if k not in names and k != 'extra'})
+        for k, v in list(known.items()):
+            known[k] = _coerce(k, v)
+        if 'level' in known:
+            known['level'] = _level_int(known['level'])
+        return cls(**known, extra=extra)
+
+    def to_dict(self) -> dict:
+        """Flat dict (extra keys merged in), JSON-friendly except NaN floats."""
+        d = dataclasses.asdict(self)
+        extra = d.pop('extra')
+        d.update(extra)
+        return d
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if hasattr(value, 'item'):  # numpy scalar
+        return _fmt(value.item())
+    return str(value)
+
+
+def _parse_bool(text) -> bool:
+    if isinstance(text, bool):
+        return text
+    t = str(text).strip().lower()
+    if t in ('true', '1', 'yes'):
+        return True
+    if t in ('false', '0', 'no', ''):
+        return False
+    raise ValueError(f'not a bool: {text!r}')
+
+
+def _coerce(key: str, value):
+    if key in _INT_KEYS:
+        return int(float(value)) if isinstance(value, str) else int(value)
+    if key in _FLOAT_KEYS:
+        return float(value)
+    if key == 'valid':
+        return _parse_bool(value)
+    return value
+
+
+def _level_int(level) -> int:
+    if isinstance(level, (bytes, bytearray)):  # rclpy: 'byte' fields are bytes
+        return level[0]
+    if isinstance(level, str):
+        upper = level.upper()
+        for k, name in LEVEL_NAMES.items():
+            if name == upper:
+                return k
+        return int(level)
+    return int(level)
+
+
+def build_status(report):
+    """A DiagnosticStatus from a :class:`CrossingReport` or a dict."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    if not isinstance(report, CrossingReport):
+        report = CrossingReport.from_dict(report)
+    status = DiagnosticStatus()
+    status.level = bytes([report.level])
+    status.name = report.bridge_id
+    status.message = report.message or _summary(report)
+    status.hardware_id = report.hardware_id
+    values = [KeyValue(key=k, value=_fmt(getattr(report, k))) for k in REPORT_KEYS]
+    values += [KeyValue(key=str(k), value=_fmt(v)) for k, v in report.extra.items()]
+    status.values = values
+    return status
+
+
+def _summary(r: CrossingReport) -> str:
+    if r.valid:
+        return f'crossing {r.crossing_index}: f_cp = {r.f_cp_hz:.3f} Hz at {r.speed_mps:g} m/s'
+    return f'crossing {r.crossing_index}: no valid frequency ({r.reason or "unknown"})'
+
+
+def build_crossing_report(reports, stamp_ns: int = 0):
+    """DiagnosticArray with one status per report (a report, dict or a list of them).
+
+    ``stamp_ns`` should be the stamp-clock time of the crossing's exit (t_exit).
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    if isinstance(reports, (CrossingReport, dict)):
+        reports = [reports]
+    msg = DiagnosticArray()
+    stamps.set_stamp(msg.header, stamp_ns)
+    msg.status = [build_status(r) for r in reports]
+    return msg
+
+
+def parse_status(status) -> CrossingReport:
+    """Typed report from one DiagnosticStatus (rclpy or rosbags)."""
+    values = {str(kv.key): str(kv.value) for kv in status.values}
+    missing = [k for k in REPORT_KEYS if k not in values]
+    if missing:
+        raise ValueError(f'crossing report {status.name!r} lacks keys {missing}')
+    d = {k: values.pop(k) for k in REPORT_KEYS}
+    d.update(bridge_id=str(status.name), level=_level_int(status.level),
+             message=str(status.message), hardware_id=str(status.hardware_id),
+             extra=values)
+    return CrossingReport.from_dict(d)
+
+
+def parse_crossing_report(msg) -> list[CrossingReport]:
+    """All crossings in a DiagnosticArray (rclpy, rosbags or raw CDR bytes)."""
+    if _cdr.is_raw(msg):
+        msg = _cdr.deserialize(msg, topics.CROSSING_REPORT_TYPE)
+    return [parse_status(s) for s in msg.status]
+
+
+def build_bridge_frequency(f_hz: float):
+    """std_msgs/Float64 with the identified first bridge frequency (Hz, NaN if none)."""
+    from std_msgs.msg import Float64
+    return Float64(data=float(f_hz))
+
+
+def parse_bridge_frequency(msg) -> float:
+    """Hz from an rclpy / rosbags Float64 or raw CDR bytes."""
+    if _cdr.is_raw(msg):
+        import struct
+        order, _ = _cdr.encapsulation(msg)
+        return struct.unpack_from(order + 'd', msg, 4)[0]
+    return float(msg.data)

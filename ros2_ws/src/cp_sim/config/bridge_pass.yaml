@@ -1,0 +1,61 @@
+# bridge_pass parameters, with the values of the seed paper.
+#   ros2 run cp_sim bridge_pass --ros-args --params-file \
+#       $(ros2 pkg prefix cp_sim)/share/cp_sim/config/bridge_pass.yaml
+# (or this file's path in the source tree); override any entry with -p NAME:=VALUE.
+# `ros2 run cp_sim bridge_pass --help` lists the same table.
+bridge_pass:
+  ros__parameters:
+    # identity and passes
+    bridge_id: "sim_bridge"  # bridge id: /vehicle/position frame_id; any
+    speed_mps: 2.0  # vehicle speed, m/s; in [0.01, 100]
+    speeds_mps: []  # one pass per speed, m/s (empty: n_passes at speed_mps); in [0.01, 100]
+    n_passes: 1  # number of passes at speed_mps (if speeds_mps is empty); in [1, 10000]
+    pass_gap_s: 1.0  # sim time between passes, s (wall: gap / real_time_factor); in [0, 3600]
+    approach_m: 10.0  # run-in on the road before the bridge, m; in [0, 1000]
+    runout_m: 5.0  # run-out after the bridge, m; in [0, 1000]
+    # bridge: the paper's Table 1 (FE f1 = 5.659 Hz)
+    bridge_length_m: 15.0  # span, m; in (0, 500]
+    bridge_n_elements: 20  # Euler-Bernoulli elements; in [2, 2000]
+    bridge_youngs_modulus_pa: 35000000000.0  # Young's modulus, Pa; in (0, inf]
+    bridge_area_m2: 7.5  # cross-section area, m^2; in (0, inf]
+    bridge_inertia_m4: 0.352  # second moment of area, m^4; in (0, inf]
+    bridge_density_kg_per_m3: 2500.0  # density, kg/m^3; in (0, inf]
+    bridge_damping_ratio: 0.02  # modal damping, fraction of critical; in [0, 1)
+    bridge_section_depth_m: 0.75  # section depth (crack model), m; in (0, inf]
+    n_modes: 10  # bridge modes kept in the VBI model and published; in [1, 4000]
+    # damage (Sinha et al. 2002 crack model); crack_depth 0 = intact
+    crack_location: 0.5  # crack location, fraction of span; in (0, 1)
+    crack_depth: 0.0  # crack depth, fraction of section depth (0 = intact); in [0, 1)
+    # vehicle: the paper's Table 2 quarter car (1.887 Hz bounce, 11.35 Hz axle hop)
+    # quarter_car, or sprung_mass (axle IMU only: axle_mass_kg on the tyre); one of quarter_car, sprung_mass
+    vehicle_model: "quarter_car"
+    body_mass_kg: 8900.0  # body mass Mv, kg; in (0, inf]
+    axle_mass_kg: 1100.0  # axle/wheel mass Mw, kg; in (0, inf]
+    suspension_stiffness_n_per_m: 2000000.0  # kv, N/m; in (0, inf]
+    suspension_damping_n_s_per_m: 40000.0  # cv, N s/m; in [0, inf]
+    tyre_stiffness_n_per_m: 3500000.0  # kT, N/m; in (0, inf]
+    # road: ISO 8608 class A with Gd(n0) = 32e-6 m^3 as the paper states
+    # (cp_sim.road: a class letter means the upper bound of its ISO range)
+    # ISO 8608 class (A = 32e-6 m^3, as the paper); one of A, B, C, D, E, F, G, H, smooth
+    roughness_class: "A"
+    gd_n0_m3: 0.0  # Gd(n0) at n0 = 0.1 cycles/m, m^3; 0 = from roughness_class; in [0, 1]
+    road_seed: 0  # road profile seed (same pavement on every pass); in [0, 2147483647]
+    # wheel: the paper's 800 mm rigid disk
+    # tyre-road contact: point, patch or disk (rigid disk); one of point, patch, disk
+    wheel_model: "disk"
+    wheel_diameter_m: 0.8  # rigid-disk diameter, m; in [0.05, 5]
+    patch_length_m: 0.2  # contact-patch length (wheel_model patch), m; in (0, 2]
+    # measurement noise: the paper's 2 % (std = ratio x rms of each signal)
+    noise_ratio: 0.02  # noise std as a fraction of each signal rms; in [0, 1]
+    noise_seed: 0  # noise seed of pass 0 (pass k uses noise_seed + k); in [0, 2147483647]
+    # transport
+    real_time_factor: 1.0  # 1 = real time, > 1 faster, 0 = as fast as lossless; in [0, 1000]
+    lossless_rate_factor: 4.0  # x real time used when real_time_factor = 0; in [0.01, 1000]
+    batch_period_s: 0.005  # publish the due samples every this many s; in [0.001, 0.1]
+    wait_for_subscribers_s: 10.0  # how long to wait for subscribers, s; in [0, 86400]
+    min_subscribers: 1  # subscribers needed on each of the IMU and position topics; in [1, 1000]
+    publish_without_subscribers: false  # publish anyway when the wait times out; true or false
+    settle_s: 0.5  # pause after subscribers matched (reader-side discovery), s; in [0, 60]
+    ack_timeout_s: 10.0  # max wait for subscribers to acknowledge a pass, s; in [0, 3600]
+    # stamps = origin + sim time: zero, or wall (start of run); one of zero, wall
+    stamp_origin: "zero"

@@ -1,0 +1,172 @@
+"""Start the product's executables as real processes on an isolated DDS domain.
+
+* :func:`isolated_env` - os.environ plus a per-session ``ROS_DOMAIN_ID`` (random in
+  [100, 199], chosen once per test session and shared by every process it starts) and
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel sessions and other machines'
+  nodes never see each other.
+* :func:`ros2_run` - ``ros2 run PKG EXE ARGS`` (the lead's launcher in .venv, or a real
+  ROS install). Without ``ros2`` on PATH it falls back to ``python -m`` on the source
+  tree, except under CI (``CI=true``), where ``ros2 run`` is required.
+* :class:`Proc` - a started process with its stdout/stderr in files (no pipe can fill
+  up and stall it), killed with its whole process group at teardown.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SRC = os.path.join(ROOT, 'ros2_ws', 'src')
+_DOMAIN_ID = None
+
+# executable -> module, for the python -m fallback
+MODULES = {('cp_sim', 'bridge_pass'): 'cp_sim.bridge_pass_node',
+           ('cp_sim', 'pass_listener'): 'cp_sim.pass_listener'}
+
+
+def session_domain_id() -> int:
+    """One random ROS_DOMAIN_ID per test session (CP_TEST_DOMAIN_ID to force one)."""
+    global _DOMAIN_ID
+    if _DOMAIN_ID is None:
+        forced = os.environ.get('CP_TEST_DOMAIN_ID')
+        _DOMAIN_ID = int(forced) if forced else random.SystemRandom().randint(100, 199)
+    return _DOMAIN_ID
+
+
+def isolated_env(**extra) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(session_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
+               RCUTILS_COLORIZED_OUTPUT='0')
+    env.pop('ROS_STATIC_PEERS', None)
+    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; conflicts with the range above
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def have_ros2() -> bool:
+    return shutil.which('ros2') is not None
+
+
+def ros2_run_cmd(package: str, executable: str, *args: str) -> tuple[list, dict]:
+    """(argv, env additions) to run an executable like ``ros2 run`` does."""
+    if have_ros2():
+        return ['ros2', 'run', package, executable, *args], {}
+    if os.environ.get('CI', '').lower() == 'true':
+        raise RuntimeError('ros2 is not on PATH: run the tests through `make test` '
+                           '(it sources .venv and ros2_ws/install/setup.bash)')
+    module = MODULES[(package, executable)]
+    path = os.pathsep.join(os.path.join(SRC, p) for p in ('cp_msgs_py', 'cp_sim',
+                                                          'cp_estimator'))
+    old = os.environ.get('PYTHONPATH')
+    return [sys.executable, '-m', module, *args], {
+        'PYTHONPATH': path + (os.pathsep + old if old else '')}
+
+
+class Proc:
+    """A running process whose output goes to files under ``workdir``."""
+
+    def __init__(self, argv, env, workdir, name):
+        self.argv, self.name = argv, name
+        self.out_path = os.path.join(workdir, f'{name}.stdout')
+        self.err_path = os.path.join(workdir, f'{name}.stderr')
+        self._out = open(self.out_path, 'w')
+        self._err = open(self.err_path, 'w')
+        self.p = subprocess.Popen(argv, env=env, stdout=self._out, stderr=self._err,
+                                  stdin=subprocess.DEVNULL, cwd=workdir,
+                                  start_new_session=True)
+
+    def wait(self, timeout: float) -> int:
+        try:
+            return self.p.wait(timeout=timeout)
+        finally:
+            self._out.flush()
+            self._err.flush()
+
+    def stdout(self) -> str:
+        self._out.flush()
+        with open(self.out_path) as f:
+            return f.read()
+
+    def stderr(self) -> str:
+        self._err.flush()
+        with open(self.err_path) as f:
+            return f.read()
+
+    def last_json(self) -> dict:
+        """The last stdout line that parses as a JSON object."""
+        for line in reversed(self.stdout().splitlines()):
+            line = line.strip()
+            if line.startswith('{'):
+                try:
+                    return json.loads(line)
+                except ValueError:
+                    continue
+        raise AssertionError(f'{self.name}: no JSON line on stdout\n--- stdout\n'
+                             f'{self.stdout()}\n--- stderr\n{self.stderr()}')
+
+    def stop(self, grace: float = 3.0) -> None:
+        """SIGINT, then SIGKILL the process group if it does not go."""
+        if self.p.poll() is None:
+            try:
+                os.killpg(self.p.pid, signal.SIGINT)
+                self.p.wait(timeout=grace)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                try:
+                    os.killpg(self.p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.p.wait(timeout=grace)
+        self._out.close()
+        self._err.close()
+
+    def report(self) -> str:
+        return (f'--- {self.name}: {" ".join(self.argv)} (rc={self.p.poll()})\n'
+                f'--- stdout\n{self.stdout()[-4000:]}\n--- stderr\n{self.stderr()[-4000:]}')
+
+
+class ProcGroup:
+    """Starts processes on the session domain and stops all of them at the end."""
+
+    def __init__(self, workdir):
+        self.workdir = str(workdir)
+        self.procs = []
+
+    def ros2_run(self, package, executable, *args, name=None, **env_extra) -> Proc:
+        argv, env_add = ros2_run_cmd(package, executable, *args)
+        proc = Proc(argv, isolated_env(**env_add, **env_extra), self.workdir,
+                    name or executable)
+        self.procs.append(proc)
+        return proc
+
+    def stop_all(self):
+        for p in reversed(self.procs):
+            p.stop()
+
+    def report(self) -> str:
+        return '\n'.join(p.report() for p in self.procs)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop_all()
+
+
+def wait_for_line(proc: Proc, text: str, timeout: float, stream: str = 'stderr') -> bool:
+    """Poll a process's output file until ``text`` appears (or it exits / times out)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        out = proc.stderr() if stream == 'stderr' else proc.stdout()
+        if text in out:
+            return True
+        if proc.p.poll() is not None:
+            return text in (proc.stderr() if stream == 'stderr' else proc.stdout())
+        time.sleep(0.05)
+    return False
