@@ -1,0 +1,224 @@
+"""`ros2 run cp_estimator replay BAG` — reprocess a recorded bag offline.
+
+Reads a rosbag2 MCAP bag directory (or a bare .mcap), feeds its messages in log-time order into
+the same `CrossingSegmenter` and `analyse_segment` as the live estimator node, with the same
+parameters (`--params-file`, the node's YAML; `-p name=value` overrides), and prints one line per
+crossing, or one JSON object per crossing with `--json`. `--export DIR` writes one CSV per
+crossing with columns t, body, axle, cp (time in s from bridge entry; accelerations in m/s^2,
+gravity and offsets removed, band-limited as the pipeline uses them). `--plot PNG` draws the CP
+and axle spectra of every analysed crossing with the bridge's true frequencies when the bag
+carries /sim/bridge_modes.
+
+Needs no ROS runtime: any rosbag2 MCAP bag with the contract topics works, whoever wrote it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import sys
+import time
+
+import numpy as np
+import yaml
+
+from cp_msgs_py import topics
+from cp_msgs_py.imu import imu_stamp_z
+from cp_msgs_py.modes import parse_bridge_modes
+from cp_msgs_py.position import parse_position
+
+from .bag_io import BagError, open_bag
+from .crossing_analysis import BaselineTracker, analyse_segment, report_line
+from .estimator_config import NODE_PARAMS, build_configs, load_params_file
+from .segmentation import CrossingSegmenter
+
+_STREAM_OF_TOPIC = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
+_WANTED = (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.POSITION_TOPIC, topics.BRIDGE_MODES_TOPIC)
+
+
+class UsageError(Exception):
+    pass
+
+
+def replay_bag(path, config, on_result=None):
+    """Run the live node's segmentation and analysis over a bag.
+
+    Returns (results, info): results is a list of (CrossingReport, CrossingEstimate | None) in
+    crossing order; info holds message counts, the true bridge modes if recorded, and the
+    problems met while reading (damage is skipped, not fatal, and named here).
+    """
+    segmenter = CrossingSegmenter(config.segmenter)
+    baseline = BaselineTracker(config.baseline_crossings)
+    results = []
+    counts = {"body": 0, "axle": 0, "position": 0}
+    modes = []
+
+    def handle(segments):
+        for segment in segments:
+            report, estimate = analyse_segment(segment, config.pipeline)
+            baseline.update(report)
+            results.append((report, estimate))
+            if on_result is not None:
+                on_result(report, estimate)
+
+    with open_bag(path) as bag:
+        wanted = [t for t in _WANTED if t in bag.topics]
+        add_imu = segmenter.add_imu
+        for msg in bag.messages(wanted, raw=True):
+            stream = _STREAM_OF_TOPIC.get(msg.topic)
+            if stream is not None:
+                stamp_ns, z = imu_stamp_z(msg.data)
+                add_imu(stream, stamp_ns, z)
+                counts[stream] += 1
+            elif msg.topic == topics.POSITION_TOPIC:
+                p = parse_position(msg.data)
+                counts["position"] += 1
+                handle(segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
+            elif msg.topic == topics.BRIDGE_MODES_TOPIC:
+                from cp_msgs_py.bag import deserialize
+                modes = parse_bridge_modes(deserialize(msg.data, topics.BRIDGE_MODES_TYPE))
+        handle(segmenter.flush())
+        problems = list(bag.problems)
+    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems}
+
+
+def _jsonable(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return _jsonable(value.item())
+    return value
+
+
+def report_json(report) -> str:
+    return json.dumps({k: _jsonable(v) for k, v in report.to_dict().items()})
+
+
+def _safe_name(text: str) -> str:
+    """A bridge id from a bag made safe as one file-name component (never a path)."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", text).strip(".") or "bridge"
+
+
+def export_csv(directory, report, estimate) -> str:
+    """Write one crossing's t, body, axle, cp to DIR; returns the path (always inside DIR)."""
+    name = f"crossing_{_safe_name(report.bridge_id)}_{report.crossing_index:04d}.csv"
+    root = os.path.realpath(directory)
+    path = os.path.realpath(os.path.join(root, name))
+    if os.path.dirname(path) != root:
+        raise UsageError(f"refusing to write outside {directory}: {name}")
+    data = np.column_stack([estimate.t_s - estimate.t_s[0], estimate.body_acc_mps2,
+                            estimate.axle_acc_mps2, estimate.cp_acc_mps2])
+    np.savetxt(path, data, delimiter=",", header="t,body,axle,cp", comments="", fmt="%.9g")
+    return path
+
+
+def plot_spectra(path, results, modes_hz):
+    """CP vs axle normalised spectra of each analysed crossing, the FE truth marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    analysed = [(r, e) for r, e in results if e is not None and e.spectrum_frequencies_hz.size]
+    if not analysed:
+        return None
+    fig, axes = plt.subplots(len(analysed), 1, figsize=(9, 2.6 * len(analysed) + 0.6), squeeze=False,
+                             sharex=True)
+    for ax, (report, est) in zip(axes[:, 0], analysed):
+        ax.plot(est.spectrum_frequencies_hz, est.cp_spectrum, label="CP (Eq. 5)", lw=1.6)
+        ax.plot(est.spectrum_frequencies_hz, est.axle_spectrum, label="axle", lw=1.0, alpha=0.8)
+        if modes_hz:
+            ax.axvline(modes_hz[0], color="k", ls="--", lw=1, label=f"FE f1 = {modes_hz[0]:.3f} Hz")
+        if math.isfinite(report.f_cp_hz):
+            ax.axvline(report.f_cp_hz, color="C0", ls=":", lw=1, label=f"f_cp = {report.f_cp_hz:.3f} Hz")
+        status = "valid" if report.valid else "invalid"
+        ax.set_title(f"{report.bridge_id} crossing {report.crossing_index}: {report.speed_mps:.2f} m/s "
+                     f"({status})", fontsize=10)
+        ax.set_ylabel("normalised |FFT|")
+        ax.set_xlim(0, 20)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("frequency (Hz)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _parse_overrides(items):
+    values = {}
+    for item in items or []:
+        if "=" not in item:
+            raise UsageError(f"-p {item!r}: expected NAME=VALUE (e.g. -p derivative.cutoff_hz=25)")
+        name, text = item.split("=", 1)
+        try:
+            values[name.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise UsageError(f"-p {item!r}: value is not a number, bool, string or list") from None
+    return values
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="ros2 run cp_estimator replay",
+        description="Reprocess a rosbag2 MCAP bag offline with exactly the live estimator's "
+                    "segmentation and pipeline; one line (or JSON object) per crossing.")
+    parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or a bare .mcap file")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per crossing")
+    parser.add_argument("--export", metavar="DIR",
+                        help="write per-crossing CSV (t, body, axle, cp) into DIR (created if needed)")
+    parser.add_argument("--plot", metavar="PNG", help="write CP vs axle spectra of every crossing")
+    parser.add_argument("--params-file", metavar="YAML",
+                        help="the estimator's params YAML (config/estimator.yaml format)")
+    parser.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
+                        help="override one estimator parameter, e.g. -p bridges.lengths_m=[15.0]")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        values = load_params_file(args.params_file) if args.params_file else {}
+        values = {k: v for k, v in values.items() if k not in NODE_PARAMS}
+        values.update(_parse_overrides(args.param))
+        config = build_configs(values)
+        if args.export:
+            os.makedirs(args.export, exist_ok=True)
+            if not os.access(args.export, os.W_OK):
+                raise UsageError(f"--export {args.export}: directory is not writable")
+    except (ValueError, UsageError, OSError) as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 2
+
+    def on_result(report, estimate):
+        print(report_json(report) if args.json else report_line(report), flush=True)
+        if args.export and estimate is not None:
+            export_csv(args.export, report, estimate)
+
+    start = time.perf_counter()
+    try:
+        results, info = replay_bag(args.bag, config, on_result)
+    except BagError as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 2
+    except UsageError as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 2
+    elapsed = time.perf_counter() - start
+    for problem in info["problems"]:
+        print(f"replay: warning: skipped damaged data: {problem}", file=sys.stderr)
+    if args.plot:
+        where = plot_spectra(args.plot, results, info["bridge_modes_hz"])
+        print(f"replay: spectra written to {where}" if where else "replay: nothing to plot", file=sys.stderr)
+    c = info["counts"]
+    print(f"replay: {len(results)} crossings from {c['body']} body, {c['axle']} axle, {c['position']} position "
+          f"messages in {elapsed:.2f} s", file=sys.stderr)
+    if not results:
+        print("replay: warning: no crossing found (does the position stream pass x = 0 and x = L?)",
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
