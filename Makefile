@@ -18,7 +18,7 @@ setup:
 	@bash $(ROOT)/scripts/bootstrap.sh
 
 demo: setup
-	@$(ENV) bash $(ROOT)/scripts/demo.sh
+	@$(ENV) python $(ROOT)/scripts/demo.py $(DEMO_ARGS)
 
 test: setup
 	@$(ENV) python -m pytest $(ROOT)/tests $(PYTEST_ARGS)

@@ -1,0 +1,83 @@
+"""The node graph as real processes (`ros2 run`) on an isolated DDS domain.
+
+One run of bridge_pass -> estimator + recorder on a smooth road at 2 m/s serves three checks:
+the live f_cp is within 1 % of the FE f1, the bag holds exactly the messages published, and
+replay of that bag reproduces the live report. The demo is run end to end as well.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ros_helpers import ROOT, ProcGroup, isolated_env, wait_for_line
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def graph_run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("graph")
+    reports = work / "live.jsonl"
+    with ProcGroup(work) as group:
+        recorder = group.ros2_run("cp_estimator", "recorder", "--ros-args", "-p", f"output_dir:={work}",
+                                  "-p", "bag_name:=bag")
+        estimator = group.ros2_run("cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports}")
+        assert wait_for_line(estimator, "estimating CP response", 30), group.report()
+        sim = group.ros2_run("cp_sim", "bridge_pass", "--ros-args", "-p", "speed_mps:=2.0",
+                             "-p", "roughness_class:=smooth", "-p", "real_time_factor:=3.0",
+                             "-p", "approach_m:=4.0", "-p", "runout_m:=2.0", "-p", "min_subscribers:=2",
+                             "-p", "wait_for_subscribers_s:=30.0")
+        assert sim.wait(timeout=120) == 0, group.report()
+        published = sim.last_json()
+        for _ in range(100):
+            if reports.exists() and reports.read_text().strip():
+                break
+            time.sleep(0.1)
+        recorder.stop(grace=20)
+        estimator.stop(grace=20)
+        live = [json.loads(line) for line in reports.read_text().splitlines() if line.strip()]
+        with open(recorder.out_path) as fh:
+            recorded = [json.loads(line) for line in fh if line.startswith("{")][-1]
+        return dict(published=published, recorded=recorded, live=live, bag=work / "bag")
+
+
+def test_live_f_cp_within_1_percent_of_fe_f1(graph_run):
+    f1 = graph_run["published"]["bridge_modes_hz"][0]
+    (report,) = graph_run["live"]
+    assert report["valid"], report
+    assert abs(report["f_cp_hz"] - f1) / f1 < 0.01, (report["f_cp_hz"], f1)
+
+
+def test_bag_holds_exactly_the_messages_published(graph_run):
+    published = graph_run["published"]["published"]
+    recorded = graph_run["recorded"]["counts"]
+    for topic, count in published.items():
+        assert recorded[topic] == count, (topic, recorded, published)
+    assert recorded["/cp/crossing_report"] == 1
+
+
+def test_replay_reproduces_the_live_report(graph_run):
+    result = subprocess.run(["ros2", "run", "cp_estimator", "replay", str(graph_run["bag"]), "--json"],
+                            capture_output=True, text=True, env=isolated_env(), timeout=120)
+    assert result.returncode == 0, result.stderr
+    offline = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    (live,) = graph_run["live"]
+    (again,) = offline
+    for key in ("crossing_index", "f_cp_hz", "f_axle_hz", "f_body_hz", "n_samples", "t_enter", "t_exit", "valid"):
+        assert again[key] == live[key], (key, again[key], live[key])
+
+
+def test_demo_runs_end_to_end(tmp_path):
+    result = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "demo.py"), "--out", str(tmp_path)],
+                            capture_output=True, text=True, env=isolated_env(), timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "replay reproduces the live reports: yes" in result.stdout
+    (run_dir,) = list(tmp_path.iterdir())
+    assert (run_dir / "spectra.png").stat().st_size > 10_000
+    assert (run_dir / "bag" / "metadata.yaml").exists()
+    leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
+    assert leftovers.stdout.strip() == "", "the demo left processes behind"
