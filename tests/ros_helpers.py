@@ -145,6 +145,12 @@ class ProcGroup:
         self.procs.append(proc)
         return proc
 
+    def ros2_run_plain(self, argv, name) -> Proc:
+        """Any command (e.g. ``ros2 topic echo``) on the session domain, stopped at the end."""
+        proc = Proc(list(argv), isolated_env(), self.workdir, name)
+        self.procs.append(proc)
+        return proc
+
     def stop_all(self):
         for p in reversed(self.procs):
             p.stop()

@@ -27,6 +27,10 @@ def graph_run(tmp_path_factory):
                                   "-p", "bag_name:=bag")
         estimator = group.ros2_run("cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports}")
         assert wait_for_line(estimator, "estimating CP response", 30), group.report()
+        # What a user watching live types (the real ros2cli where installed, else our launcher).
+        echo = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_frequency", "--once"], "echo")
+        listing = subprocess.run(["ros2", "topic", "list"], capture_output=True, text=True,
+                                 env=isolated_env(), timeout=60)
         sim = group.ros2_run("cp_sim", "bridge_pass", "--ros-args", "-p", "speed_mps:=2.0",
                              "-p", "roughness_class:=smooth", "-p", "real_time_factor:=3.0",
                              "-p", "approach_m:=4.0", "-p", "runout_m:=2.0", "-p", "min_subscribers:=2",
@@ -37,12 +41,15 @@ def graph_run(tmp_path_factory):
             if reports.exists() and reports.read_text().strip():
                 break
             time.sleep(0.1)
+        echo.wait(timeout=30)
+        echoed = echo.stdout()
         recorder.stop(grace=20)
         estimator.stop(grace=20)
         live = [json.loads(line) for line in reports.read_text().splitlines() if line.strip()]
         with open(recorder.out_path) as fh:
             recorded = [json.loads(line) for line in fh if line.startswith("{")][-1]
-        return dict(published=published, recorded=recorded, live=live, bag=work / "bag")
+        return dict(published=published, recorded=recorded, live=live, bag=work / "bag",
+                    topics=listing.stdout.split(), echoed=echoed)
 
 
 def test_live_f_cp_within_1_percent_of_fe_f1(graph_run):
@@ -50,6 +57,14 @@ def test_live_f_cp_within_1_percent_of_fe_f1(graph_run):
     (report,) = graph_run["live"]
     assert report["valid"], report
     assert abs(report["f_cp_hz"] - f1) / f1 < 0.01, (report["f_cp_hz"], f1)
+
+
+def test_topics_can_be_listed_and_echoed(graph_run):
+    for topic in ("/cp/bridge_frequency", "/cp/crossing_report", "/vehicle/body/imu", "/vehicle/position"):
+        assert topic in graph_run["topics"]
+    (report,) = graph_run["live"]
+    echoed = float(graph_run["echoed"].split("data:")[1].split()[0])
+    assert echoed == pytest.approx(report["f_cp_hz"], rel=1e-12)
 
 
 def test_bag_holds_exactly_the_messages_published(graph_run):
