@@ -159,15 +159,24 @@ class Kinematics:
 
 
 def kinematics(sc: Scenario) -> Kinematics:
-    n = sc.n_steps
-    t = np.arange(n) * sc.dt_s
-    x = -sc.approach_m + sc.speed_mps * t
-    reach = sc.wheel.reach_m
-    prof = generate_profile(sc.road, x[0] - reach - 0.05, x[-1] + reach + 0.05)
-    c = contact(sc.wheel, prof, x)
-    L = sc.bridge.length_m
-    onb = (c.contact_x_m >= 0.0) & (c.contact_x_m <= L)
-    return Kinematics(t, x, c.contact_x_m, onb, c.h_m, sc.speed_mps * c.dh_dx)
+    """The contact path of a scenario. It depends on the road, wheel, speed and track only,
+    so crossings that differ in the bridge's damage share one (cached; arrays read-only)."""
+    return _kinematics(sc.road, sc.wheel, sc.speed_mps, sc.fs_hz, sc.approach_m, sc.runout_m,
+                       sc.bridge.length_m, sc.n_steps)
+
+
+@functools.lru_cache(maxsize=16)
+def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n) -> Kinematics:
+    t = np.arange(n) * (1.0 / fs_hz)
+    x = -approach_m + speed_mps * t
+    reach = wheel.reach_m
+    prof = generate_profile(road, x[0] - reach - 0.05, x[-1] + reach + 0.05)
+    c = contact(wheel, prof, x)
+    onb = (c.contact_x_m >= 0.0) & (c.contact_x_m <= length_m)
+    kin = Kinematics(t, x, c.contact_x_m, onb, c.h_m, speed_mps * c.dh_dx)
+    for arr in (kin.t_s, kin.x_m, kin.contact_x_m, kin.contact_on_bridge, kin.h_m, kin.hdot_mps):
+        arr.flags.writeable = False
+    return kin
 
 
 def vehicle_blocks(v: Vehicle):
