@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
 from dataclasses import dataclass, field
 from typing import Deque, Dict, List, Mapping, Optional, Tuple
 
@@ -37,8 +38,10 @@ class SegmenterConfig:
     max_crossing_s: float = 120.0
     # Missing samples tolerated in a crossing (fraction of the expected count).
     max_missing_fraction: float = 0.0
-    # While on the bridge: no position for this long (in stamp time) means the crossing was cut short.
-    position_timeout_s: float = 1.0
+    # While on the bridge: IMU stamps this far ahead of the last position mean the position
+    # stream stopped and the crossing was cut short. Generous, because under CPU load one
+    # executor delivers the IMU and position topics seconds apart (either way round).
+    position_timeout_s: float = 5.0
     # While on the bridge: x decreasing by more than this means the vehicle went back.
     backwards_tolerance_m: float = 0.05
     # After the exit, once one IMU stream has passed it, wait at most this long (stamp time)
@@ -96,31 +99,190 @@ class CrossingSegment:
 
 
 class _Stream:
-    """Samples of one IMU stream: a rolling margin off the bridge, everything while on it."""
+    """Samples of one IMU stream: a rolling margin off the bridge, everything while on it.
+
+    The samples, oldest first, are `_samples` (a deque of (stamp, value), what `add` appends
+    to) followed by `_tail` (arrays of stamps and values, what batches become). Batches
+    (`CrossingSegmenter.add_imu_batch`) are applied - with exactly the per-sample semantics
+    of `add` - only when the samples or counters are looked at, or enough have piled up;
+    `latest_ns` is always current.
+    """
+
+    _SETTLE_AFTER = 1 << 16     # samples held unapplied at most
 
     def __init__(self):
-        self.samples: Deque[Tuple[int, float]] = deque()
+        self._samples: Deque[Tuple[int, float]] = deque()
+        self._tail: Optional[Tuple[np.ndarray, np.ndarray]] = None
         self.latest_ns: Optional[int] = None
-        self.out_of_order = 0
-        self.duplicates = 0
+        self._out_of_order = 0
+        self._duplicates = 0
+        # (stamps int64, values float64, margin_ns if added off the bridge else None), in order
+        self._batches: List[Tuple[np.ndarray, np.ndarray, Optional[int]]] = []
+        self._batched = 0
+        self._latest_before_batches: Optional[int] = None
 
+    # ---- what the segmenter and tests look at --------------------------------------------------
+    @property
+    def samples(self) -> Deque[Tuple[int, float]]:
+        self._settle()
+        self._materialise()
+        return self._samples
+
+    @property
+    def out_of_order(self) -> int:
+        self._settle()
+        return self._out_of_order
+
+    @out_of_order.setter
+    def out_of_order(self, value: int):
+        self._settle()
+        self._out_of_order = value
+
+    @property
+    def duplicates(self) -> int:
+        self._settle()
+        return self._duplicates
+
+    @duplicates.setter
+    def duplicates(self, value: int):
+        self._settle()
+        self._duplicates = value
+
+    def columns(self) -> Tuple[np.ndarray, np.ndarray]:
+        """(stamps int64, values float64) of all samples, oldest first."""
+        self._settle()
+        stamps, values = _columns(self._samples)
+        if self._tail is not None:
+            stamps = np.concatenate((stamps, self._tail[0]))
+            values = np.concatenate((values, self._tail[1]))
+        return stamps, values
+
+    # ---- changes -------------------------------------------------------------------------------
     def add(self, stamp_ns: int, value: float):
+        if self._batches:
+            self._settle()
+        if self._tail is not None:
+            self._materialise()
         if self.latest_ns is not None:
             if stamp_ns == self.latest_ns:
-                self.duplicates += 1
+                self._duplicates += 1
             elif stamp_ns < self.latest_ns:
-                self.out_of_order += 1
+                self._out_of_order += 1
         if self.latest_ns is None or stamp_ns > self.latest_ns:
             self.latest_ns = stamp_ns
-        self.samples.append((stamp_ns, value))
+        self._samples.append((stamp_ns, value))
+
+    def add_batch(self, stamps: np.ndarray, values: np.ndarray, margin_ns: Optional[int]):
+        """`add` of each sample, followed (margin_ns not None: off the bridge) after each one
+        by ``trim_before(latest_ns - margin_ns)`` and ``reset_counters()``; deferred."""
+        if not self._batches:
+            self._latest_before_batches = self.latest_ns
+        newest = max(stamps.tolist()) if stamps.size <= 64 else int(stamps.max())
+        if self.latest_ns is None or newest > self.latest_ns:
+            self.latest_ns = newest
+        self._batches.append((stamps, values, margin_ns))
+        self._batched += stamps.size
+        if self._batched > self._SETTLE_AFTER:
+            self._settle()
 
     def trim_before(self, stamp_ns: int):
-        while self.samples and self.samples[0][0] < stamp_ns:
-            self.samples.popleft()
+        if self._batches:
+            self._settle()
+        samples = self._samples
+        while samples and samples[0][0] < stamp_ns:
+            samples.popleft()
+        if not samples and self._tail is not None:
+            stamps, values = self._tail
+            if stamps[0] < stamp_ns:
+                keep = np.flatnonzero(stamps >= stamp_ns)
+                self._tail = (stamps[keep[0]:].copy(), values[keep[0]:].copy()) if keep.size else None
+
+    def drop_first(self, n: int):
+        """Drop the n oldest samples (`trim_before` when the caller knows how many go)."""
+        self._settle()
+        head = len(self._samples)
+        if n >= head:
+            self._samples.clear()
+            if self._tail is not None:
+                k = n - head
+                if k >= self._tail[0].size:
+                    self._tail = None
+                elif k:
+                    self._tail = (self._tail[0][k:].copy(), self._tail[1][k:].copy())
+        elif n > 64:
+            self._samples = deque(islice(self._samples, n, None))
+        else:
+            for _ in range(n):
+                self._samples.popleft()
+
+    def restart(self):
+        """Forget everything: the sender's clock went back (a new run), old samples are void."""
+        self._samples.clear()
+        self._tail = None
+        self._batches, self._batched = [], 0
+        self.latest_ns = self._latest_before_batches = None
+        self._out_of_order = self._duplicates = 0
 
     def reset_counters(self):
-        self.out_of_order = 0
-        self.duplicates = 0
+        if self._batches:
+            self._settle()
+        self._out_of_order = 0
+        self._duplicates = 0
+
+    # ---- deferred batches ----------------------------------------------------------------------
+    def _settle(self):
+        """Apply the deferred batches: each run of batches added in the same state at once."""
+        if not self._batches:
+            return
+        batches, self._batches, self._batched = self._batches, [], 0
+        latest = self._latest_before_batches
+        i = 0
+        while i < len(batches):
+            margin = batches[i][2]
+            j = i + 1
+            while j < len(batches) and batches[j][2] == margin:
+                j += 1
+            if j - i == 1:
+                stamps, values = batches[i][0], batches[i][1]
+            else:
+                stamps = np.concatenate([b[0] for b in batches[i:j]])
+                values = np.concatenate([b[1] for b in batches[i:j]])
+            i = j
+            running = np.maximum.accumulate(stamps)
+            newest = int(running[-1]) if latest is None else max(latest, int(running[-1]))
+            if margin is None:
+                # each stamp against the newest stamp before it
+                if latest is None:
+                    before, current = running[:-1], stamps[1:]
+                else:
+                    before = np.concatenate(([latest], np.maximum(running[:-1], latest)))
+                    current = stamps
+                self._duplicates += int(np.count_nonzero(current == before))
+                self._out_of_order += int(np.count_nonzero(current < before))
+                self._append(stamps, values)
+            else:
+                # Trimming to (newest so far - margin) after every sample leaves what one trim
+                # to (newest - margin) after the last leaves: the thresholds only grow, and
+                # every sample an earlier trim dropped is below the last threshold too.
+                self._append(stamps, values)
+                self.trim_before(newest - margin)
+                self._out_of_order = 0
+                self._duplicates = 0
+            latest = newest
+
+    def _append(self, stamps, values):
+        if self._tail is None:
+            self._tail = (stamps, values)
+        else:
+            self._tail = (np.concatenate((self._tail[0], stamps)),
+                          np.concatenate((self._tail[1], values)))
+
+    def _materialise(self):
+        """Move the tail into the deque (for code that looks at the (stamp, value) pairs)."""
+        if self._tail is not None:
+            stamps, values = self._tail
+            self._tail = None
+            self._samples.extend(zip(stamps.tolist(), values.tolist()))
 
 
 @dataclass
@@ -132,6 +294,7 @@ class _Crossing:
     positions: List[Tuple[int, float]]
     t_exit_ns: Optional[int] = None
     problem: Optional[str] = None
+    max_x_m: float = -math.inf      # furthest the axle got: backing up is measured from here
 
 
 class CrossingSegmenter:
@@ -150,18 +313,64 @@ class CrossingSegmenter:
         self.counters: Dict[str, int] = {}
         self.last_position: Optional[Tuple[int, str, float]] = None
         self._margin_ns = int(config.margin_s * 1e9)
+        # Crossings closed while IMU data was being added (position stream stopped, too long):
+        # handed out by the next add_position / poll / flush, oldest first.
+        self._ready: List[CrossingSegment] = []
 
     # ---- input ---------------------------------------------------------------------------------
     def add_imu(self, stream: str, stamp_ns: int, value: float) -> None:
         s = self.streams[stream]
-        s.add(int(stamp_ns), float(value))
+        stamp_ns = int(stamp_ns)
         if self.crossing is None and not self.pending:
+            if s.latest_ns is not None and stamp_ns < s.latest_ns - self._margin_ns:
+                s.restart()  # the sender's clock went back (e.g. a new simulator run)
+            s.add(stamp_ns, float(value))
             s.trim_before(s.latest_ns - self._margin_ns)
             s.reset_counters()
+        else:
+            s.add(stamp_ns, float(value))
+            self._check_stalled(s.latest_ns)
+
+    def add_imu_batch(self, stream: str, stamps_ns, values) -> None:
+        """`add_imu` of each (stamp, value) in turn, in one call (bag replay).
+
+        Exactly the per-sample semantics: out-of-order and duplicate stamps are counted
+        against the newest stamp before each sample, and off the bridge (no crossing open or
+        pending - which no IMU sample changes) the rolling margin is trimmed and the counters
+        reset after every sample. The arrays are copied; the work is deferred and vectorised.
+        """
+        s = self.streams[stream]
+        stamps = _copy_1d(stamps_ns, np.int64)
+        vals = _copy_1d(values, np.float64)
+        if stamps.size != vals.size:
+            raise ValueError(f"add_imu_batch: {stamps.size} stamps but {vals.size} values")
+        while stamps.size:
+            idle = self.crossing is None and not self.pending
+            if not idle:
+                s.add_batch(stamps, vals, None)
+                self._check_stalled(s.latest_ns)
+                if self.crossing is None and not self.pending:
+                    # closed by this batch: what add_imu's per-sample trimming would have left
+                    s.trim_before(s.latest_ns - self._margin_ns)
+                    s.reset_counters()
+                break
+            # Off the bridge a clock that goes back by more than the margin restarts the stream,
+            # as in add_imu: split the batch there.
+            before = np.maximum.accumulate(stamps)
+            if s.latest_ns is not None:
+                before = np.maximum(before, s.latest_ns)
+            prior = np.concatenate(([s.latest_ns if s.latest_ns is not None else stamps[0]], before[:-1]))
+            jumps = np.flatnonzero(stamps < prior - self._margin_ns)
+            if jumps.size and jumps[0] == 0:
+                s.restart()
+                continue
+            cut = int(jumps[0]) if jumps.size else stamps.size
+            s.add_batch(stamps[:cut], vals[:cut], self._margin_ns)
+            stamps, vals = stamps[cut:], vals[cut:]
 
     def add_position(self, stamp_ns: int, bridge_id: str, x_m: float) -> List[CrossingSegment]:
         stamp_ns = int(stamp_ns)
-        out: List[CrossingSegment] = []
+        out: List[CrossingSegment] = self._take_ready()
         previous = self.last_position
         self.last_position = (stamp_ns, bridge_id, float(x_m))
         c = self.crossing
@@ -170,9 +379,9 @@ class CrossingSegmenter:
                 self._abandon(c, f"position stream changed bridge id or gave x={x_m} mid-crossing")
             elif previous is not None and stamp_ns <= previous[0]:
                 self._abandon(c, "position stamps went back mid-crossing")
-            elif c.positions and x_m < c.positions[-1][1] - self.config.backwards_tolerance_m:
+            elif x_m < c.max_x_m - self.config.backwards_tolerance_m:
                 self._abandon(c, f"crossing cut short: position went back from "
-                                 f"{c.positions[-1][1]:.2f} m to {x_m:.2f} m")
+                                 f"{c.max_x_m:.2f} m to {x_m:.2f} m")
             elif x_m >= c.length_m:
                 c.positions.append((stamp_ns, x_m))
                 c.t_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.length_m)
@@ -180,6 +389,7 @@ class CrossingSegmenter:
                 self.crossing = None
             else:
                 c.positions.append((stamp_ns, x_m))
+                c.max_x_m = max(c.max_x_m, x_m)
                 start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
                 if stamp_ns - start > self.config.max_crossing_s * 1e9:
                     self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
@@ -215,6 +425,7 @@ class CrossingSegmenter:
             c = _Crossing(bridge_id, index, None, length, [(stamp_ns, x_m)],
                           problem="joined mid-crossing: no entry seen (estimator started or "
                                   "position stream resumed while on the bridge)")
+        c.max_x_m = x_m
         self.crossing = c
         for s in self.streams.values():
             s.reset_counters()
@@ -237,11 +448,15 @@ class CrossingSegmenter:
     # ---- output --------------------------------------------------------------------------------
     def poll(self, idle: bool = False) -> List[CrossingSegment]:
         """Finalise exited crossings whose IMU data is in (or will not come: `idle`, or waited out)."""
-        out = []
-        if self.crossing is not None and self.last_position is not None:
+        out = self._take_ready()
+        c = self.crossing
+        if c is not None and self.last_position is not None:
             newest_imu = max((s.latest_ns or 0) for s in self.streams.values())
+            start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
             if idle or newest_imu - self.last_position[0] > self.config.position_timeout_s * 1e9:
-                self._abandon(self.crossing, "crossing cut short: the position stream stopped on the bridge")
+                self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
+            elif newest_imu - start > self.config.max_crossing_s * 1e9:
+                self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
         while self.pending:
             c = self.pending[0]
             latest = [s.latest_ns for s in self.streams.values() if s.latest_ns is not None]
@@ -256,6 +471,30 @@ class CrossingSegmenter:
             self.pending.pop(0)
             out.append(self._finalise(c))
         return out
+
+    def _check_stalled(self, newest_imu_ns: int) -> None:
+        """While IMU data keeps coming: close the open crossing if the position stream has
+        stopped or the crossing runs too long, and, once positions have stopped, finalise what
+        is pending. Nobody polls between position messages in replay, so without this the
+        buffers would grow with the IMU stream; while positions flow, finalising stays with
+        add_position / poll (one rule for the live node and replay)."""
+        if self.last_position is None:
+            return
+        stalled = newest_imu_ns - self.last_position[0] > self.config.position_timeout_s * 1e9
+        c = self.crossing
+        if c is not None:
+            start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
+            if stalled:
+                self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
+            elif newest_imu_ns - start > self.config.max_crossing_s * 1e9:
+                self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
+        if stalled and self.pending:
+            self._ready.extend(self.poll())
+
+    def _take_ready(self) -> List[CrossingSegment]:
+        ready = list(self._ready)
+        self._ready.clear()  # in place: add_imu extends this very list with poll()'s result
+        return ready
 
     def flush(self) -> List[CrossingSegment]:
         """End of data: finalise everything, marking an open crossing as cut short."""
@@ -273,8 +512,9 @@ class CrossingSegmenter:
         for name, s in self.streams.items():
             stats[f"n_{name}_out_of_order"] = s.out_of_order
             stats[f"n_{name}_duplicates"] = s.duplicates
-            stamps = np.fromiter((p[0] for p in s.samples if t0 <= p[0] <= t1), dtype=np.int64)
-            values = np.fromiter((p[1] for p in s.samples if t0 <= p[0] <= t1), dtype=float)
+            all_stamps, all_values = s.columns()
+            on_bridge = (all_stamps >= t0) & (all_stamps <= t1)
+            stamps, values = all_stamps[on_bridge], all_values[on_bridge]
             order = np.argsort(stamps, kind="stable")
             columns[name] = (stamps[order], values[order])
             stats[f"n_{name}"] = int(stamps.size)
@@ -283,7 +523,8 @@ class CrossingSegmenter:
             if s.duplicates:
                 problems.append(f"{s.duplicates} duplicated {name} stamps")
             # What was used is dropped; later samples stay for the next crossing.
-            s.trim_before(t1 + 1)
+            later = np.flatnonzero(all_stamps >= t1 + 1)     # trim_before(t1 + 1), at once
+            s.drop_first(int(later[0]) if later.size else all_stamps.size)
             s.reset_counters()
         body_stamps, body = columns["body"]
         axle_stamps, axle = columns["axle"]
@@ -320,6 +561,20 @@ class CrossingSegmenter:
             bridge_id=c.bridge_id, crossing_index=c.index, t_enter_s=t0 * 1e-9, t_exit_s=t1 * 1e-9,
             speed_mps=speed, t_s=(common - t0) * 1e-9, body=body, axle=axle,
             problems=tuple(problems), stats=stats)
+
+
+def _copy_1d(values, dtype) -> np.ndarray:
+    if type(values) is np.ndarray and values.dtype == dtype and values.ndim == 1:
+        return values.copy()
+    return np.array(values, dtype=dtype).reshape(-1)
+
+
+def _columns(samples) -> Tuple[np.ndarray, np.ndarray]:
+    """(stamps int64, values float64) of a stream's (stamp, value) samples."""
+    if not samples:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=float)
+    stamps, values = zip(*samples)
+    return np.array(stamps, dtype=np.int64), np.array(values, dtype=float)
 
 
 def _interpolate_crossing_time(two_positions, x_target) -> int:
