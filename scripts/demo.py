@@ -26,10 +26,14 @@ from datetime import datetime, timezone
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# (label, speeds in m/s, crack depth as a fraction of the section depth at midspan)
+# (label, speeds in m/s, crack depth as a fraction of the section depth at midspan, road class).
+# The smooth road shows the method working and the damage as a drift of f_cp; the paper's
+# class-A road shows, honestly, that one crossing's CP is dominated by the road there
+# (RESULTS.md), so its report is invalid with the reason rather than a wrong number.
 CASES = [
-    ("intact", [1.0, 2.0, 5.0], 0.0),
-    ("40 % crack at midspan", [1.0], 0.4),
+    ("intact, smooth road", [1.0, 2.0, 5.0], 0.0, "smooth"),
+    ("40% crack, smooth road", [2.0], 0.4, "smooth"),
+    ("intact, class-A road", [2.0], 0.0, "A"),
 ]
 
 
@@ -86,7 +90,7 @@ def fmt_hz(v):
 def table(title, rows):
     print(f"\n{title}")
     print(f"{'#':>2} {'case':<24} {'v m/s':>5} {'f_cp Hz':>8} {'f_axle Hz':>9} {'FE f1 Hz':>8} "
-          f"{'f_cp err':>8} {'f_axle err':>10}  status")
+          f"{'f_cp err':>8} {'f_axle err':>10} {'drift':>8}  status")
     for r in rows:
         def err(f):
             if f is None or not math.isfinite(f):
@@ -94,7 +98,12 @@ def table(title, rows):
             return f"{100 * (f - r['truth']) / r['truth']:+7.2f}%"
         status = "valid" if r["valid"] else f"invalid: {r['reason']}"
         print(f"{r['index']:>2} {r['case']:<24} {r['speed']:>5.1f} {fmt_hz(r['f_cp'])} {fmt_hz(r['f_axle']):>9} "
-              f"{r['truth']:8.3f} {err(r['f_cp']):>8} {err(r['f_axle']):>10}  {status}")
+              f"{r['truth']:8.3f} {err(r['f_cp']):>8} {err(r['f_axle']):>10} {drift(r['drift']):>8}  {status}")
+    print("drift = change of f_cp against the bridge's baseline (mean of its first 3 valid crossings)")
+
+
+def drift(v):
+    return f"{v:+7.2f}%" if v is not None and math.isfinite(v) else "     n/a"
 
 
 def rows_from_reports(reports, passes):
@@ -136,11 +145,11 @@ def main(argv=None):
         procs.append(estimator)
 
         passes = []  # (case label, FE f1 of that bridge) per crossing, in order
-        for k, (label, speeds, depth) in enumerate(CASES):
+        for k, (label, speeds, depth, road) in enumerate(CASES):
             speeds_txt = "[" + ", ".join(f"{s:.1f}" for s in speeds) + "]"
             log(f"bridge_pass: {label}, speeds {speeds_txt} m/s, real-time factor {args.real_time_factor:g}")
             cmd = ["cp_sim", "bridge_pass", "--ros-args", "-p", f"speeds_mps:={speeds_txt}",
-                   "-p", f"crack_depth:={depth}", "-p", "crack_location:=0.5",
+                   "-p", f"crack_depth:={depth}", "-p", "crack_location:=0.5", "-p", f"roughness_class:={road}",
                    "-p", f"real_time_factor:={args.real_time_factor}", "-p", "approach_m:=5.0",
                    "-p", "runout_m:=2.0", "-p", "min_subscribers:=2", "-p", "wait_for_subscribers_s:=30.0",
                    "-p", "stamp_origin:=wall"]

@@ -42,7 +42,7 @@ estimator:
       max_dt_jitter_ratio: 0.05
     segmentation:
       sample_rate_hz: 2000.0
-      margin_s: 1.0
+      margin_s: 5.0
       max_crossing_s: 120.0
       max_missing_fraction: 0.0
       position_timeout_s: 5.0

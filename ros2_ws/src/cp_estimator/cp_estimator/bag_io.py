@@ -5,6 +5,8 @@
         for m in bag.messages([topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC]):
             m.topic, m.msgtype, m.log_time_ns, m.data      # data: CDR bytes
         bag.problems                                        # what was skipped, if anything
+        for block in bag.columns(wanted):                   # the same messages, ~10x faster:
+            block.topic, block.stamp_ns, block.z, block.data  # IMU stamp/z parsed (numpy)
 
 ``open_bag(path, required=IMU_TOPICS, strict=False)`` accepts
 
@@ -33,7 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
 
+import numpy as np
+
 from cp_msgs_py import topics
+from cp_msgs_py import imu as _imu
+from cp_msgs_py.imu import imu_stamp_z_cdr
+
+# offset of linear_acceleration.z after the Header's 8-aligned end (cp_msgs_py.imu layout)
+_IMU_LIN_ACC_Z = _imu._LIN_ACC + 16
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 #: the topics replay cannot do without (default of ``open_bag(required=...)``).
@@ -451,9 +460,8 @@ class McapScan:
         return None
 
 
-def decode_chunk(scan: McapScan, ref: _ChunkRef, register: bool = False):
-    """Messages of one chunk sorted by log time: [(log time, offset, channel, data)], problems."""
-    problems = []
+def _chunk_records(scan: McapScan, ref: _ChunkRef, problems: list):
+    """(decompressed records of a chunk, partial), or (None, partial) after a problem."""
     name = scan.path.name
     raw = scan._read(ref.data_offset, ref.data_len)
     if len(raw) < ref.data_len:
@@ -464,11 +472,24 @@ def decode_chunk(scan: McapScan, ref: _ChunkRef, register: bool = False):
     except Exception as exc:  # noqa: BLE001 - any codec error means a damaged chunk
         problems.append(f'{name}: chunk at offset {ref.offset}: cannot decompress ({exc}); '
                         f'skipped')
-        return [], problems
+        return None, partial
     if not partial and ref.crc and zlib.crc32(data) != ref.crc:
         problems.append(f'{name}: chunk at offset {ref.offset}: CRC mismatch; skipped '
                         f'(its messages cannot be trusted)')
-        return [], problems
+        return None, partial
+    return data, partial
+
+
+def decode_chunk(scan: McapScan, ref: _ChunkRef, register: bool = False, _data=None):
+    """Messages of one chunk sorted by log time: [(log time, offset, channel, data)], problems."""
+    problems = []
+    name = scan.path.name
+    if _data is None:
+        data, partial = _chunk_records(scan, ref, problems)
+        if data is None:
+            return [], problems
+    else:
+        data, partial = _data
     mv = memoryview(data)
     msgs = []
     pos, size = 0, len(mv)
@@ -506,6 +527,242 @@ def decode_chunk(scan: McapScan, ref: _ChunkRef, register: bool = False):
         pos = end
     msgs.sort(key=lambda m: m[0])
     return msgs, problems
+
+
+# --- the columnar fast path ----------------------------------------------------------------
+#
+# Replay needs two numbers of each of ~8000 IMU messages per second of data. Walking the
+# records of a chunk in Python, one struct.unpack per record, costs ~1 us a record; so does
+# every per-message step after it. The columnar path instead takes the record offsets the
+# writer put in the chunk's MCAP message index records, verifies *all* of them against the
+# decompressed chunk with numpy (each is a message record, the records tile the chunk
+# without gap or overlap, channels known) and gathers the IMU stamp and
+# linear_acceleration.z with fancy indexing; the few records between indexed messages
+# (schema, channel) are walked one by one. Any doubt - no index, an index that does not
+# match the records, damage, a truncated chunk - and the chunk goes through decode_chunk,
+# the reference walker, instead: the result is the same either way.
+
+_IDX_PAIR = np.dtype([('log_time', '<u8'), ('offset', '<u8')])
+_MSG_DATA = 9 + _MSG_HEAD.size   # record start -> message data
+
+
+def _at(data, dtype: str) -> np.ndarray:
+    """A view of data where element i is the ``dtype`` value at byte offset i (unaligned)."""
+    width = np.dtype(dtype).itemsize
+    n = max(len(data) - width + 1, 0)
+    return np.ndarray((n,), dtype=dtype, buffer=data, offset=0, strides=(1,))
+
+
+def _message_index_offsets(scan: McapScan, ref: _ChunkRef):
+    """Record offsets (sorted, unique) the message index records after a chunk give, or None."""
+    if not ref.complete:
+        return None
+    pos = ref.data_offset + ref.full_len
+    parts = []
+    while pos + 9 <= scan.size:
+        head = scan._read(pos, 9 + 6)
+        if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
+            break
+        (n,) = struct.unpack_from('<Q', head, 1)
+        (nbytes,) = struct.unpack_from('<I', head, 11)
+        if n != 6 + nbytes or nbytes % 16 or pos + 9 + n > scan.size:
+            return None
+        if nbytes:
+            parts.append(np.frombuffer(scan._read(pos + 15, nbytes), _IDX_PAIR)['offset'])
+        pos += 9 + n
+    if not parts:
+        return None
+    offsets = np.sort(np.concatenate(parts)).astype(np.int64)
+    if offsets.size > 1 and not (np.diff(offsets) > 0).all():
+        return None
+    return offsets
+
+
+def _walk_gap(mv, pos: int, stop: int, channels) -> list | None:
+    """Message records in [pos, stop) walked one by one, or None unless clean and exact."""
+    out = []
+    while pos < stop:
+        if pos + 9 > stop:
+            return None
+        op, n = _REC_HEAD.unpack_from(mv, pos)
+        end = pos + 9 + n
+        if end > stop:
+            return None
+        if op == OP_MESSAGE:
+            if n < _MSG_HEAD.size:
+                return None
+            cid, _, log_time, _ = _MSG_HEAD.unpack_from(mv, pos + 9)
+            if cid not in channels:
+                return None
+            out.append((pos, n, cid, log_time))
+        elif op not in _KNOWN_OPS and op < 0x80:
+            return None
+        pos = end
+    return out
+
+
+def _fast_message_table(scan: McapScan, ref: _ChunkRef, data):
+    """(offsets, lengths, channel ids, log times) of every message record of a chunk, in
+    record order, verified against the records - or None (then decode_chunk decides)."""
+    offsets = _message_index_offsets(scan, ref)
+    size = len(data)
+    if offsets is None or offsets[0] < 0 or offsets[-1] + _MSG_DATA > size:
+        return None
+    if not (np.frombuffer(data, np.uint8)[offsets] == OP_MESSAGE).all():
+        return None
+    lengths = _at(data, '<u8')[offsets + 1]
+    if (lengths < _MSG_HEAD.size).any() or (lengths > size).any():
+        return None
+    lengths = lengths.astype(np.int64)
+    ends = offsets + 9 + lengths
+    if ends[-1] > size:
+        return None
+    cids = _at(data, '<u2')[offsets + 9].astype(np.int64)
+    known = np.zeros(1 << 16, bool)
+    known[list(scan.channels)] = True
+    if not known[cids].all():
+        return None
+    log_times = _at(data, '<u8')[offsets + 15]
+    # the records must tile the chunk: each message ends where the next indexed one starts,
+    # any gap (schema/channel records, unindexed messages) is walked record by record.
+    gaps = np.flatnonzero(ends[:-1] != offsets[1:])
+    spans = [(0, int(offsets[0]))] if offsets[0] else []
+    for i in gaps:
+        if ends[i] > offsets[i + 1]:
+            return None
+        spans.append((int(ends[i]), int(offsets[i + 1])))
+    if ends[-1] < size:
+        spans.append((int(ends[-1]), size))
+    extra = []
+    if spans:
+        mv = memoryview(data)
+        for a, b in spans:
+            found = _walk_gap(mv, a, b, scan.channels)
+            if found is None:
+                return None
+            extra.extend(found)
+    if extra:
+        e = np.array([x[:3] for x in extra], dtype=np.int64).reshape(-1, 3)
+        offsets = np.concatenate([offsets, e[:, 0]])
+        order = np.argsort(offsets, kind='stable')
+        offsets = offsets[order]
+        lengths = np.concatenate([lengths, e[:, 1]])[order]
+        cids = np.concatenate([cids, e[:, 2]])[order]
+        log_times = np.concatenate([log_times, np.array([x[3] for x in extra], np.uint64)])[order]
+    return offsets, lengths, cids, log_times
+
+
+def imu_stamp_z_columns(data, starts: np.ndarray, lengths: np.ndarray):
+    """Vectorised ``imu_stamp_z_cdr`` of Imu messages at ``data[start:start + length]``.
+
+    Returns (stamp_ns int64, z float64, ok bool); rows that are not plain little-endian
+    CDR with room for the fields (``ok`` False) are left for the per-message parser.
+    """
+    n = starts.size
+    stamp = np.zeros(n, np.int64)
+    z = np.full(n, np.nan)
+    ok = lengths >= 16
+    rows = np.flatnonzero(ok)
+    if not rows.size:
+        return stamp, z, ok
+    s = starts[rows]
+    good = _at(data, '>u2')[s] == 0x0001          # CDR_LE (8-byte alignment)
+    frame_len = _at(data, '<u4')[s + 12].astype(np.int64)
+    z_off = 4 + (12 + frame_len + 7) // 8 * 8 + _IMU_LIN_ACC_Z
+    good &= z_off + 8 <= lengths[rows]
+    ok[rows] = good
+    rows, s, z_off = rows[good], s[good], z_off[good]
+    sec = _at(data, '<i4')[s + 4].astype(np.int64)
+    stamp[rows] = sec * 1_000_000_000 + _at(data, '<u4')[s + 8].astype(np.int64)
+    z[rows] = _at(data, '<f8')[s + z_off]
+    return stamp, z, ok
+
+
+class MessageColumns(NamedTuple):
+    """A block of messages as columns, rows in :meth:`Bag.messages` order.
+
+    ``topic`` indexes ``topics``. IMU rows with ``parsed`` True carry ``stamp_ns`` and
+    ``z`` (linear_acceleration.z as sent, what ``imu_stamp_z_cdr`` gives) and no data;
+    every other row (other topics, IMU messages the vectorised parser left alone) carries
+    its CDR bytes in ``data``.
+    """
+
+    topics: tuple
+    topic: np.ndarray          # int64 index into topics
+    log_time_ns: np.ndarray    # uint64 (as in the MCAP)
+    stamp_ns: np.ndarray       # int64 (parsed rows)
+    z: np.ndarray              # float64 (parsed rows)
+    parsed: np.ndarray         # bool
+    data: np.ndarray           # object: bytes, or None for parsed rows
+
+    @property
+    def rows(self) -> int:
+        """Messages in the block."""
+        return int(self.topic.size)
+
+
+def _object_array(items: list) -> np.ndarray:
+    out = np.empty(len(items), object)
+    out[:] = items
+    return out
+
+
+def _columns_of(topic, log_times, fidx, offsets, imu, parse_imu, raw_of):
+    """Column dict of one source's rows (in its order): IMU rows parsed, others as bytes."""
+    n = topic.size
+    stamp = np.zeros(n, np.int64)
+    z = np.full(n, np.nan)
+    parsed = np.zeros(n, bool)
+    data = np.empty(n, object)
+    is_imu = np.isin(topic, list(imu)) if imu else np.zeros(n, bool)
+    rows = np.flatnonzero(is_imu)
+    if rows.size:
+        s, v, ok = parse_imu(rows)
+        stamp[rows], z[rows], parsed[rows] = s, v, ok
+        odd = rows[~ok]
+        for i, raw in zip(odd.tolist(), raw_of(odd)):   # irregular: the per-message parser
+            try:
+                stamp[i], z[i] = imu_stamp_z_cdr(raw)
+                parsed[i] = True
+            except (struct.error, ValueError, OverflowError):
+                data[i] = raw
+    rows = np.flatnonzero(~is_imu)
+    if rows.size:
+        data[rows] = raw_of(rows)
+    return {'lt': log_times, 'fidx': np.full(n, fidx, np.int64), 'off': offsets,
+            'topic': topic, 'stamp': stamp, 'z': z, 'parsed': parsed, 'data': data}
+
+
+_COLS = ('lt', 'fidx', 'off', 'topic', 'stamp', 'z', 'parsed', 'data')
+
+
+def _split_before(parts, start, fidx):
+    """(rows with merge key < (start, fidx, -1) sorted by key or None, the other rows)."""
+    parts = [p for p in parts if p['lt'].size]
+    if not parts:
+        return None, []
+    cat = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts])
+                                            for k in _COLS}
+    lt = cat['lt']
+    if start is None:
+        before = np.ones(lt.size, bool)
+    else:
+        before = (lt < start) | ((lt == start) & (cat['fidx'] < fidx))
+    if not before.any():
+        return None, [cat]
+    if before.all():
+        taken, rest = cat, []
+    else:
+        taken = {k: v[before] for k, v in cat.items()}
+        rest = [{k: v[~before] for k, v in cat.items()}]
+    order = np.lexsort((taken['off'], taken['fidx'], taken['lt']))
+    if not (order[1:] > order[:-1]).all():
+        taken = {k: v[order] for k, v in taken.items()}
+    return taken, rest
+
+
+def _as_columns(names, d):
+    return MessageColumns(names, d['topic'], d['lt'], d['stamp'], d['z'], d['parsed'], d['data'])
 
 
 # --- the bag -------------------------------------------------------------------------------
@@ -636,6 +893,114 @@ class Bag:
                 payload = store.deserialize_cdr(bytes(data), info.type_name)
             yield BagMessage(info.name, info.type_name, log_time, payload)
 
+    def columns(self, topics_wanted: Iterable[str] | None = None,
+                imu_topics: Iterable[str] = IMU_TOPICS) -> Iterator[MessageColumns]:
+        """The messages of :meth:`messages` (same topics, order, damage handling and
+        :attr:`problems`), as blocks of columns: :class:`MessageColumns`, about one chunk each.
+
+        Messages of ``imu_topics`` (sensor_msgs/msg/Imu) come parsed - stamp and
+        linear_acceleration.z, as ``imu_stamp_z_cdr`` gives them, vectorised - the others
+        as CDR bytes. About 10x faster than iterating :meth:`messages` and parsing each
+        IMU message; memory: the columns of the chunks that overlap in time.
+        """
+        if topics_wanted is None:
+            wanted = list(self.topics)
+        else:
+            wanted = list(dict.fromkeys(getattr(t, 'name', t) for t in topics_wanted))
+            for t in wanted:
+                if t in self.topics:
+                    self._check_type(t)
+        names = tuple(t for t in wanted if t in self.topics)
+        tindex = {t: i for i, t in enumerate(names)}
+        imu = {tindex[getattr(t, 'name', t)] for t in imu_topics
+               if getattr(t, 'name', t) in tindex}
+        chan = {k: tindex[v.name] for k, v in self._chan.items() if v.name in tindex}
+        if not chan:
+            return
+        lookup = {}
+        for (fidx, cid), ti in chan.items():
+            lookup.setdefault(fidx, np.full(1 << 16, -1, np.int64))[cid] = ti
+        refs = [(ref.start, scan.index, k, scan, ref)
+                for k, (scan, ref) in enumerate((s, r) for s in self.scans for r in s.chunks)]
+        refs.sort(key=lambda r: r[:3])
+        pending = []
+        for scan in self.scans:
+            loose = [m for m in scan.loose if (scan.index, m[2]) in chan]
+            if loose:
+                pending.append(self._loose_columns(scan, loose, lookup[scan.index], imu))
+        for start, fidx, _, scan, ref in refs:
+            # everything before this chunk's start is final (heapq.merge of messages())
+            block, pending = _split_before(pending, start, fidx)
+            if block is not None:
+                yield _as_columns(names, block)
+            rows = self._chunk_columns(scan, ref, lookup.get(scan.index), imu)
+            if rows is None:
+                continue
+            # a chunk whose index start time is later than its first messages: like
+            # messages(), those come out at once, when the merge reaches the chunk
+            early, rest = _split_before([rows], start, fidx)
+            if early is not None:
+                yield _as_columns(names, early)
+            pending = pending + rest
+        block, _ = _split_before(pending, None, None)
+        if block is not None:
+            yield _as_columns(names, block)
+
+    def _chunk_columns(self, scan, ref, lookup, imu):
+        problems = []
+        data, partial = _chunk_records(scan, ref, problems)
+        table = None
+        if data is not None and not partial:
+            table = _fast_message_table(scan, ref, data)
+            if table is not None:
+                offsets, lengths, cids, log_times = table
+                order = np.argsort(log_times, kind='stable')
+                offsets, cids, log_times = offsets[order], cids[order], log_times[order]
+                starts, dlens = offsets + _MSG_DATA, lengths[order] - _MSG_HEAD.size
+        if data is not None and table is None:
+            msgs, problems = decode_chunk(scan, ref, _data=(data, partial))
+            n = len(msgs)
+            offsets = np.fromiter((m[1] for m in msgs), np.int64, n)
+            cids = np.fromiter((m[2] for m in msgs), np.int64, n)
+            log_times = np.fromiter((m[0] for m in msgs), np.uint64, n)
+            dlens = np.fromiter((len(m[3]) for m in msgs), np.int64, n)
+            starts = offsets + _MSG_DATA
+        for p in problems:
+            if p not in self.problems:
+                self.problems.append(p)
+        if problems and self.strict:
+            raise BagCorruptError(f'{self.path}: damaged: {problems[0]}')
+        if data is None or lookup is None or not offsets.size:
+            return None
+        topic = lookup[cids]
+        keep = topic >= 0
+        if not keep.all():
+            topic, offsets, log_times = topic[keep], offsets[keep], log_times[keep]
+            starts, dlens = starts[keep], dlens[keep]
+        if not topic.size:
+            return None
+        def raw_of(rows):
+            return _object_array([bytes(data[a:a + n]) for a, n in
+                                  zip(starts[rows].tolist(), dlens[rows].tolist())])
+        return _columns_of(topic, log_times, scan.index, ref.offset + offsets, imu,
+                           lambda rows: imu_stamp_z_columns(data, starts[rows], dlens[rows]),
+                           raw_of)
+
+    def _loose_columns(self, scan, loose, lookup, imu):
+        loose = sorted(loose, key=lambda m: m[0])
+        n = len(loose)
+        topic = lookup[np.fromiter((m[2] for m in loose), np.int64, n)]
+        log_times = np.fromiter((m[0] for m in loose), np.uint64, n)
+        offsets = np.fromiter((m[1] for m in loose), np.int64, n)
+
+        def parse(rows):
+            stamp, z, ok = np.zeros(rows.size, np.int64), np.full(rows.size, np.nan), \
+                np.zeros(rows.size, bool)
+            return stamp, z, ok
+        return _columns_of(topic, log_times, scan.index, offsets, imu, parse,
+                           lambda rows: _object_array([bytes(loose[i][3])
+                                                       for i in rows.tolist()]))
+
     def _chunk_source(self, scan, ref, chan):
         # the sentinel carries the chunk's start time so that heapq.merge only decodes
         # a chunk when the merge reaches it (one chunk in memory per source, not all).
@@ -742,7 +1107,13 @@ def open_bag(path, required: Iterable[str] = IMU_TOPICS, strict: bool = False,
                 raise NotABagError(f'{p}: compressed bag files '
                                    f'({metadata.get("compression_format")}) not supported')
             rel = metadata.get('relative_file_paths') or []
-            files = [p / r for r in rel]
+            files = [p / str(r) for r in rel]
+            root = p.resolve()
+            for r, f in zip(rel, files):
+                # a bag names its own files: never follow one out of the bag directory
+                if Path(str(r)).is_absolute() or f.resolve().parent != root:
+                    raise NotABagError(f'{p}: metadata.yaml lists {r!r}, which is outside the '
+                                       f'bag directory')
             if not files:
                 raise NotABagError(f'{p}: metadata.yaml lists no files')
         else:

@@ -79,12 +79,21 @@ def write_bag(bag: bag_io.Bag, out: Path) -> dict:
         writer.set_custom_data('repaired_by', 'cp_estimator bag_repair')
         writer.close()
     except OSError as exc:
-        writer.abort()
-        raise RepairError(f'{out}: write failed ({exc.strerror or exc})') from None
+        _abort(writer)
+        raise RepairError(f'{out}: write failed ({exc.strerror or exc}); the original '
+                          'files are untouched') from None
     except BaseException:
-        writer.abort()
+        _abort(writer)
         raise
     return counts
+
+
+def _abort(writer) -> None:
+    """Close a failed writer; closing flushes, which fails again on a full disk."""
+    try:
+        writer.abort()
+    except OSError:
+        pass
 
 
 def repair(path: Path, output: Path | None = None, force: bool = False) -> dict:
@@ -96,6 +105,7 @@ def repair(path: Path, output: Path | None = None, force: bool = False) -> dict:
     except bag_io.BagError as exc:
         raise RepairError(f'nothing recoverable: {exc}') from None
     with bag:
+        _check_inside(path, bag)
         intact = (path.is_dir() and (path / 'metadata.yaml').is_file() and not bag.problems
                   and all(s.has_summary or _has_footer(s.path) for s in bag.scans))
         if intact and not force and output is None:
@@ -125,6 +135,22 @@ def repair(path: Path, output: Path | None = None, force: bool = False) -> dict:
                 problems=problems, action='repaired')
 
 
+def _check_inside(path: Path, bag: bag_io.Bag) -> None:
+    """RepairError if the bag's files (named by its metadata.yaml) leave its directory.
+
+    A repair renames the originals to *.damaged: a metadata.yaml listing '../x.mcap' or
+    '/abs/x.mcap' must never make it touch (or read) a file elsewhere.
+    """
+    if not path.is_dir():
+        return
+    root = path.resolve()
+    for scan in bag.scans:
+        f = scan.path
+        if f.is_symlink() or f.resolve().parent != root:
+            raise RepairError(f'{path}: metadata.yaml names {f}, outside the bag directory '
+                              '(or a symlink); refusing to read or move it')
+
+
 def _has_footer(p: Path) -> bool:
     with open(p, 'rb') as f:
         f.seek(max(0, p.stat().st_size - 8))
@@ -149,8 +175,16 @@ def _swap_in(bag_dir: Path, new_dir: Path, old_files: list[Path]) -> None:
     (new_dir / 'metadata.yaml').rename(bag_dir / 'metadata.yaml')
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr and exit status 2."""
+
+    def error(self, message):
+        sys.stderr.write(f'bag_repair: error: {message} (see bag_repair --help)\n')
+        raise SystemExit(2)
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog='bag_repair',
         description='Rebuild a readable rosbag2 MCAP bag (metadata.yaml + indexed .mcap) from '
                     'what a killed recorder left on disk.')
@@ -164,7 +198,14 @@ def main(argv=None) -> int:
         argv = remove_ros_args(['bag_repair'] + list(argv))[1:]
     except ImportError:
         pass
-    args = ap.parse_args(argv)
+    except Exception as exc:  # noqa: BLE001 - rcl refuses a malformed --ros-args part
+        print(f'bag_repair: error: {str(exc).splitlines()[0].split(", at ")[0]}',
+              file=sys.stderr)
+        return 2
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error already reported (2)
+        return int(exc.code or 0)
     path = Path(args.bag).expanduser()
     output = Path(args.output).expanduser() if args.output else None
     if output is not None and output.exists():

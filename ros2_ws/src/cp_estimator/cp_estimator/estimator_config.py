@@ -110,20 +110,47 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     for name, value in merged.items():
         _check_type(name, value, table[name].default)
     sections = {
-        section: cls(**{f.name: _cast(merged[f"{section}.{f.name}"], getattr(cls(), f.name))
-                        for f in dataclasses.fields(cls)})
+        section: _build(section, cls, {f.name: _cast(merged[f"{section}.{f.name}"], getattr(cls(), f.name))
+                                       for f in dataclasses.fields(cls)})
         for section, cls in _SECTIONS.items()
     }
-    pipeline = PipelineConfig(**sections, **{n: _cast(merged[f"pipeline.{n}"], getattr(PipelineConfig(), n))
-                                             for n in _PIPELINE_SCALARS})
+    pipeline = _build("pipeline", PipelineConfig,
+                      {n: _cast(merged[f"pipeline.{n}"], getattr(PipelineConfig(), n)) for n in _PIPELINE_SCALARS},
+                      **sections)
     bridges = bridge_lengths(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
-    segmenter = SegmenterConfig(bridge_lengths_m=bridges,
-                                **{n: _cast(merged[f"segmentation.{n}"], getattr(SegmenterConfig(), n))
-                                   for n in _SEGMENTATION_SCALARS})
+    segmenter = _build("segmentation", SegmenterConfig,
+                       {n: _cast(merged[f"segmentation.{n}"], getattr(SegmenterConfig(), n))
+                        for n in _SEGMENTATION_SCALARS}, bridge_lengths_m=bridges)
+    _check_band(segmenter, pipeline)
     baseline = merged["baseline_crossings"]
     if not (isinstance(baseline, int) and baseline >= 1):
         raise ValueError(f"baseline_crossings={baseline!r}: must be an integer >= 1")
     return EstimatorConfig(segmenter, pipeline, baseline)
+
+
+def _build(section, cls, fields, **other):
+    """cls(**fields, **other); a ValueError names the parameter with its section prefix."""
+    try:
+        return cls(**fields, **other)
+    except ValueError as exc:
+        message = str(exc)
+        name = message.split("=", 1)[0].strip()
+        if name in fields and not message.startswith(f"{section}."):
+            message = f"{section}.{message}"
+        raise ValueError(message) from None
+
+
+def _check_band(segmenter: SegmenterConfig, pipeline: PipelineConfig) -> None:
+    """The sampling rate must resolve every frequency the pipeline works with (Nyquist)."""
+    nyquist = 0.5 * segmenter.sample_rate_hz
+    for name, value in (("spectrum.band_high_hz", pipeline.spectrum.band_high_hz),
+                        ("derivative.cutoff_hz", pipeline.derivative.cutoff_hz),
+                        ("pipeline.discontinuity_cutoff_hz", pipeline.discontinuity_cutoff_hz)):
+        if not value < nyquist:
+            raise ValueError(
+                f"{name}={value!r}: must be below the Nyquist frequency {nyquist:g} Hz of "
+                f"segmentation.sample_rate_hz={segmenter.sample_rate_hz!r} (raise the sampling rate "
+                f"or lower {name})")
 
 
 def _check_type(name, value, default):

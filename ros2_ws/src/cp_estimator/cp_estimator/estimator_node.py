@@ -15,6 +15,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
@@ -25,6 +26,7 @@ from cp_msgs_py import qos, topics
 from cp_msgs_py.imu import imu_stamp_z_cdr
 from cp_msgs_py.position import parse_position_cdr
 from cp_msgs_py.report import build_bridge_frequency, build_crossing_report
+from cp_msgs_py.cli import check_ros_args, usage_from_table
 from cp_msgs_py.rx import make_executor
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64
@@ -41,11 +43,15 @@ class Estimator(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         values = {}
-        for spec in parameter_table():
-            values[spec.name] = self.declare_parameter(
-                spec.name, spec.default, ParameterDescriptor(description=spec.description)).value
-        for name, (default, description) in NODE_PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        try:
+            for spec in parameter_table():
+                values[spec.name] = self.declare_parameter(
+                    spec.name, spec.default, ParameterDescriptor(description=spec.description)).value
+            for name, (default, description) in NODE_PARAMS.items():
+                self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        except InvalidParameterTypeException as exc:
+            # rclpy's text: "Trying to set parameter 'x' to 'v' of type 'STRING', expecting type 'DOUBLE': x"
+            raise ParameterError(str(exc).rsplit(": ", 1)[0]) from None
         declared = set(values) | set(NODE_PARAMS) | {"use_sim_time", "start_type_description_service"}
         unknown = sorted(set(getattr(self, "_parameter_overrides", {})) - declared)
         if unknown:
@@ -97,24 +103,35 @@ class Estimator(Node):
         self._publish(self.segmenter.poll(idle=idle))
 
     def _publish(self, segments):
+        """Analyse, then record before publishing: at shutdown (SIGINT) the rclpy context is
+        gone, and the crossing cut short by it must still reach report_jsonl and the log."""
         for segment in segments:
             report, _ = analyse_segment(segment, self.config.pipeline)
             self.baseline.update(report)
+            self.counts["reports"] += 1
+            if self.report_path:
+                with open(self.report_path, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(_jsonable(report.to_dict())) + "\n")
+            if not rclpy.ok():
+                print(f"[estimator] {report_line(report)} (not published: shutting down)", flush=True)
+                continue
+            # two call sites: rclpy's logger refuses a second severity at one call site
+            if report.valid:
+                self.get_logger().info(report_line(report))
+            else:
+                self.get_logger().warning(report_line(report))
             stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
             self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
             if report.valid:
                 self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
-            self.counts["reports"] += 1
-            log = self.get_logger().info if report.valid else self.get_logger().warning
-            log(report_line(report))
-            if self.report_path:
-                with open(self.report_path, "a", encoding="utf-8") as fh:
-                    fh.write(json.dumps(_jsonable(report.to_dict())) + "\n")
 
     def finish(self):
-        """Close what is open (reported as cut short) and log the message counts."""
-        self._publish(self.segmenter.flush())
-        self.get_logger().info("received: " + json.dumps(self.counts))
+        """Close what is open (reported as cut short) and print the message counts as one JSON
+        line on stdout, ``{"node": "estimator", "received": {...}}``, for benches and tests."""
+        try:
+            self._publish(self.segmenter.flush())
+        finally:
+            print(json.dumps({"node": "estimator", "received": self.counts}), flush=True)
 
 
 def _jsonable(d):
@@ -126,8 +143,21 @@ def _jsonable(d):
     return out
 
 
+def usage() -> str:
+    rows = [(spec.name, spec.default, spec.description) for spec in parameter_table()]
+    rows += [(name, default, description) for name, (default, description) in NODE_PARAMS.items()]
+    return usage_from_table("ros2 run cp_estimator estimator", rows)
+
+
 def main(args=None):
-    rclpy.init(args=args)
+    code = check_ros_args(args, NODE_NAME, usage())
+    if code is not None:
+        return code
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl refuses the arguments
+        print(f"estimator: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return 2
     node = None
     try:
         node = Estimator()
@@ -137,16 +167,13 @@ def main(args=None):
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as exc:
-        print(f"estimator: {exc}", file=sys.stderr)
+        print(f"estimator: error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            try:
-                node.finish()
-            except Exception:  # shutting down: the context may be gone already
-                pass
+            node.finish()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

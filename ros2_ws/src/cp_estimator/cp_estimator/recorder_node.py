@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from cp_msgs_py.cli import check_ros_args
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -341,6 +342,12 @@ class Recorder(Node):
                                desc('messages taken per subscription per wake-up', I))
         self.declare_parameter('batch_wait_s', 0.005,
                                desc('s to sleep between executor rounds (batches messages)', D))
+        declared = {'output_dir', 'bag_name', 'topics', 'flush_period_s', 'fsync', 'discovery_period_s',
+                    'max_batch', 'batch_wait_s', 'use_sim_time', 'start_type_description_service'}
+        unknown = sorted(set(getattr(self, '_parameter_overrides', {})) - declared)
+        if unknown:
+            raise RecorderError(f"unknown parameter '{unknown[0]}' (known: "
+                                f"{', '.join(sorted(declared - {'use_sim_time', 'start_type_description_service'}))})")
         try:
             topic_list = list(self.get_parameter('topics').value or [])
         except rclpy.exceptions.ParameterUninitializedException:
@@ -452,19 +459,16 @@ bag_repair BAG`.'''
 
 def main(args=None) -> int:
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args
     argv = sys.argv if args is None else args
-    extra = remove_ros_args(list(argv))[1:]
-    if extra:
-        if extra[0] in ('-h', '--help'):
-            print(USAGE)
-            return EXIT_OK
-        print(USAGE, file=sys.stderr)
-        print(f'recorder: error: unexpected argument {extra[0]!r} (parameters go after '
-              '--ros-args -p)', file=sys.stderr)
-        return EXIT_USAGE
+    code = check_ros_args(argv, 'recorder', USAGE)
+    if code is not None:
+        return code
     stop = threading.Event()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl refuses the arguments
+        print(f"recorder: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return EXIT_USAGE
 
     def on_signal(signum, _frame):
         stop.set()

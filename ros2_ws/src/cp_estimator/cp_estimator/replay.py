@@ -14,6 +14,7 @@ Needs no ROS runtime: any rosbag2 MCAP bag with the contract topics works, whoev
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -65,20 +66,47 @@ def replay_bag(path, config, on_result=None):
 
     with open_bag(path) as bag:
         wanted = [t for t in _WANTED if t in bag.topics]
-        add_imu = segmenter.add_imu
-        for msg in bag.messages(wanted, raw=True):
-            stream = _STREAM_OF_TOPIC.get(msg.topic)
-            if stream is not None:
-                stamp_ns, z = imu_stamp_z(msg.data)
-                add_imu(stream, stamp_ns, z)
-                counts[stream] += 1
-            elif msg.topic == topics.POSITION_TOPIC:
-                p = parse_position(msg.data)
-                counts["position"] += 1
-                handle(segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
-            elif msg.topic == topics.BRIDGE_MODES_TOPIC:
-                from cp_msgs_py.bag import deserialize
-                modes = parse_bridge_modes(deserialize(msg.data, topics.BRIDGE_MODES_TYPE))
+        imu_topics = [t for t in wanted if t in _STREAM_OF_TOPIC]
+        add_imu, add_imu_batch = segmenter.add_imu, segmenter.add_imu_batch
+        for block in bag.columns(wanted, imu_topics=imu_topics):
+            # IMU samples come parsed, per stream; every other row (position, modes, an IMU
+            # message left as bytes) is an event, handled in order after the IMU samples
+            # before it - what feeding the messages one by one does. Between two events the
+            # two streams do not interact, so each stream's samples go in as one batch.
+            runs = []
+            for ti, topic in enumerate(block.topics):
+                stream = _STREAM_OF_TOPIC.get(topic)
+                if stream is None:
+                    continue
+                is_topic = block.topic == ti
+                counts[stream] += int(np.count_nonzero(is_topic))
+                rows = np.flatnonzero(is_topic & block.parsed)
+                if rows.size:
+                    runs.append([stream, block.stamp_ns[rows], block.z[rows], rows, 0])
+            events = np.flatnonzero(~block.parsed)
+            for run in runs:
+                run[3] = np.searchsorted(run[3], events).tolist()
+            ev_topics = [block.topics[i] for i in block.topic[events].tolist()]
+            for k, (topic, data) in enumerate(zip(ev_topics, block.data[events].tolist())):
+                for run in runs:
+                    a, b = run[4], run[3][k]
+                    if b > a:
+                        add_imu_batch(run[0], run[1][a:b], run[2][a:b])
+                        run[4] = b
+                stream = _STREAM_OF_TOPIC.get(topic)
+                if stream is not None:
+                    stamp_ns, z = imu_stamp_z(data)   # an irregular message: raises as before
+                    add_imu(stream, stamp_ns, z)
+                elif topic == topics.POSITION_TOPIC:
+                    p = parse_position(data)
+                    counts["position"] += 1
+                    handle(segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
+                elif topic == topics.BRIDGE_MODES_TOPIC:
+                    from cp_msgs_py.bag import deserialize
+                    modes = parse_bridge_modes(deserialize(data, topics.BRIDGE_MODES_TYPE))
+            for run in runs:
+                if run[4] < run[1].size:
+                    add_imu_batch(run[0], run[1][run[4]:], run[2][run[4]:])
         handle(segmenter.flush())
         problems = list(bag.problems)
     return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems}
@@ -97,8 +125,12 @@ def report_json(report) -> str:
 
 
 def _safe_name(text: str) -> str:
-    """A bridge id from a bag made safe as one file-name component (never a path)."""
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", text).strip(".") or "bridge"
+    """A bridge id from a bag made safe as one file-name component (never a path). Ids that
+    had to be changed get a short hash of the original, so 'a/b' and 'a_b' stay apart."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", text).strip(".") or "bridge"
+    if safe != text:
+        safe += "-" + hashlib.sha1(text.encode("utf-8", "surrogateescape")).hexdigest()[:8]
+    return safe
 
 
 def export_csv(directory, report, estimate) -> str:

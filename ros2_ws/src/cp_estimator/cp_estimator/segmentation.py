@@ -32,8 +32,9 @@ class SegmenterConfig:
 
     bridge_lengths_m: Mapping[str, float] = field(default_factory=lambda: {"sim_bridge": 15.0})
     sample_rate_hz: float = 2000.0
-    # IMU samples kept before the entry is known (position may lag the IMU stream).
-    margin_s: float = 1.0
+    # IMU samples kept before the entry is known: the position stream may arrive seconds
+    # behind the IMU streams under load (as much as the lag tolerated the other way round).
+    margin_s: float = 5.0
     # A crossing longer than this is abandoned (bounded memory) and reported invalid.
     max_crossing_s: float = 120.0
     # Missing samples tolerated in a crossing (fraction of the expected count).

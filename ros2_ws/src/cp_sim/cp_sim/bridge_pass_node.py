@@ -49,6 +49,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from cp_msgs_py import imu, modes, position, qos, stamps, topics
+from cp_msgs_py.cli import check_ros_args
 
 NODE_NAME = 'bridge_pass'
 EXIT_OK, EXIT_NO_SUBSCRIBERS, EXIT_BAD_PARAMETER, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -512,21 +513,9 @@ def usage() -> str:
 
 
 def main(args=None) -> int:
-    from rclpy.utilities import remove_ros_args
-    argv = sys.argv if args is None else args
-    try:
-        extra = remove_ros_args(argv)[1:]
-    except Exception as e:  # rcl refuses a malformed -p rule or params file
-        print(f'{NODE_NAME}: error: {str(e).split(", at ")[0]}', file=sys.stderr)
-        return EXIT_BAD_PARAMETER
-    if extra:
-        if extra[0] in ('-h', '--help'):
-            print(usage())
-            return EXIT_OK
-        print(usage(), file=sys.stderr)
-        print(f'{NODE_NAME}: error: unexpected argument {extra[0]!r} (parameters go after '
-              '--ros-args, e.g. --ros-args -p speed_mps:=1.0)', file=sys.stderr)
-        return EXIT_BAD_PARAMETER
+    code = check_ros_args(args, NODE_NAME, usage())
+    if code is not None:
+        return code
     try:
         rclpy.init(args=args)
     except Exception as e:  # e.g. a malformed --ros-args / params file

@@ -83,7 +83,33 @@ def _as_flag(message: str) -> str:
     return message
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _attach_negative_values(argv: Sequence[str]) -> list:
+    """``--flag -3.5e9`` -> ``--flag=-3.5e9``: argparse takes '-3.5e9' for an option
+    (it only recognises plain negative numbers like -1), and the range check would never
+    see the value."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if (a.startswith("--") and "=" not in a and i + 1 < len(argv)
+                and argv[i + 1].startswith("-") and _is_number(argv[i + 1])):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(a)
+            i += 1
+    return out
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = _attach_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = _build_parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error already reported on one line (2)

@@ -1,0 +1,65 @@
+"""Command-line front of the product's nodes: ROS arguments checked before rclpy starts.
+
+Every node's `main` calls `check_ros_args` first, so a malformed `--ros-args` rule, a missing or
+malformed `--params-file` or a stray argument gives one line on stderr and exit code 2 instead
+of a traceback from rcl, and `--help` prints the node's parameter table.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Optional, Sequence
+
+EXIT_BAD_ARGUMENT = 2
+
+
+def check_ros_args(argv: Optional[Sequence[str]], node_name: str, usage: str) -> Optional[int]:
+    """None when the node may start; else the exit code (0 after --help)."""
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv if argv is None else argv)
+    try:
+        extra = remove_ros_args(argv)[1:]
+    except Exception as exc:  # rcl refuses a malformed -p rule or params file
+        print(f"{node_name}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return EXIT_BAD_ARGUMENT
+    if "--params-file" in argv:
+        path = argv[argv.index("--params-file") + 1] if argv.index("--params-file") + 1 < len(argv) else ""
+        problem = _params_file_problem(path)
+        if problem:
+            print(f"{node_name}: error: --params-file {path!r}: {problem}", file=sys.stderr)
+            return EXIT_BAD_ARGUMENT
+    if extra:
+        if extra[0] in ("-h", "--help"):
+            print(usage)
+            return 0
+        print(f"{node_name}: error: unexpected argument {extra[0]!r} (parameters go after "
+              f"--ros-args, e.g. --ros-args -p name:=value; --help lists them)", file=sys.stderr)
+        return EXIT_BAD_ARGUMENT
+    return None
+
+
+def _params_file_problem(path: str) -> Optional[str]:
+    import os
+
+    import yaml
+
+    if not path or not os.path.isfile(path):
+        return "no such file"
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        return f"not valid YAML ({exc.__class__.__name__})"
+    except OSError as exc:
+        return exc.strerror
+    if not isinstance(data, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in data.values()):
+        return "expected 'NODE_NAME: ros__parameters: {...}'"
+    return None
+
+
+def usage_from_table(command: str, rows) -> str:
+    """Usage text: `rows` of (name, default, description)."""
+    lines = [f"usage: {command} [--ros-args --params-file FILE -p NAME:=VALUE ...]", "", "parameters (default; meaning):"]
+    lines += [f"  {name} = {default!r}; {description}" for name, default, description in rows]
+    return "\n".join(lines)

@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# `make bench`: every benchmark, one JSON document on stdout ({"headline": ..., "benches": ...}).
+# Runs inside the sourced environment (.venv + ros2_ws/install/setup.bash); progress and the
+# benches' own logs go to stderr. Total ~4-5 min on the 2-core dev machine.
+#   BENCH_QUICK=1 make bench     shorter graph runs (1 RTF-1 run + quick passes)
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+OUT="$(mktemp -d "${TMPDIR:-/tmp}/cp_bench.XXXXXX")"
+trap 'rm -rf "$OUT"' EXIT
+cd "$ROOT"
+
+# each bench: NAME TIMEOUT_S CMD... ; SIGINT on timeout so the benches' finally blocks stop
+# the process groups they started (SIGKILL 15 s later if that hangs)
+run() {
+  local name=$1 limit=$2; shift 2
+  local t0=$SECONDS
+  echo "bench.sh: $name ..." >&2
+  timeout -s INT -k 15 "$limit" "$@" >"$OUT/$name.json" 2>"$OUT/$name.err"
+  local rc=$?
+  echo "$rc $((SECONDS - t0))" >"$OUT/$name.rc"
+  echo "bench.sh: $name rc=$rc in $((SECONDS - t0)) s" >&2
+  [ "$rc" = 0 ] || tail -n 5 "$OUT/$name.err" >&2
+}
+
+GRAPH_ARGS=(--runs 2)
+TRANSPORT_ARGS=(--quick --subscriber listener)  # the textbook subscriber: bench_graph --ablations
+if [ "${BENCH_QUICK:-0}" = 1 ]; then GRAPH_ARGS=(--runs 1 --quick); TRANSPORT_ARGS=(--quick --subscriber listener); fi
+
+run sim        60  python bench/bench_sim.py --quick
+run pipeline   60  python bench/bench_pipeline.py
+run transport 150  python bench/bench_transport.py "${TRANSPORT_ARGS[@]}"
+run recorder  120  python bench/bench_recorder.py --quick
+if [ -f bench/bench_replay.py ]; then run replay 90 python bench/bench_replay.py; fi
+run graph     240  python bench/bench_graph.py "${GRAPH_ARGS[@]}"
+
+python - "$OUT" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+benches, meta = {}, {}
+for name in ('sim', 'pipeline', 'transport', 'recorder', 'replay', 'graph'):
+    if not os.path.exists(os.path.join(out, name + '.rc')):
+        continue
+    rc, wall = open(os.path.join(out, name + '.rc')).read().split()
+    meta[name] = {'rc': int(rc), 'wall_s': int(wall)}
+    text = open(os.path.join(out, name + '.json')).read()
+    try:
+        benches[name] = json.loads(text)
+    except ValueError:
+        # JSON lines: the last line that parses
+        for line in reversed(text.splitlines()):
+            try:
+                benches[name] = json.loads(line)
+                break
+            except ValueError:
+                continue
+    if name not in benches:
+        err = open(os.path.join(out, name + '.err')).read()
+        benches[name] = {'error': f'rc={rc}, no JSON', 'stderr_tail': err[-1500:]}
+
+def get(d, *path):
+    for p in path:
+        if not isinstance(d, dict) or p not in d:
+            return None
+        d = d[p]
+    return d
+
+h = {}
+s = benches.get('sim', {})
+h['sim_steps_per_s'] = {'single': get(s, 'single', 'steps_per_s'),
+                        'batch': get(s, 'batch', 'steps_per_s'),
+                        'targets': {'single': 50000, 'batch': 200000}}
+p = benches.get('pipeline', {})
+h['pipeline_s_per_crossing'] = {'median': get(p, 'default', 'median_s'),
+                                'max': get(p, 'default', 'max_s'),
+                                'first_call': get(p, 'default', 'first_call_s')}
+t = benches.get('transport', {})
+h['transport_highest_lossless_rtf'] = {
+    k: get(t, 'subscribers', k, 'highest_lossless_rtf') for k in ('listener', 'plain')
+    if get(t, 'subscribers', k) is not None}
+r = benches.get('recorder', {})
+h['recorder_bench'] = {'nominal_lost': get(r, 'nominal', 'lost'),
+                       'nominal_cpu_share': get(r, 'nominal', 'recorder_cpu_share'),
+                       'max_rate_without_loss_hz_per_imu_topic':
+                           get(r, 'max_rate_without_loss_hz_per_imu_topic')}
+if 'replay' in benches:
+    h['replay_bench_x_real_time'] = {'best': get(benches['replay'], 'x_real_time'),
+                                     'median': get(benches['replay'], 'x_real_time_median'),
+                                     'target': 100}
+h['graph'] = get(benches.get('graph'), 'headline')
+doc = {'headline': h, 'run': meta, 'load_avg_at_end': [round(x, 2) for x in os.getloadavg()],
+       'benches': benches}
+print(json.dumps(doc, indent=1))
+PY
