@@ -114,7 +114,7 @@ def rows_from_reports(reports, passes):
             return float(v) if v is not None else float("nan")
         rows.append(dict(index=rep["crossing_index"], case=case, speed=num("speed_mps"), f_cp=num("f_cp_hz"),
                          f_axle=num("f_axle_hz"), truth=truth, valid=bool(rep["valid"]),
-                         reason=rep.get("reason") or ""))
+                         drift=num("f_cp_change_pct"), reason=rep.get("reason") or ""))
     return rows
 
 

@@ -145,3 +145,17 @@ def test_bad_config_is_refused():
         SegmenterConfig(bridge_lengths_m={"b": -1.0})
     with pytest.raises(ValueError, match="max_missing_fraction"):
         SegmenterConfig(max_missing_fraction=2.0)
+
+
+def test_a_sender_clock_restart_between_runs_starts_the_streams_over():
+    """A second simulator run restarts its stamps at 0: the next crossing is clean."""
+    segments = feed(CrossingSegmenter(), stream_messages(t0=0.0) + stream_messages(t0=0.0))
+    assert [s.crossing_index for s in segments] == [0, 1]
+    assert all(s.complete for s in segments), [s.problems for s in segments]
+
+
+def test_small_backward_jitter_is_disorder_not_a_restart():
+    msgs = stream_messages()
+    k = next(k for k, m in enumerate(msgs) if m[0] == "body" and m[1] > 1.5e9)
+    msgs.insert(k + 1, ("body", msgs[k][1] - int(0.1e9), 9.81))
+    assert "out of order" in feed(CrossingSegmenter(), msgs)[0].reason

@@ -45,6 +45,7 @@ estimator:
       margin_s: 5.0
       max_crossing_s: 120.0
       max_missing_fraction: 0.0
+      clock_reset_s: 0.5
       position_timeout_s: 5.0
       backwards_tolerance_m: 0.05
       exit_wait_s: 0.5

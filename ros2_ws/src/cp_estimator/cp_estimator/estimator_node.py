@@ -85,11 +85,15 @@ class Estimator(Node):
     def _imu_callback(self, stream):
         add = self.segmenter.add_imu
         counts = self.counts
+        monotonic = time.monotonic
 
         def callback(raw):
             stamp_ns, z = imu_stamp_z_cdr(raw)
             add(stream, stamp_ns, z)
             counts[stream] += 1
+            # any stream counts as alive: under load the executor may run seconds behind,
+            # and a backlog of IMU samples is not silence
+            self.last_message = monotonic()
         return callback
 
     def _on_position(self, raw):

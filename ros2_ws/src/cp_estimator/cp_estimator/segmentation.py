@@ -39,6 +39,10 @@ class SegmenterConfig:
     max_crossing_s: float = 120.0
     # Missing samples tolerated in a crossing (fraction of the expected count).
     max_missing_fraction: float = 0.0
+    # Off the bridge: a stamp this far behind the newest one means the sender's clock started
+    # again (a new simulator run, a restarted driver): the stream starts over. Less than this
+    # counts as disorder.
+    clock_reset_s: float = 0.5
     # While on the bridge: IMU stamps this far ahead of the last position mean the position
     # stream stopped and the crossing was cut short. Generous, because under CPU load one
     # executor delivers the IMU and position topics seconds apart (either way round).
@@ -64,6 +68,7 @@ class SegmenterConfig:
         _positive("position_timeout_s", self.position_timeout_s)
         _positive("exit_wait_s", self.exit_wait_s)
         _positive("max_imu_lag_s", self.max_imu_lag_s)
+        _positive("clock_reset_s", self.clock_reset_s)
         if not 0.0 <= self.max_missing_fraction < 1.0:
             raise ValueError(f"max_missing_fraction={self.max_missing_fraction}: must be in [0, 1)")
         if self.backwards_tolerance_m < 0:
@@ -314,6 +319,7 @@ class CrossingSegmenter:
         self.counters: Dict[str, int] = {}
         self.last_position: Optional[Tuple[int, str, float]] = None
         self._margin_ns = int(config.margin_s * 1e9)
+        self._reset_ns = int(config.clock_reset_s * 1e9)
         # Crossings closed while IMU data was being added (position stream stopped, too long):
         # handed out by the next add_position / poll / flush, oldest first.
         self._ready: List[CrossingSegment] = []
@@ -323,7 +329,7 @@ class CrossingSegmenter:
         s = self.streams[stream]
         stamp_ns = int(stamp_ns)
         if self.crossing is None and not self.pending:
-            if s.latest_ns is not None and stamp_ns < s.latest_ns - self._margin_ns:
+            if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
             s.add(stamp_ns, float(value))
             s.trim_before(s.latest_ns - self._margin_ns)
@@ -355,13 +361,13 @@ class CrossingSegmenter:
                     s.trim_before(s.latest_ns - self._margin_ns)
                     s.reset_counters()
                 break
-            # Off the bridge a clock that goes back by more than the margin restarts the stream,
+            # Off the bridge a clock that goes back by more than clock_reset_s restarts the stream,
             # as in add_imu: split the batch there.
             before = np.maximum.accumulate(stamps)
             if s.latest_ns is not None:
                 before = np.maximum(before, s.latest_ns)
             prior = np.concatenate(([s.latest_ns if s.latest_ns is not None else stamps[0]], before[:-1]))
-            jumps = np.flatnonzero(stamps < prior - self._margin_ns)
+            jumps = np.flatnonzero(stamps < prior - self._reset_ns)
             if jumps.size and jumps[0] == 0:
                 s.restart()
                 continue
