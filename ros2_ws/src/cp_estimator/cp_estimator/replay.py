@@ -55,12 +55,14 @@ def replay_bag(path, config, on_result=None):
     results = []
     counts = {"body": 0, "axle": 0, "position": 0}
     modes = []
+    modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
 
     def handle(segments):
         for segment in segments:
             report, estimate = analyse_segment(segment, config.pipeline)
             baseline.update(report)
             results.append((report, estimate))
+            modes_per_crossing.append(modes)
             if on_result is not None:
                 on_result(report, estimate)
 
@@ -109,7 +111,8 @@ def replay_bag(path, config, on_result=None):
                     add_imu_batch(run[0], run[1][run[4]:], run[2][run[4]:])
         handle(segmenter.flush())
         problems = list(bag.problems)
-    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems}
+    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
+                     "bridge_modes_per_crossing": modes_per_crossing}
 
 
 def _jsonable(value):
@@ -146,18 +149,20 @@ def export_csv(directory, report, estimate) -> str:
     return path
 
 
-def plot_spectra(path, results, modes_hz):
-    """CP vs axle normalised spectra of each analysed crossing, the FE truth marked."""
+def plot_spectra(path, results, modes_per_crossing):
+    """CP vs axle normalised spectra of each analysed crossing, the FE truth (the bag's
+    /sim/bridge_modes in effect for that crossing, if any) marked."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    analysed = [(r, e) for r, e in results if e is not None and e.spectrum_frequencies_hz.size]
+    analysed = [(r, e, m) for (r, e), m in zip(results, modes_per_crossing)
+                if e is not None and e.spectrum_frequencies_hz.size]
     if not analysed:
         return None
     fig, axes = plt.subplots(len(analysed), 1, figsize=(9, 2.6 * len(analysed) + 0.6), squeeze=False,
                              sharex=True)
-    for ax, (report, est) in zip(axes[:, 0], analysed):
+    for ax, (report, est, modes_hz) in zip(axes[:, 0], analysed):
         ax.plot(est.spectrum_frequencies_hz, est.cp_spectrum, label="CP (Eq. 5)", lw=1.6)
         ax.plot(est.spectrum_frequencies_hz, est.axle_spectrum, label="axle", lw=1.0, alpha=0.8)
         if modes_hz:
@@ -241,7 +246,7 @@ def main(argv=None) -> int:
     for problem in info["problems"]:
         print(f"replay: warning: skipped damaged data: {problem}", file=sys.stderr)
     if args.plot:
-        where = plot_spectra(args.plot, results, info["bridge_modes_hz"])
+        where = plot_spectra(args.plot, results, info["bridge_modes_per_crossing"])
         print(f"replay: spectra written to {where}" if where else "replay: nothing to plot", file=sys.stderr)
     c = info["counts"]
     print(f"replay: {len(results)} crossings from {c['body']} body, {c['axle']} axle, {c['position']} position "
