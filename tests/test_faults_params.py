@@ -236,7 +236,7 @@ def _slow_cases(tmp_path):
              ['vehicle.axle_mass_kg', 'heavy']),
             ('missing params file', ['--ros-args', '--params-file', missing], [missing]),
             ('malformed params file', ['--ros-args', '--params-file', malformed], [malformed]),
-            ('stray argument', ['fast'], ["'fast'"]),
+            ('stray argument', ['fast'], ["'fast'"], False),  # usage line + error line
         ],
         'recorder': [
             ('unknown parameter', ['--ros-args', *out, '-p', 'flush_period:=0.5'],

@@ -137,6 +137,7 @@ def reference_replay(path, config):
     segmenter = CrossingSegmenter(config.segmenter)
     baseline = BaselineTracker(config.baseline_crossings)
     results, counts, modes = [], {"body": 0, "axle": 0, "position": 0}, []
+    modes_per_crossing = []
     stream_of = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
 
     def handle(segments):
@@ -144,6 +145,7 @@ def reference_replay(path, config):
             report, estimate = analyse_segment(segment, config.pipeline)
             baseline.update(report)
             results.append((report, estimate))
+            modes_per_crossing.append(modes)
 
     with open_bag(path) as bag:
         wanted = [t for t in (*IMU_TOPICS, topics.POSITION_TOPIC, topics.BRIDGE_MODES_TOPIC)
@@ -163,7 +165,8 @@ def reference_replay(path, config):
                 modes = parse_bridge_modes(deserialize(msg.data, topics.BRIDGE_MODES_TYPE))
         handle(segmenter.flush())
         problems = list(bag.problems)
-    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems}
+    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
+                     "bridge_modes_per_crossing": modes_per_crossing}
 
 
 def same_value(a, b):

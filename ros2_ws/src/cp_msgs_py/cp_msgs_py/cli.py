@@ -32,6 +32,8 @@ def check_ros_args(argv: Optional[Sequence[str]], node_name: str, usage: str) ->
         if extra[0] in ("-h", "--help"):
             print(usage)
             return 0
+        # a bad argument gets the usage (DESIGN.md); the parameter table is behind --help
+        print(usage.splitlines()[0], file=sys.stderr)
         print(f"{node_name}: error: unexpected argument {extra[0]!r} (parameters go after "
               f"--ros-args, e.g. --ros-args -p name:=value; --help lists them)", file=sys.stderr)
         return EXIT_BAD_ARGUMENT

@@ -65,28 +65,25 @@ class _UsageError(ValueError):
     pass
 
 
-def _floats(flag):
+def _list_of(flag, cast, what):
+    """argparse type: a comma-separated list of `what` (numbers / integers) for `flag`."""
     def parse(text):
         try:
-            vals = tuple(float(s) for s in text.split(",") if s.strip() != "")
+            vals = tuple(cast(s) for s in text.split(",") if s.strip() != "")
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: must be a comma-separated list of numbers")
+            raise argparse.ArgumentTypeError(f"{flag} {text!r}: must be a comma-separated list of {what}s")
         if not vals:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: needs at least one number")
+            raise argparse.ArgumentTypeError(f"{flag} {text!r}: needs at least one {what}")
         return vals
     return parse
+
+
+def _floats(flag):
+    return _list_of(flag, float, "number")
 
 
 def _ints(flag):
-    def parse(text):
-        try:
-            vals = tuple(int(s) for s in text.split(",") if s.strip() != "")
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: must be a comma-separated list of integers")
-        if not vals:
-            raise argparse.ArgumentTypeError(f"{flag} {text!r}: needs at least one integer")
-        return vals
-    return parse
+    return _list_of(flag, int, "integer")
 
 
 def _build_parser() -> argparse.ArgumentParser:
