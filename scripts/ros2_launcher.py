@@ -200,14 +200,21 @@ def _with_node(fn):
         rclpy.try_shutdown()
 
 
-def _discover(rclpy, node, wait_s, topic=None):
-    """Spin briefly so DDS discovery fills the graph cache (ros2cli's daemon does this for it)."""
-    deadline = time.monotonic() + wait_s
-    names = {}
-    while time.monotonic() < deadline:
+def _discover(rclpy, node, wait_s, topic=None, settle_s=1.0, max_s=10.0):
+    """Spin so DDS discovery fills the graph cache (ros2cli's daemon does this for it): at
+    least `wait_s`, then on while new topics keep appearing (quiet for `settle_s`, at most
+    `max_s`) - a loaded machine discovers slowly. Returns early once `topic` is known."""
+    start = time.monotonic()
+    names, changed = {}, start
+    while True:
         rclpy.spin_once(node, timeout_sec=0.1)
-        names = dict(node.get_topic_names_and_types())
+        now = time.monotonic()
+        current = dict(node.get_topic_names_and_types())
+        if current.keys() != names.keys():
+            names, changed = current, now
         if topic is not None and topic in names:
+            break
+        if now - start >= wait_s and (now - changed >= settle_s or now - start >= max_s):
             break
     return names
 
@@ -217,7 +224,8 @@ def verb_topic(argv):
     sub = parser.add_subparsers(dest="cmd", required=True)
     lst = sub.add_parser("list", help="Output a list of available topics")
     lst.add_argument("-t", "--show-types", action="store_true")
-    lst.add_argument("--spin-time", type=float, default=1.5, help="discovery wait (s)")
+    lst.add_argument("--spin-time", type=float, default=2.0,
+                     help="discovery wait (s); goes on while new topics keep appearing")
     info = sub.add_parser("info", help="Print information about a topic")
     info.add_argument("topic_name")
     info.add_argument("-v", "--verbose", action="store_true")

@@ -29,8 +29,12 @@ def graph_run(tmp_path_factory):
         assert wait_for_line(estimator, "estimating CP response", 30), group.report()
         # What a user watching live types (the real ros2cli where installed, else our launcher).
         echo = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_frequency", "--once"], "echo")
-        listing = subprocess.run(["ros2", "topic", "list"], capture_output=True, text=True,
-                                 env=isolated_env(), timeout=60)
+        # Discovery on a loaded machine can take seconds: list again as a user would.
+        for _ in range(5):
+            listing = subprocess.run(["ros2", "topic", "list"], capture_output=True, text=True,
+                                     env=isolated_env(), timeout=60)
+            if "/cp/crossing_report" in listing.stdout and "/vehicle/position" in listing.stdout:
+                break
         sim = group.ros2_run("cp_sim", "bridge_pass", "--ros-args", "-p", "speed_mps:=2.0",
                              "-p", "roughness_class:=smooth", "-p", "real_time_factor:=3.0",
                              "-p", "approach_m:=4.0", "-p", "runout_m:=2.0", "-p", "min_subscribers:=2",
