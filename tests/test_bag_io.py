@@ -94,6 +94,15 @@ def write_mcap_lib(path, msgs, compression='zstd', chunk_size=64 * 1024, metadat
     return fname
 
 
+
+def write_bag(path, msgs, writer, chunk_size=64 * 1024):
+    """A bag of ``msgs`` by one of the writers the tests use: 'rosbags', 'recorder' (rosbags
+    with chunk CRCs, as the recorder writes) or 'mcap-<compression>' (the mcap library)."""
+    if writer in ('rosbags', 'recorder'):
+        write_rosbags(path, msgs, crc=writer == 'recorder')
+    else:
+        write_mcap_lib(path, msgs, compression=writer.split('-')[1], chunk_size=chunk_size)
+
 def _mcap_of(bagdir):
     (name,) = [f for f in os.listdir(bagdir) if f.endswith('.mcap')]
     return os.path.join(bagdir, name)
@@ -111,10 +120,7 @@ def _read_all(path, **kw):
 def test_reads_good_bags_from_either_writer(tmp_path, writer):
     msgs = _messages()
     path = str(tmp_path / 'bag')
-    if writer in ('rosbags', 'recorder'):
-        write_rosbags(path, msgs, crc=writer == 'recorder')
-    else:
-        write_mcap_lib(path, msgs, compression=writer.split('-')[1])
+    write_bag(path, msgs, writer)
     bag, got = _read_all(path, strict=True)
     assert bag.problems == []
     assert bag.counts()[topics.BODY_IMU_TOPIC] == N
@@ -240,10 +246,7 @@ def _chunks(fname):
 def test_damage_in_the_middle(tmp_path, writer, where):
     msgs = _messages()
     path = str(tmp_path / 'bag')
-    if writer in ('rosbags', 'recorder'):
-        write_rosbags(path, msgs, crc=writer == 'recorder')
-    else:
-        write_mcap_lib(path, msgs, compression=writer.split('-')[1])
+    write_bag(path, msgs, writer)
     fname = _mcap_of(path)
     chunks = _chunks(fname)
     assert len(chunks) >= 3

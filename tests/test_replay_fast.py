@@ -21,8 +21,9 @@ import pytest
 pytest.importorskip('rosbags')
 pytest.importorskip('mcap')
 
-from test_bag_io import _mcap_of, _messages, write_mcap_lib, write_rosbags  # noqa: E402
+from test_bag_io import _mcap_of, _messages, write_bag, write_mcap_lib, write_rosbags  # noqa: E402
 from test_segmentation import FS, stream_messages  # noqa: E402
+from test_segmentation import feed as feed_single  # noqa: E402
 
 from cp_estimator import bag_io  # noqa: E402
 from cp_estimator.bag_io import BagCorruptError, imu_stamp_z_columns, open_bag  # noqa: E402
@@ -83,10 +84,7 @@ def recorder_bag(path, speed=5.0, crossings=1, frame_ids=None, writer='recorder'
                          pos_w.pack(s, float(x[k]))))
     msgs.extend(extra)
     msgs.sort(key=lambda m: m[2])
-    if writer in ('rosbags', 'recorder'):
-        write_rosbags(path, msgs, crc=writer == 'recorder')
-    else:
-        write_mcap_lib(path, msgs, compression=writer.split('-')[1], chunk_size=chunk_size)
+    write_bag(path, msgs, writer, chunk_size=chunk_size)
     return msgs
 
 
@@ -300,10 +298,7 @@ def test_columns_of_several_files_unchunked_and_overlapping(tmp_path):
 def test_columns_equal_messages_on_damaged_bags(tmp_path, writer, where):
     msgs = _messages()
     path = str(tmp_path / 'bag')
-    if writer in ('rosbags', 'recorder'):
-        write_rosbags(path, msgs, crc=writer == 'recorder')
-    else:
-        write_mcap_lib(path, msgs, compression=writer.split('-')[1])
+    write_bag(path, msgs, writer)
     fname = _mcap_of(path)
     scan = bag_io.McapScan(bag_io.Path(fname), full_scan=True)
     chunks = list(scan.chunks)
@@ -386,16 +381,6 @@ def feed_batched(seg, msgs, rng, max_batch=40):
             pending[kind][0].append(ns)
             pending[kind][1].append(payload)
     drain()
-    return out + seg.flush()
-
-
-def feed_single(seg, msgs):
-    out = []
-    for kind, ns, payload in msgs:
-        if kind == "pos":
-            out += seg.add_position(ns, *payload)
-        else:
-            seg.add_imu(kind, ns, payload)
     return out + seg.flush()
 
 

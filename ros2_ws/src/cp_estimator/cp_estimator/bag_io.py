@@ -311,11 +311,8 @@ class McapScan:
             op, n = _REC_HEAD.unpack(head)
             end = pos + 9 + n
             if op not in _KNOWN_OPS and op < 0x80:
-                nxt = self._resync(pos + 1)
-                self.problems.append(
-                    f'{self.path.name}: damaged data at offset {pos} (invalid record opcode '
-                    f'0x{op:02x}); skipped {((nxt or size) - pos)} bytes'
-                    + (f', resumed at the chunk at offset {nxt}' if nxt else ' to the end'))
+                nxt = self._skip_damage(pos, f'damaged data at offset {pos} (invalid record '
+                                             f'opcode 0x{op:02x})')
                 if nxt is None:
                     break
                 pos = nxt
@@ -324,11 +321,8 @@ class McapScan:
                 if op == OP_CHUNK and self._chunk_header(pos, n) is not None:
                     self._add_chunk(pos, n, truncated=True)
                 elif not in_summary and op != OP_FOOTER:
-                    nxt = self._resync(pos + 1)
-                    self.problems.append(
-                        f'{self.path.name}: damaged or truncated record (opcode 0x{op:02x}) at '
-                        f'offset {pos}; skipped {((nxt or size) - pos)} bytes'
-                        + (f', resumed at the chunk at offset {nxt}' if nxt else ' to the end'))
+                    nxt = self._skip_damage(pos, f'damaged or truncated record (opcode 0x{op:02x}) '
+                                                 f'at offset {pos}')
                     if nxt is not None:
                         pos = nxt
                         continue
@@ -357,11 +351,7 @@ class McapScan:
                     self.counts[cid] = self.counts.get(cid, 0) + 1
             elif op == OP_CHUNK and not in_summary:
                 if not self._add_chunk(pos, n, truncated=False):
-                    nxt = self._resync(pos + 1)
-                    self.problems.append(
-                        f'{self.path.name}: damaged chunk at offset {pos}; skipped '
-                        f'{((nxt or size) - pos)} bytes'
-                        + (f', resumed at offset {nxt}' if nxt else ' to the end'))
+                    nxt = self._skip_damage(pos, f'damaged chunk at offset {pos}', resumed='offset')
                     if nxt is None:
                         break
                     pos = nxt
@@ -440,6 +430,13 @@ class McapScan:
             ref.end = max(m[0] for m in msgs)
             self.chunks.append(ref)
         return True
+
+    def _skip_damage(self, pos: int, what: str, resumed: str = 'the chunk at offset') -> int | None:
+        """After damage at pos: find the next chunk, note what was skipped; its offset or None."""
+        nxt = self._resync(pos + 1)
+        self.problems.append(f'{self.path.name}: {what}; skipped {((nxt or self.size) - pos)} bytes'
+                             + (f', resumed at {resumed} {nxt}' if nxt else ' to the end'))
+        return nxt
 
     def _resync(self, pos: int) -> int | None:
         """Offset of the next plausible chunk record after pos, or None."""

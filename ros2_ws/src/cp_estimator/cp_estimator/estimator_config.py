@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Tuple
 
 import yaml
+from cp_msgs_py.cli import read_yaml
 
 from .cp_response import QuarterCar
 from .derivatives import DerivativeConfig
@@ -177,13 +177,10 @@ def _cast(value, default):
 def bridge_lengths(ids, lengths, path="") -> Dict[str, float]:
     """Bridge id -> length in m, from the ids/lengths parameters or a YAML file."""
     if path:
-        if not os.path.isfile(path):
-            raise ValueError(f"bridges.file={path!r}: no such file")
-        with open(path, "r", encoding="utf-8") as fh:
-            try:
-                data = yaml.safe_load(fh)
-            except yaml.YAMLError as exc:
-                raise ValueError(f"bridges.file={path!r}: not valid YAML ({exc.__class__.__name__})") from None
+        try:
+            data = read_yaml(path)
+        except ValueError as exc:
+            raise ValueError(f"bridges.file={path!r}: {exc}") from None
         if not isinstance(data, dict) or not data:
             raise ValueError(f"bridges.file={path!r}: must map bridge ids to lengths in m")
         ids, lengths = list(data.keys()), list(data.values())
@@ -200,13 +197,10 @@ def bridge_lengths(ids, lengths, path="") -> Dict[str, float]:
 
 def load_params_file(path: str, node_name: str = NODE_NAME) -> Dict[str, Any]:
     """Flat parameter values from a ROS 2 params YAML (``node: ros__parameters: {...}``)."""
-    if not os.path.isfile(path):
-        raise ValueError(f"params file {path!r}: no such file")
-    with open(path, "r", encoding="utf-8") as fh:
-        try:
-            data = yaml.safe_load(fh)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"params file {path!r}: not valid YAML ({exc.__class__.__name__})") from None
+    try:
+        data = read_yaml(path)
+    except ValueError as exc:
+        raise ValueError(f"params file {path!r}: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"params file {path!r}: expected '{node_name}: ros__parameters: ...'")
     section = None

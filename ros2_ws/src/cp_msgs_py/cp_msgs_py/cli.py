@@ -40,20 +40,29 @@ def check_ros_args(argv: Optional[Sequence[str]], node_name: str, usage: str) ->
     return None
 
 
-def _params_file_problem(path: str) -> Optional[str]:
+def read_yaml(path: str):
+    """The data of a YAML file, read with safe_load only; ValueError with a short reason
+    ('no such file', 'not valid YAML (ScannerError)', ...) for the caller to prefix."""
     import os
 
     import yaml
 
     if not path or not os.path.isfile(path):
-        return "no such file"
+        raise ValueError("no such file")
     try:
         with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+            return yaml.safe_load(fh)
     except yaml.YAMLError as exc:
-        return f"not valid YAML ({exc.__class__.__name__})"
+        raise ValueError(f"not valid YAML ({exc.__class__.__name__})") from None
     except OSError as exc:
-        return exc.strerror
+        raise ValueError(exc.strerror) from None
+
+
+def _params_file_problem(path: str) -> Optional[str]:
+    try:
+        data = read_yaml(path)
+    except ValueError as exc:
+        return str(exc)
     if not isinstance(data, dict) or not all(
             isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in data.values()):
         return "expected 'NODE_NAME: ros__parameters: {...}'"
