@@ -38,6 +38,11 @@ def test_contract_table_matches_design():
         '/cp/bridge_frequency': 'std_msgs/msg/Float64',
         '/cp/crossing_report': 'diagnostic_msgs/msg/DiagnosticArray',
         '/sim/bridge_modes': 'std_msgs/msg/Float64MultiArray',
+        # contract v2
+        '/vehicle/rear_body/imu': 'sensor_msgs/msg/Imu',
+        '/vehicle/rear_axle/imu': 'sensor_msgs/msg/Imu',
+        '/vehicle/fix': 'sensor_msgs/msg/NavSatFix',
+        '/cp/bridge_state': 'diagnostic_msgs/msg/DiagnosticArray',
     }
     assert topics.SAMPLE_RATE_HZ == 2000.0
     assert topics.SAMPLE_PERIOD_NS * topics.SAMPLE_RATE_HZ == 1e9
@@ -271,3 +276,83 @@ def test_rx_pattern_receives_numbers_in_process(monkeypatch):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+# --- contract v2 ------------------------------------------------------------------------
+
+def test_vehicle_topics_are_namespaces():
+    assert topics.vehicle_topic('body') == '/vehicle/body/imu'
+    assert topics.vehicle_topic('rear_axle', 'truck1') == '/truck1/vehicle/rear_axle/imu'
+    assert topics.vehicle_topic('fix', '/fleet/bus7') == '/fleet/bus7/vehicle/fix'
+    assert topics.parse_vehicle_topic('/truck1/vehicle/axle/imu') == ('truck1', 'axle')
+    assert topics.parse_vehicle_topic('/vehicle/position') == ('', 'position')
+    assert topics.parse_vehicle_topic('/fleet/bus7/vehicle/fix') == ('fleet/bus7', 'fix')
+    for other in ('/cp/crossing_report', '/vehicle/body', '/truck1/vehicle/body/imu/x', 'vehicle/fix'):
+        assert topics.parse_vehicle_topic(other) is None
+    for stream in topics.VEHICLE_STREAMS:
+        name = topics.vehicle_topic(stream, 'v1')
+        assert topics.parse_vehicle_topic(name) == ('v1', stream)
+        assert qos.spec_for(name) == qos.spec_for(topics.vehicle_topic(stream))
+    assert qos.spec_for(topics.BRIDGE_STATE)['durability'] == 'transient_local'
+
+
+def test_navsatfix_writer_matches_rclpy_and_parses():
+    from rclpy.serialization import serialize_message
+    from cp_msgs_py import navsat
+    for frame in ('g', 'vehicle_gnss', 'abc'):
+        msg = navsat.build_fix(1_234_567_890_123, 52.1, -4.3, 7.5, frame, horizontal_std_m=2.0)
+        ref = serialize_message(msg)
+        ours = navsat.FixCdrWriter(frame, 2.0).pack(1_234_567_890_123, 52.1, -4.3, 7.5)
+        assert len(ours) == len(ref)
+        assert navsat.parse_fix_cdr(ours) == navsat.parse_fix_cdr(ref) == navsat.parse_fix(msg)
+        s = navsat.parse_fix(ref)
+        assert (s.latitude_deg, s.longitude_deg, s.altitude_m, s.status) == (52.1, -4.3, 7.5, 0)
+        assert s.horizontal_variance_m2 == 4.0 and s.frame_id == frame
+
+
+def test_imu_vector_fast_path():
+    from rclpy.serialization import serialize_message
+    msg = imu.build_imu(5_000, 1.0, topics.BODY_IMU_FRAME_ID)
+    msg.linear_acceleration.x, msg.linear_acceleration.y = 0.3, -0.2
+    ref = serialize_message(msg)
+    ours = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID).pack_vector(5_000, 0.3, -0.2, 1.0 + topics.STANDARD_GRAVITY)
+    assert len(ours) == len(ref)
+    assert imu.imu_stamp_xyz_cdr(ref) == imu.imu_stamp_xyz_cdr(ours) == imu.imu_stamp_xyz(msg)
+    assert imu.imu_stamp_xyz_cdr(ref) == (5_000, 0.3, -0.2, 1.0 + topics.STANDARD_GRAVITY)
+
+
+def test_geo_round_trip_and_along_track():
+    from cp_msgs_py import geo
+    lat0, lon0 = 53.35, -6.26
+    lat, lon = geo.from_local_m([0.0, 100.0, -30.0], [0.0, 50.0, 12.0], lat0, lon0)
+    e, n = geo.to_local_m(lat, lon, lat0, lon0)
+    assert np.allclose(e, [0.0, 100.0, -30.0], atol=1e-6) and np.allclose(n, [0.0, 50.0, 12.0], atol=1e-6)
+    entry = (lat0, lon0)
+    exit_ = tuple(float(v) for v in geo.from_local_m(9.0, 12.0, lat0, lon0))   # a 15 m span
+    a, c = geo.along_track_m(*geo.from_local_m([4.5 - 0.8, 9.0], [6.0 + 0.6, 12.0], lat0, lon0), entry, exit_)
+    assert np.allclose(a, [7.5, 15.0], atol=1e-6) and np.allclose(c, [1.0, 0.0], atol=1e-6)
+
+
+def test_crossing_report_vehicle_id_round_trip():
+    r = report.CrossingReport(crossing_index=2, speed_mps=3.0, f_cp_hz=5.7, valid=True,
+                              vehicle_id='truck1', extra={'f_residual_hz': 5.66, 'tau_s': 1.33})
+    (back,) = report.parse_crossing_report(report.build_crossing_report(r))
+    assert back.vehicle_id == 'truck1' and back.extra['f_residual_hz'] == '5.66'
+    status = report.build_status(r)
+    status.values = [kv for kv in status.values if kv.key != 'vehicle_id']   # a v1 report
+    assert report.parse_status(status).vehicle_id == ''
+
+
+def test_bridge_state_round_trip():
+    s = report.BridgeState(bridge_id='b1', n_crossings=7, n_used=5, f1_hz=5.66, f1_ci_low_hz=5.6,
+                           f1_ci_high_hz=5.72, baseline_f1_hz=5.70, change_pct=-0.7, alarm=True,
+                           valid=True, reason='', method='pooled', extra={'bias_pct': 0.3})
+    msg = report.build_bridge_state([s, report.BridgeState(bridge_id='b2', reason='no crossing')])
+    a, b = report.parse_bridge_state(msg)
+    keys = [kv.key for kv in msg.status[0].values]
+    assert keys[:len(report.BRIDGE_STATE_KEYS)] == list(report.BRIDGE_STATE_KEYS)
+    assert (a.bridge_id, a.n_crossings, a.n_used, a.f1_hz, a.alarm, a.valid, a.method) == \
+        ('b1', 7, 5, 5.66, True, True, 'pooled')
+    assert a.extra == {'bias_pct': '0.3'}
+    assert b.bridge_id == 'b2' and not b.valid and math.isnan(b.f1_hz)
+    assert report.BridgeState.from_dict(dict(s.to_dict(), kind='bridge_state')).f1_hz == 5.66

@@ -8,7 +8,9 @@ Conventions (DESIGN.md contract, REP-145):
   *dynamic* z acceleration plus ``gravity_mps2`` (default ``STANDARD_GRAVITY``).
   The parsers return the field as sent (incl. gravity); subtract
   ``STANDARD_GRAVITY`` yourself to get the dynamic acceleration.
-* The model is planar: x and y are 0 and known exactly; only z is measured.
+* A level mount reads the vertical on z (x and y then carry only noise or 0). A real mount is
+  tilted: the estimator takes the whole ``linear_acceleration`` vector (:func:`imu_stamp_xyz_cdr`)
+  and projects it on the gravity direction it estimates before the bridge.
 * Orientation and angular velocity are not provided: ``orientation_covariance[0]`` and
   ``angular_velocity_covariance[0]`` are -1.
 * ``linear_acceleration_covariance`` is all zeros ("unknown") unless the noise variance
@@ -104,8 +106,10 @@ class ImuCdrWriter:
                      + struct.pack('<9d', *w_cov)
                      + struct.pack('<2d', 0.0, 0.0))
         self._tail = struct.pack('<9d', *a_cov)
+        self._mid_xy = self._mid[:-16]       # the same bytes without x, y
         self._stamp = struct.Struct('<iI')
         self._z = struct.Struct('<d')
+        self._xyz = struct.Struct('<3d')
 
     def pack(self, stamp_ns: int, acc_z_dynamic_mps2: float) -> bytes:
         """CDR bytes of one sample (z given *without* gravity, like build_imu)."""
@@ -113,6 +117,13 @@ class ImuCdrWriter:
         return b''.join((self._head, self._stamp.pack(sec, nanosec), self._mid,
                          self._z.pack(acc_z_dynamic_mps2 + self.gravity_mps2),
                          self._tail))
+
+    def pack_vector(self, stamp_ns: int, fx_mps2: float, fy_mps2: float, fz_mps2: float) -> bytes:
+        """CDR bytes of one sample with the whole specific-force vector AS SENT (gravity
+        included, in the sensor's own axes: a tilted mount)."""
+        sec, nanosec = divmod(stamp_ns, stamps.NS_PER_S)
+        return b''.join((self._head, self._stamp.pack(sec, nanosec), self._mid_xy,
+                         self._xyz.pack(fx_mps2, fy_mps2, fz_mps2), self._tail))
 
 
 def imu_stamp_z_cdr(buf) -> tuple[int, float]:
@@ -123,6 +134,16 @@ def imu_stamp_z_cdr(buf) -> tuple[int, float]:
     # with XCDR2 (align 4) the same fixed layout holds: all fields are 8-byte doubles
     (z,) = struct.unpack_from(order + 'd', buf, base + _LIN_ACC + 16)
     return sec * stamps.NS_PER_S + nanosec, z
+
+
+def imu_stamp_xyz_cdr(buf) -> tuple[int, float, float, float]:
+    """(stamp_ns, linear_acceleration x, y, z) straight from Imu CDR bytes (as sent, incl.
+    gravity). The fast path for tilted mounts: one unpack of three doubles."""
+    order, max_align = _cdr.encapsulation(buf)
+    sec, nanosec, n = struct.unpack_from(order + 'iII', buf, 4)
+    base = 4 + _cdr.align(12 + n, max_align)
+    x, y, z = struct.unpack_from(order + '3d', buf, base + _LIN_ACC)
+    return sec * stamps.NS_PER_S + nanosec, x, y, z
 
 
 def parse_imu_cdr(buf) -> ImuSample:
@@ -150,6 +171,14 @@ def imu_stamp_z(msg) -> tuple[int, float]:
         return imu_stamp_z_cdr(msg)
     s = msg.header.stamp
     return int(s.sec) * stamps.NS_PER_S + int(s.nanosec), float(msg.linear_acceleration.z)
+
+
+def imu_stamp_xyz(msg) -> tuple[int, float, float, float]:
+    """(stamp_ns, x, y, z of linear_acceleration, as sent) of any of the three inputs."""
+    if _cdr.is_raw(msg):
+        return imu_stamp_xyz_cdr(msg)
+    s, a = msg.header.stamp, msg.linear_acceleration
+    return int(s.sec) * stamps.NS_PER_S + int(s.nanosec), float(a.x), float(a.y), float(a.z)
 
 
 def imu_arrays(msgs, remove_gravity: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,8 @@ IMU_HISTORY_S = 4.0
 IMU_DEPTH = int(IMU_HISTORY_S * topics.SAMPLE_RATE_HZ)          # 8000
 POSITION_DEPTH = int(IMU_HISTORY_S * topics.POSITION_RATE_HZ)   # 800
 RESULTS_DEPTH = 100
+#: GNSS fixes: the same seconds of history at the highest contract rate (20 Hz).
+FIX_DEPTH = int(IMU_HISTORY_S * 20)
 
 #: the profiles as plain data (usable without rclpy, e.g. for bag metadata).
 PROFILE_SPECS = {
@@ -40,6 +42,12 @@ PROFILE_SPECS = {
                     durability='volatile'),
     'latched': dict(history='keep_last', depth=1, reliability='reliable',
                     durability='transient_local'),
+    'fix': dict(history='keep_last', depth=FIX_DEPTH, reliability='reliable',
+                durability='volatile'),
+    # /cp/bridge_state: every message holds the state of every bridge, so the last one is
+    # the whole picture; a late subscriber (a dashboard) gets it at once.
+    'state': dict(history='keep_last', depth=1, reliability='reliable',
+                  durability='transient_local'),
 }
 
 
@@ -71,8 +79,25 @@ def latched_qos():
     return _profile('latched')
 
 
+def fix_qos():
+    """RELIABLE, KEEP_LAST ``FIX_DEPTH``, VOLATILE: vehicle/fix."""
+    return _profile('fix')
+
+
+def state_qos():
+    """RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: /cp/bridge_state (the latest fused states)."""
+    return _profile('state')
+
+
 def _spec(topic):
-    return topic if isinstance(topic, topics.TopicSpec) else topics.BY_NAME[topic]
+    if isinstance(topic, topics.TopicSpec):
+        return topic
+    if topic in topics.BY_NAME:
+        return topics.BY_NAME[topic]
+    parsed = topics.parse_vehicle_topic(topic)   # a namespaced vehicle's topic
+    if parsed is None:
+        raise KeyError(topic)
+    return topics.vehicle_spec(parsed[1], parsed[0])
 
 
 def profile_for(topic):

@@ -22,6 +22,15 @@ Report schema (one ``DiagnosticStatus`` per crossing in ``status``):
   reason              str    why not valid ('' when valid)
   ==================  =====  ====================================================
 
+Contract v2: every status also carries ``vehicle_id`` (the vehicle's namespace without the
+leading '/', '' for none) right after these keys; two-axle crossings add ``f_residual_hz``,
+``residual_valid`` and ``tau_s`` among the extra keys. Reports of v1 bags (no vehicle_id) parse
+with vehicle_id ''.
+
+/cp/bridge_state (:class:`BridgeState`, :func:`build_bridge_state`): one DiagnosticStatus per
+bridge, name = bridge id, with the keys of ``BRIDGE_STATE_KEYS`` (the fused estimate over all
+crossings of all vehicles) then any extra keys.
+
 Floats are written with ``repr`` (exact round trip; missing = ``nan``), bools as
 ``true``/``false``. Parsers accept rclpy messages, rosbags messages and raw CDR bytes
 and return typed :class:`CrossingReport` objects.
@@ -58,6 +67,7 @@ class CrossingReport:
     valid: bool = False
     reason: str = ''
     bridge_id: str = topics.DEFAULT_BRIDGE_ID
+    vehicle_id: str = ''
     level: int = OK
     message: str = ''
     hardware_id: str = ''
@@ -138,6 +148,7 @@ def build_status(report):
     status.message = report.message or _summary(report)
     status.hardware_id = report.hardware_id
     values = [KeyValue(key=k, value=_fmt(getattr(report, k))) for k in REPORT_KEYS]
+    values.append(KeyValue(key='vehicle_id', value=report.vehicle_id))
     values += [KeyValue(key=str(k), value=_fmt(v)) for k, v in report.extra.items()]
     status.values = values
     return status
@@ -170,7 +181,7 @@ def parse_status(status) -> CrossingReport:
     if missing:
         raise ValueError(f'crossing report {status.name!r} lacks keys {missing}')
     d = {k: values.pop(k) for k in REPORT_KEYS}
-    d.update(bridge_id=str(status.name), level=_level_int(status.level),
+    d.update(vehicle_id=values.pop('vehicle_id', ''), bridge_id=str(status.name), level=_level_int(status.level),
              message=str(status.message), hardware_id=str(status.hardware_id),
              extra=values)
     return CrossingReport.from_dict(d)
@@ -196,3 +207,118 @@ def parse_bridge_frequency(msg) -> float:
         order, _ = _cdr.encapsulation(msg)
         return struct.unpack_from(order + 'd', msg, 4)[0]
     return float(msg.data)
+
+
+# --- /cp/bridge_state: the fused per-bridge estimate (contract v2) ----------------------
+
+BRIDGE_STATE_KEYS = ('bridge_id', 'n_crossings', 'n_used', 'f1_hz', 'f1_ci_low_hz',
+                     'f1_ci_high_hz', 'baseline_f1_hz', 'change_pct', 'alarm', 'valid',
+                     'reason', 'method')
+_STATE_INT_KEYS = {'n_crossings', 'n_used'}
+_STATE_FLOAT_KEYS = {'f1_hz', 'f1_ci_low_hz', 'f1_ci_high_hz', 'baseline_f1_hz', 'change_pct'}
+_STATE_BOOL_KEYS = {'alarm', 'valid'}
+
+
+@dataclass
+class BridgeState:
+    """The fused estimate of one bridge over all crossings seen so far (all vehicles).
+
+    ``n_crossings`` counts every crossing reported for the bridge, valid or not; ``n_used``
+    those that entered the estimate. ``f1_ci_*`` is the 95 % interval. ``baseline_f1_hz`` is the
+    bridge's reference state, ``change_pct`` = 100 (f1 - baseline) / baseline, ``alarm`` true
+    while a significant change stands. ``method`` names how f1 was obtained.
+    """
+
+    bridge_id: str
+    n_crossings: int = 0
+    n_used: int = 0
+    f1_hz: float = math.nan
+    f1_ci_low_hz: float = math.nan
+    f1_ci_high_hz: float = math.nan
+    baseline_f1_hz: float = math.nan
+    change_pct: float = math.nan
+    alarm: bool = False
+    valid: bool = False
+    reason: str = ''
+    method: str = ''
+    level: int = OK
+    message: str = ''
+    hardware_id: str = ''
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'BridgeState':
+        names = {f.name for f in dataclasses.fields(cls)} - {'extra'}
+        known = {k: _coerce_state(k, v) for k, v in d.items() if k in names}
+        extra = dict(d.get('extra', {}))
+        extra.update({k: v for k, v in d.items() if k not in names and k not in ('extra', 'kind')})
+        if 'level' in known:
+            known['level'] = _level_int(known['level'])
+        return cls(**known, extra=extra)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.update(d.pop('extra'))
+        return d
+
+
+def _coerce_state(key, value):
+    if key in _STATE_INT_KEYS:
+        return int(float(value)) if isinstance(value, str) else int(value)
+    if key in _STATE_FLOAT_KEYS:
+        return float(value) if value is not None else math.nan
+    if key in _STATE_BOOL_KEYS:
+        return _parse_bool(value)
+    return value
+
+
+def _state_summary(s: BridgeState) -> str:
+    if not s.valid:
+        return f'{s.bridge_id}: no fused estimate yet ({s.reason or "unknown"})'
+    alarm = ' ALARM' if s.alarm else ''
+    return (f'{s.bridge_id}: f1 = {s.f1_hz:.3f} Hz [{s.f1_ci_low_hz:.3f}, {s.f1_ci_high_hz:.3f}] '
+            f'from {s.n_used}/{s.n_crossings} crossings, change {s.change_pct:+.2f} %{alarm}')
+
+
+def build_state_status(state):
+    """A DiagnosticStatus from a :class:`BridgeState` or a dict."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    if not isinstance(state, BridgeState):
+        state = BridgeState.from_dict(state)
+    status = DiagnosticStatus()
+    status.level = bytes([state.level])
+    status.name = state.bridge_id
+    status.message = state.message or _state_summary(state)
+    status.hardware_id = state.hardware_id
+    status.values = ([KeyValue(key=k, value=_fmt(getattr(state, k))) for k in BRIDGE_STATE_KEYS]
+                     + [KeyValue(key=str(k), value=_fmt(v)) for k, v in state.extra.items()])
+    return status
+
+
+def build_bridge_state(states, stamp_ns: int = 0):
+    """DiagnosticArray with one status per bridge (a BridgeState, a dict or a list of them)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    if isinstance(states, (BridgeState, dict)):
+        states = [states]
+    msg = DiagnosticArray()
+    stamps.set_stamp(msg.header, stamp_ns)
+    msg.status = [build_state_status(s) for s in states]
+    return msg
+
+
+def parse_state_status(status) -> BridgeState:
+    values = {str(kv.key): str(kv.value) for kv in status.values}
+    missing = [k for k in BRIDGE_STATE_KEYS if k not in values]
+    if missing:
+        raise ValueError(f'bridge state {status.name!r} lacks keys {missing}')
+    d = {k: values.pop(k) for k in BRIDGE_STATE_KEYS}
+    d.update(level=_level_int(status.level), message=str(status.message),
+             hardware_id=str(status.hardware_id), extra=values)
+    return BridgeState.from_dict(d)
+
+
+def parse_bridge_state(msg) -> list[BridgeState]:
+    """All bridges' states in a /cp/bridge_state DiagnosticArray (rclpy, rosbags or raw CDR)."""
+    if _cdr.is_raw(msg):
+        msg = _cdr.deserialize(msg, topics.BRIDGE_STATE_TYPE)
+    return [parse_state_status(s) for s in msg.status]

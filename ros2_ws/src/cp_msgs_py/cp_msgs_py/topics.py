@@ -27,6 +27,7 @@ which a message happened to be sent:
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 # --- physical constants and rates ------------------------------------------------------
@@ -51,18 +52,40 @@ DEFAULT_BRIDGE_ID = 'sim_bridge'
 BODY_IMU_FRAME_ID = 'vehicle_body_imu'
 #: header.frame_id of /vehicle/axle/imu.
 AXLE_IMU_FRAME_ID = 'vehicle_axle_imu'
+#: header.frame_id of the two-axle vehicle's rear body and rear axle IMUs (contract v2).
+REAR_BODY_IMU_FRAME_ID = 'vehicle_rear_body_imu'
+REAR_AXLE_IMU_FRAME_ID = 'vehicle_rear_axle_imu'
+#: header.frame_id of /vehicle/fix (the GNSS antenna).
+FIX_FRAME_ID = 'vehicle_gnss'
 
 # --- topics --------------------------------------------------------------------------
 
-BODY_IMU_TOPIC = '/vehicle/body/imu'
-AXLE_IMU_TOPIC = '/vehicle/axle/imu'
-POSITION_TOPIC = '/vehicle/position'
+# Vehicle topics are RELATIVE (contract v2): a vehicle is a ROS namespace, so
+# `bridge_pass --ros-args -r __ns:=/truck1` publishes /truck1/vehicle/body/imu. The *_TOPIC
+# constants below are the absolute names of the vehicle without a namespace (what bags of
+# contract v1 hold); `vehicle_topic(stream, vehicle_id)` gives any vehicle's absolute name.
+BODY_IMU_REL = 'vehicle/body/imu'
+AXLE_IMU_REL = 'vehicle/axle/imu'
+REAR_BODY_IMU_REL = 'vehicle/rear_body/imu'
+REAR_AXLE_IMU_REL = 'vehicle/rear_axle/imu'
+POSITION_REL = 'vehicle/position'
+FIX_REL = 'vehicle/fix'
+
+BODY_IMU_TOPIC = '/' + BODY_IMU_REL
+AXLE_IMU_TOPIC = '/' + AXLE_IMU_REL
+REAR_BODY_IMU_TOPIC = '/' + REAR_BODY_IMU_REL
+REAR_AXLE_IMU_TOPIC = '/' + REAR_AXLE_IMU_REL
+POSITION_TOPIC = '/' + POSITION_REL
+FIX_TOPIC = '/' + FIX_REL
 BRIDGE_FREQUENCY_TOPIC = '/cp/bridge_frequency'
 CROSSING_REPORT_TOPIC = '/cp/crossing_report'
+BRIDGE_STATE_TOPIC = '/cp/bridge_state'
 BRIDGE_MODES_TOPIC = '/sim/bridge_modes'
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 POSITION_TYPE = 'geometry_msgs/msg/PointStamped'
+FIX_TYPE = 'sensor_msgs/msg/NavSatFix'
+BRIDGE_STATE_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 BRIDGE_FREQUENCY_TYPE = 'std_msgs/msg/Float64'
 CROSSING_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 BRIDGE_MODES_TYPE = 'std_msgs/msg/Float64MultiArray'
@@ -95,16 +118,67 @@ CROSSING_REPORT = TopicSpec(CROSSING_REPORT_TOPIC, CROSSING_REPORT_TYPE, 'result
                             'one DiagnosticStatus per crossing (see cp_msgs_py.report)')
 BRIDGE_MODES = TopicSpec(BRIDGE_MODES_TOPIC, BRIDGE_MODES_TYPE, 'latched', 0.0,
                          'true natural frequencies of the simulated bridge, Hz (latched)')
+# contract v2
+REAR_BODY_IMU = TopicSpec(REAR_BODY_IMU_TOPIC, IMU_TYPE, 'imu', SAMPLE_RATE_HZ,
+                          'two-axle vehicle: body accelerometer above the rear axle')
+REAR_AXLE_IMU = TopicSpec(REAR_AXLE_IMU_TOPIC, IMU_TYPE, 'imu', SAMPLE_RATE_HZ,
+                          'two-axle vehicle: rear axle accelerometer')
+FIX = TopicSpec(FIX_TOPIC, FIX_TYPE, 'fix', 10.0,
+                'GNSS fix of the vehicle (1-20 Hz, metres of error); a bridge registry maps it '
+                'to the along-bridge distance')
+BRIDGE_STATE = TopicSpec(BRIDGE_STATE_TOPIC, BRIDGE_STATE_TYPE, 'state', 0.0,
+                         'fused per-bridge estimate over crossings (see cp_msgs_py.report)')
 
-#: every contract topic, in the order of the DESIGN.md table.
-CONTRACT = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_FREQUENCY, CROSSING_REPORT, BRIDGE_MODES)
-#: the topics the simulator publishes.
-SIM_TOPICS = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_MODES)
+#: every contract topic, in the order of the DESIGN.md table (v1), then the v2 additions.
+CONTRACT = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_FREQUENCY, CROSSING_REPORT, BRIDGE_MODES,
+            REAR_BODY_IMU, REAR_AXLE_IMU, FIX, BRIDGE_STATE)
+#: the topics the simulator publishes (a quarter car publishes no rear_* topics; fix is optional).
+SIM_TOPICS = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_MODES, REAR_BODY_IMU, REAR_AXLE_IMU, FIX)
 #: the topics the estimator publishes.
-ESTIMATOR_TOPICS = (BRIDGE_FREQUENCY, CROSSING_REPORT)
+ESTIMATOR_TOPICS = (BRIDGE_FREQUENCY, CROSSING_REPORT, BRIDGE_STATE)
 
 TOPIC_TYPES = {spec.name: spec.type_name for spec in CONTRACT}
 BY_NAME = {spec.name: spec for spec in CONTRACT}
+
+# --- vehicles as namespaces (contract v2) ----------------------------------------------
+
+#: IMU stream name -> relative topic. 'body'/'axle' are the front axle of a two-axle vehicle.
+IMU_STREAMS = {'body': BODY_IMU_REL, 'axle': AXLE_IMU_REL,
+               'rear_body': REAR_BODY_IMU_REL, 'rear_axle': REAR_AXLE_IMU_REL}
+#: every relative vehicle topic by its stream name ('position', 'fix' included).
+VEHICLE_STREAMS = dict(IMU_STREAMS, position=POSITION_REL, fix=FIX_REL)
+_VEHICLE_SPEC = {'body': BODY_IMU, 'axle': AXLE_IMU, 'rear_body': REAR_BODY_IMU,
+                 'rear_axle': REAR_AXLE_IMU, 'position': POSITION, 'fix': FIX}
+_VEHICLE_TOPIC_RE = re.compile(
+    r'^(?:/(?P<ns>[A-Za-z0-9_/]*?))?/(?P<rel>vehicle/(?:body/imu|axle/imu|rear_body/imu|'
+    r'rear_axle/imu|position|fix))$')
+_STREAM_OF_REL = {rel: stream for stream, rel in VEHICLE_STREAMS.items()}
+
+
+def vehicle_topic(stream: str, vehicle_id: str = '') -> str:
+    """Absolute topic of a vehicle's stream: ('body', 'truck1') -> '/truck1/vehicle/body/imu'.
+
+    ``vehicle_id`` is the namespace without its leading '/' ('' = no namespace)."""
+    rel = VEHICLE_STREAMS[stream]
+    ns = vehicle_id.strip('/')
+    return f'/{ns}/{rel}' if ns else f'/{rel}'
+
+
+def parse_vehicle_topic(name: str):
+    """(vehicle_id, stream) of an absolute vehicle topic, None for any other topic.
+
+    '/truck1/vehicle/axle/imu' -> ('truck1', 'axle'); '/vehicle/position' -> ('', 'position')."""
+    m = _VEHICLE_TOPIC_RE.match(name)
+    if not m:
+        return None
+    return (m.group('ns') or '').strip('/'), _STREAM_OF_REL[m.group('rel')]
+
+
+def vehicle_spec(stream: str, vehicle_id: str = '') -> TopicSpec:
+    """The TopicSpec of a vehicle's stream under its namespace (same type, QoS and rate)."""
+    base = _VEHICLE_SPEC[stream]
+    return TopicSpec(vehicle_topic(stream, vehicle_id), base.type_name, base.qos, base.rate_hz,
+                     base.description)
 
 
 def message_class(type_name: str):
