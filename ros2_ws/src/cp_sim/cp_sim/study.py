@@ -25,12 +25,12 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from cp_sim.study_config import YAML_KEYS, StudyConfig
+from cp_sim.study_scenarios import RUNOUT_M, noise_seed_for, scenario, simulate_figure_crossings
 
 PROG = "study"
 REFERENCE_WINDOW_M = 3.0      # survey pass processed over [−3, L + 3] m: filter ends off the bridge
 REFERENCE_GRID_M = 1e-3       # ĥ'' kept on a 1 mm grid (road content ≤ 6 cycles/m)
 MAX_STEPS_PER_BATCH = 600_000  # bounds the state history held per batch (~36 floats per step)
-RUNOUT_M = 1.0                # only the on-bridge samples are analysed; the disk reads 0.4 m ahead
 
 _DESCRIPTION = """\
 Run the seed paper's parametric study of the contact-point (CP) response in-process:
@@ -186,26 +186,6 @@ def config_from_args(args) -> StudyConfig:
 # ---------------------------------------------------------------------------
 # Simulation + estimation of one batch (runs in the workers)
 # ---------------------------------------------------------------------------
-
-def scenario(cfg: StudyConfig, speed: float, location: Optional[float], depth: float, seed: int,
-             noise_seed: int, runout_m: float = RUNOUT_M, **over):
-    from cp_sim.bridge_fe import BridgeParams
-    from cp_sim.damage import Crack
-    from cp_sim.road import RoadParams
-    from cp_sim.vbi import Scenario
-    from cp_sim.wheel import Wheel
-    crack = Crack(location_frac=location, depth_frac=depth) if (location is not None and depth > 0) else None
-    road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=seed) if cfg.gd_n0_m3 > 0 else None
-    kw = dict(speed_mps=speed, bridge=BridgeParams(damping_ratio=cfg.damping_ratio), crack=crack,
-              road=road, wheel=Wheel(model=cfg.wheel_model, diameter_m=cfg.wheel_diameter_m),
-              noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seed), runout_m=runout_m)
-    kw.update(over)
-    return Scenario(**kw)
-
-
-def noise_seed_for(seed: int, speed: float, case_index: int) -> int:
-    return int(np.random.SeedSequence([int(seed), int(round(speed * 1000)), int(case_index), 7]).generate_state(1)[0])
-
 
 def _num(x) -> Optional[float]:
     x = float(x)
@@ -459,7 +439,6 @@ def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
 
 
 def _figure_sims_job(cfg):
-    from cp_sim.study_figures import simulate_figure_crossings
     return simulate_figure_crossings(cfg)
 
 

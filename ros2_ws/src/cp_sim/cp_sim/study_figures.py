@@ -17,40 +17,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from cp_sim.study_scenarios import simulate_figure_crossings  # noqa: E402
+
 DPI = 100
 AXLE_HOP_HZ = 11.35   # Table 2 quarter car (paper: 11.3 Hz)
 BOUNCE_HZ = 1.887
 COLORS = {"cp": "tab:red", "axle": "tab:blue", "body": "tab:green", "method": "tab:purple",
           "pooled": "darkviolet", "truth": "black", "floor": "tab:orange", "ceil": "0.5"}
-
-
-def figure_scenarios(cfg) -> Dict[str, object]:
-    """The dedicated crossings of Figs 4–13 (noise free, seed 0 road)."""
-    from cp_sim.bridge_fe import BridgeParams
-    from cp_sim.road import RoadParams
-    from cp_sim.vbi import Scenario
-    from cp_sim.wheel import Wheel
-    a = RoadParams(gd_n0_m3=32e-6, seed=0)
-    e = RoadParams(roughness_class="E", seed=0)
-    br = BridgeParams(damping_ratio=cfg.damping_ratio)
-    disk = Wheel(model="disk", diameter_m=0.8)
-    return {
-        "fig4": Scenario(speed_mps=2.0, road=None, bridge=BridgeParams(damping_ratio=0.0), runout_m=1.0),
-        "fig6": Scenario(speed_mps=1.0, road=a, bridge=br, wheel=Wheel(model="point"), runout_m=1.0),
-        "fig10a": Scenario(speed_mps=1.0, road=a, bridge=br, wheel=disk, runout_m=1.0),
-        "fig10e": Scenario(speed_mps=1.0, road=e, bridge=br, wheel=disk, runout_m=1.0),
-        "fig13s": Scenario(speed_mps=2.0, road=None, bridge=br, runout_m=1.0),
-        "fig13a": Scenario(speed_mps=2.0, road=a, bridge=br, wheel=disk, runout_m=1.0),
-    }
-
-
-def simulate_figure_crossings(cfg) -> Dict[str, object]:
-    from cp_sim.study import noise_seed_for, scenario
-    from cp_sim.vbi import simulate_batch
-    scs = figure_scenarios(cfg)
-    seed = cfg.seeds[0]
-    scs["fig19"] = scenario(cfg, 7.0, None, 0.0, seed, noise_seed_for(seed, 7.0, 0))
-    return dict(zip(scs, simulate_batch(list(scs.values()))))
 
 
 def _spec(x, fs, fmax=20.0, fnorm_min=0.0):
