@@ -18,10 +18,13 @@ say() { printf '[setup] %s\n' "$*" >&2; }
 
 hash_files() { cat "$@" 2>/dev/null | sha256sum | cut -d' ' -f1; }
 
-# A real ros2 is one that is not our own launcher.
+# A real ros2 is one that is not a launcher of ours: neither this venv's nor, with another
+# checkout's venv activated, one that is our launcher script (its docstring says so).
 real_ros2=""
 while IFS= read -r candidate; do
-    if [ "$candidate" != "$VENV/bin/ros2" ]; then real_ros2="$candidate"; break; fi
+    if [ "$(readlink -f "$candidate")" = "$(readlink -f "$VENV/bin/ros2" 2>/dev/null)" ]; then continue; fi
+    if sed -n 1,5p "$candidate" 2>/dev/null | grep -q 'command for machines without ros2cli'; then continue; fi
+    real_ros2="$candidate"; break
 done < <(type -ap ros2 2>/dev/null || true)
 
 if [ -n "$real_ros2" ]; then
