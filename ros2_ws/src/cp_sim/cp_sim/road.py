@@ -136,7 +136,8 @@ class RoadProfile:
         return self.antiderivative(b) - self.antiderivative(a)
 
 
-def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: float) -> RoadProfile:
+def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: float,
+                     lateral_offset_m: float = 0.0) -> RoadProfile:
     """Realise the ISO 8608 profile over [x_start, x_end] (random phases, seeded).
 
     r(x) = Σ_k A_k cos(2π n_k x + φ_k), A_k = sqrt(2 Gd(n_k) Δn), φ_k ~ U[0, 2π),
@@ -160,6 +161,8 @@ def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: fl
     amp = np.sqrt(2.0 * params.psd_m3(n_k) * dn)
     rng = np.random.default_rng(params.seed)
     phase = rng.uniform(0.0, 2 * np.pi, size=n_k.size)
+    if lateral_offset_m != 0.0:
+        raise NotImplementedError("lateral offset")
     coef = 0.5 * N * amp * np.exp(1j * (phase + 2 * np.pi * np.arange(n_k.size) * ((j0 % N) / N)))
     coef[0] = 0.0
     coef[-1] = 0.0  # Nyquist bin (never inside the ISO band at these spacings)

@@ -21,16 +21,28 @@ of a constant matrix. Because the speed is constant the contact kinematics g_k, 
 known before integrating, so Sherman–Morrison with K̂0⁻¹ precomputed turns each step into
 a few small matvecs (``simulate_batch`` runs many crossings in one vectorised loop).
 
+Several axles (vehicle.HalfCar: two contacts, the rear axle at x − wheelbase in the front
+wheel's track) add one such term per contact j: K̂_k = K̂0 + G_k A G_kᵀ with
+G_k = [g_1 … g_c] (m × c), A = diag(α_j), load −Σ_j W_j [φ(x_cj); 0] − Σ_j g_j kT_j h_j.
+Woodbury replaces Sherman–Morrison: with U = K̂0⁻¹ G,
+
+    K̂_k⁻¹ r = K̂0⁻¹ r − U S (Gᵀ K̂0⁻¹ r),   S = (I + A GᵀU)⁻¹ A   (c × c "capacitance"),
+
+which for c = 1 is the scalar s = α / (1 + α gᵀu) of the single-axle solver.
+
 ``dense_reference.py`` integrates the same equations on the full FE DOFs by assembling
 and solving the coupled matrix every step; tests/test_vbi.py checks the two agree.
 
-Defaults: the vehicle starts ``approach_m`` = 10 m before the bridge on the same rough
+Defaults: the (front) axle starts ``approach_m`` = 10 m before the bridge on the same rough
 road (rigid ground), at rest in its static equilibrium; ≥ 10 m lets the body-bounce
 transient (ζ ≈ 0.15, τ ≈ 0.56 s) decay by e⁻⁹ at 2 m/s before the bridge. ``n_modes`` = 10
 bridge modes (up to ≈ 570 Hz) — against all 40 FE modes (tests/test_vbi.py) the vehicle
 and CP accelerations differ by ≈ 3e-5 of their peak, the bridge acceleration under the tyre
 by ≈ 1 % (higher modes feed it). The tyre is a linear spring that may pull (no lift-off):
-check ``tyre_force_n > 0`` for very rough roads.
+check ``tyre_force_n > 0`` for very rough roads. For a two-axle vehicle the front axle runs
+from −approach to L + wheelbase + runout, so the rear axle crosses the whole bridge too.
+``road_lateral_offset_m`` realises the road at a lateral offset from the reference track
+(wheel-path wander; road.py, isotropic surface).
 
 Derived signals: ``cp_acc_mps2`` and ``profile_acc_mps2`` are second central differences
 of the sampled u_cp(t) and h(x(t)) — independent of the vehicle equations (so the Eq. 5
@@ -39,6 +51,7 @@ the disk's contact jumps; ``bridge_acc_at_contact_mps2`` = Σ φ_i(x_c) q̈_i fr
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Union
@@ -50,10 +63,10 @@ from cp_sim.bridge_fe import BridgeParams
 from cp_sim.damage import Crack
 from cp_sim.noise import add_noise
 from cp_sim.road import RoadParams, generate_profile
-from cp_sim.vehicle import MovingForce, QuarterCar, SprungMass
+from cp_sim.vehicle import HalfCar, MovingForce, QuarterCar, SprungMass
 from cp_sim.wheel import Wheel, contact
 
-Vehicle = Union[QuarterCar, SprungMass, MovingForce]
+Vehicle = Union[QuarterCar, SprungMass, MovingForce, HalfCar]
 GRAVITY_MPS2 = 9.80665
 
 
@@ -79,6 +92,7 @@ class Scenario:
     runout_m: float = 5.0
     n_modes: int = 10
     gravity_mps2: float = GRAVITY_MPS2
+    road_lateral_offset_m: float = 0.0
 
     def __post_init__(self):
         if not np.isfinite(self.speed_mps) or not 0.01 <= self.speed_mps <= 100:
@@ -96,24 +110,38 @@ class Scenario:
             raise ValueError(f"n_modes={self.n_modes!r}: must be an integer in [1, {n_free}]")
         if not np.isfinite(self.gravity_mps2) or self.gravity_mps2 < 0:
             raise ValueError(f"gravity_mps2={self.gravity_mps2!r}: must be >= 0")
-        if not isinstance(self.vehicle, (QuarterCar, SprungMass, MovingForce)):
-            raise ValueError(f"vehicle={self.vehicle!r}: must be QuarterCar, SprungMass or MovingForce")
+        if not isinstance(self.vehicle, (QuarterCar, SprungMass, MovingForce, HalfCar)):
+            raise ValueError(f"vehicle={self.vehicle!r}: must be QuarterCar, SprungMass, MovingForce or HalfCar")
+        y = self.road_lateral_offset_m
+        if not np.isfinite(y) or abs(y) > 10.0:
+            raise ValueError(f"road_lateral_offset_m={y!r}: must be in [-10, 10] m")
 
     @property
     def dt_s(self) -> float:
         return 1.0 / self.fs_hz
 
     @property
+    def wheelbase_m(self) -> float:
+        """Front-to-last-axle distance (0 for single-axle vehicles)."""
+        return -float(min(self.vehicle.axle_offsets_m))
+
+    @property
     def n_steps(self) -> int:
-        """Samples from x = −approach to x = L + runout inclusive."""
-        track = self.approach_m + self.bridge.length_m + self.runout_m
+        """Samples from x = −approach to x = L + wheelbase + runout inclusive (front axle)."""
+        track = self.approach_m + self.bridge.length_m + self.wheelbase_m + self.runout_m
         return int(np.floor(track / (self.speed_mps * self.dt_s) + 1e-9)) + 1
 
 
 @dataclass(frozen=True)
 class Crossing:
     """One crossing, one sample per time step. Accelerations exclude gravity (the ROS node
-    adds +g per REP-145); ``*_meas_*`` carry the measurement noise, the rest are true."""
+    adds +g per REP-145); ``*_meas_*`` carry the measurement noise, the rest are true.
+
+    The unprefixed fields are the FRONT axle (x_m = front axle position, body = body point
+    above the front axle). ``rear_*`` are the same signals of the rear axle of a two-axle
+    vehicle (None otherwise); noise is independent per measured signal (std = noise_ratio ×
+    that signal's rms), drawn in the order body, axle, rear body, rear axle from noise_seed.
+    """
 
     t_s: np.ndarray
     x_m: np.ndarray                      # axle position past the bridge entry (neg. before)
@@ -135,6 +163,20 @@ class Crossing:
     fs_hz: float
     speed_mps: float
     scenario: Scenario
+    wheelbase_m: Optional[float] = None          # two-axle vehicles only (else None)
+    rear_x_m: Optional[np.ndarray] = None        # = x_m − wheelbase_m
+    rear_contact_x_m: Optional[np.ndarray] = None
+    rear_on_bridge: Optional[np.ndarray] = None  # 0 <= rear_x_m <= L
+    rear_body_acc_mps2: Optional[np.ndarray] = None   # body point above the rear axle
+    rear_axle_acc_mps2: Optional[np.ndarray] = None
+    rear_body_acc_meas_mps2: Optional[np.ndarray] = None
+    rear_axle_acc_meas_mps2: Optional[np.ndarray] = None
+    rear_cp_disp_m: Optional[np.ndarray] = None
+    rear_cp_acc_mps2: Optional[np.ndarray] = None
+    rear_bridge_acc_at_contact_mps2: Optional[np.ndarray] = None
+    rear_profile_m: Optional[np.ndarray] = None
+    rear_profile_acc_mps2: Optional[np.ndarray] = None
+    rear_tyre_force_n: Optional[np.ndarray] = None
 
 
 # ---------------------------------------------------------------------------
@@ -147,11 +189,43 @@ def _modal(bridge: BridgeParams, crack: Optional[Crack], n_modes: int) -> bridge
 
 
 @dataclass(frozen=True)
+class Axles:
+    """What the solver needs per axle / contact j (front first), from any vehicle model.
+
+    ``tyre_dofs[j]`` is the vehicle DOF index the tyre spring acts on (−1: none, the moving
+    force), ``body_dofs[j]`` the body point above the axle (−1: none)."""
+
+    offsets_m: tuple
+    tyre_dofs: tuple
+    body_dofs: tuple
+    kT: np.ndarray
+    cT: np.ndarray
+    W: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.offsets_m)
+
+
+def axles(v: Vehicle, gravity_mps2: float = GRAVITY_MPS2) -> Axles:
+    def idx(t):
+        return tuple(-1 if d is None else int(d) for d in t)
+    return Axles(tuple(float(o) for o in v.axle_offsets_m), idx(v.tyre_dofs), idx(v.body_dofs),
+                 np.array(v.tyre_stiffnesses_n_per_m, dtype=float),
+                 np.array(v.tyre_dampings_n_s_per_m, dtype=float),
+                 np.array(v.static_axle_loads_n(gravity_mps2), dtype=float))
+
+
+@dataclass(frozen=True)
 class Kinematics:
-    """Contact kinematics known before integration (constant speed)."""
+    """Contact kinematics known before integration (constant speed).
+
+    ``t_s``, ``x_m`` (front axle) are (n,); the per-contact arrays are (c, n), row j = axle j
+    at x_m + offset_j."""
 
     t_s: np.ndarray
     x_m: np.ndarray
+    axle_x_m: np.ndarray
     contact_x_m: np.ndarray
     contact_on_bridge: np.ndarray
     h_m: np.ndarray
@@ -159,30 +233,50 @@ class Kinematics:
 
 
 def kinematics(sc: Scenario) -> Kinematics:
-    """The contact path of a scenario. It depends on the road, wheel, speed and track only,
-    so crossings that differ in the bridge's damage share one (cached; arrays read-only)."""
+    """The contact paths of a scenario. They depend on the road, wheel, speed, track and axle
+    offsets only, so crossings that differ in the bridge's damage share one (cached;
+    arrays read-only)."""
     return _kinematics(sc.road, sc.wheel, sc.speed_mps, sc.fs_hz, sc.approach_m, sc.runout_m,
-                       sc.bridge.length_m, sc.n_steps)
+                       sc.bridge.length_m, sc.n_steps, tuple(float(o) for o in sc.vehicle.axle_offsets_m),
+                       float(sc.road_lateral_offset_m))
 
 
 @functools.lru_cache(maxsize=16)
-def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n) -> Kinematics:
+def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n,
+                offsets=(0.0,), lateral_m=0.0) -> Kinematics:
     t = np.arange(n) * (1.0 / fs_hz)
     x = -approach_m + speed_mps * t
     reach = wheel.reach_m
-    prof = generate_profile(road, x[0] - reach - 0.05, x[-1] + reach + 0.05)
-    c = contact(wheel, prof, x)
-    onb = (c.contact_x_m >= 0.0) & (c.contact_x_m <= length_m)
-    kin = Kinematics(t, x, c.contact_x_m, onb, c.h_m, speed_mps * c.dh_dx)
-    for arr in (kin.t_s, kin.x_m, kin.contact_x_m, kin.contact_on_bridge, kin.h_m, kin.hdot_mps):
-        arr.flags.writeable = False
+    prof = generate_profile(road, x[0] + min(offsets) - reach - 0.05, x[-1] + reach + 0.05,
+                            lateral_offset_m=lateral_m)
+    # Every axle reads the same road profile at its own position (the rear wheel runs in
+    # the front wheel's track).
+    xa = np.stack([x + o for o in offsets])
+    cs = [contact(wheel, prof, xj) for xj in xa]
+    xc = np.stack([c.contact_x_m for c in cs])
+    onb = (xc >= 0.0) & (xc <= length_m)
+    kin = Kinematics(t, x, xa, xc, onb, np.stack([c.h_m for c in cs]),
+                     np.stack([speed_mps * c.dh_dx for c in cs]))
+    for f in dataclasses.fields(kin):
+        getattr(kin, f.name).flags.writeable = False
     return kin
 
 
 def vehicle_blocks(v: Vehicle):
-    """(Mv, Cv, Kv without tyre, kT, cT) of the vehicle DOFs."""
+    """(Mv, Cv, Kv without tyres, kT, cT) of the vehicle DOFs (kT, cT of the front axle)."""
     return (v.mass_matrix(), v.damping_matrix_without_tyre(), v.stiffness_matrix_without_tyre(),
-            float(v.tyre_stiffness_n_per_m), float(v.tyre_damping_n_s_per_m))
+            float(v.tyre_stiffnesses_n_per_m[0]), float(v.tyre_dampings_n_s_per_m[0]))
+
+
+def contact_rows(ax: Axles, gb: np.ndarray, nv: int) -> np.ndarray:
+    """G rows g_j = [φ(x_cj); −e_tyre_j] for every step: (c, n, nb + nv)."""
+    c, n, nb = gb.shape
+    g = np.zeros((c, n, nb + nv))
+    g[:, :, :nb] = gb
+    for j, td in enumerate(ax.tyre_dofs):
+        if td >= 0:
+            g[j, :, nb + td] = -1.0
+    return g
 
 
 def _second_difference(y: np.ndarray, fs: float) -> np.ndarray:
@@ -201,51 +295,83 @@ def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.nd
                    freqs_hz: np.ndarray) -> Crossing:
     """Derive the reported signals from state histories Z, V, A (n, nb + nv).
 
-    ``gb`` (n, nb) maps bridge coordinates to the deflection at the contact (zero rows off
+    ``gb`` (c, n, nb) maps bridge coordinates to the deflection at contact j (zero rows off
     the bridge), ``mid_row`` (nb,) to the midspan deflection.
     """
     veh = sc.vehicle
-    nv = veh.n_dof
-    W = veh.gross_weight_n(sc.gravity_mps2)
-    kT, cT = float(veh.tyre_stiffness_n_per_m), float(veh.tyre_damping_n_s_per_m)
-    w_c = np.einsum("ki,ki->k", gb, Z[:, :nb])
-    acc_c = np.einsum("ki,ki->k", gb, A[:, :nb])
-    cp_disp = w_c + kin.h_m
-    if nv > 0:
-        yW = Z[:, nb + nv - 1]
-        P = W + kT * (cp_disp - yW)
-        if cT != 0.0 and V is not None:
-            P = P + cT * (np.einsum("ki,ki->k", gb, V[:, :nb]) + kin.hdot_mps - V[:, nb + nv - 1])
-        axle = A[:, nb + nv - 1].copy()
-    else:
-        P = np.full(kin.t_s.size, W)
-        axle = None
-    body = A[:, nb].copy() if nv == 2 else None
+    ax = axles(veh, sc.gravity_mps2)
     rng = np.random.default_rng(sc.noise_seed)
-    body_meas = add_noise(body, sc.noise_ratio, rng) if body is not None else None
-    axle_meas = add_noise(axle, sc.noise_ratio, rng) if axle is not None else None
+    per = []
+    for j in range(ax.n):
+        w_c = np.einsum("ki,ki->k", gb[j], Z[:, :nb])
+        acc_c = np.einsum("ki,ki->k", gb[j], A[:, :nb])
+        cp_disp = w_c + kin.h_m[j]
+        td, bd = ax.tyre_dofs[j], ax.body_dofs[j]
+        if td >= 0:
+            yW = Z[:, nb + td]
+            P = ax.W[j] + ax.kT[j] * (cp_disp - yW)
+            if ax.cT[j] != 0.0 and V is not None:
+                P = P + ax.cT[j] * (np.einsum("ki,ki->k", gb[j], V[:, :nb]) + kin.hdot_mps[j]
+                                    - V[:, nb + td])
+            axle = A[:, nb + td].copy()
+        else:
+            P = np.full(kin.t_s.size, ax.W[j])
+            axle = None
+        body = A[:, nb + bd].copy() if bd >= 0 else None
+        # independent noise per measured signal, drawn in a fixed order from one seed
+        body_meas = add_noise(body, sc.noise_ratio, rng) if body is not None else None
+        axle_meas = add_noise(axle, sc.noise_ratio, rng) if axle is not None else None
+        per.append(dict(w_c=w_c, acc_c=acc_c, cp_disp=cp_disp, P=P, axle=axle, body=body,
+                        body_meas=body_meas, axle_meas=axle_meas))
     L = sc.bridge.length_m
+    f = per[0]
+    rear = {}
+    if ax.n > 1:
+        r = per[-1]
+        xr = kin.axle_x_m[-1]
+        rear = dict(
+            wheelbase_m=sc.wheelbase_m, rear_x_m=xr, rear_contact_x_m=kin.contact_x_m[-1],
+            rear_on_bridge=(xr >= 0.0) & (xr <= L),
+            rear_body_acc_mps2=r["body"], rear_axle_acc_mps2=r["axle"],
+            rear_body_acc_meas_mps2=r["body_meas"], rear_axle_acc_meas_mps2=r["axle_meas"],
+            rear_cp_disp_m=r["cp_disp"], rear_cp_acc_mps2=_second_difference(r["cp_disp"], sc.fs_hz),
+            rear_bridge_acc_at_contact_mps2=r["acc_c"], rear_profile_m=kin.h_m[-1],
+            rear_profile_acc_mps2=_second_difference(kin.h_m[-1], sc.fs_hz),
+            rear_tyre_force_n=r["P"])
     return Crossing(
-        t_s=kin.t_s, x_m=kin.x_m, contact_x_m=kin.contact_x_m,
+        t_s=kin.t_s, x_m=kin.x_m, contact_x_m=kin.contact_x_m[0],
         on_bridge=(kin.x_m >= 0.0) & (kin.x_m <= L),
-        body_acc_mps2=body, axle_acc_mps2=axle,
-        body_acc_meas_mps2=body_meas, axle_acc_meas_mps2=axle_meas,
-        cp_disp_m=cp_disp, cp_acc_mps2=_second_difference(cp_disp, sc.fs_hz),
-        bridge_acc_at_contact_mps2=acc_c, bridge_disp_at_contact_m=w_c,
-        profile_m=kin.h_m, profile_acc_mps2=_second_difference(kin.h_m, sc.fs_hz),
-        tyre_force_n=P, bridge_midspan_disp_m=Z[:, :nb] @ mid_row,
+        body_acc_mps2=f["body"], axle_acc_mps2=f["axle"],
+        body_acc_meas_mps2=f["body_meas"], axle_acc_meas_mps2=f["axle_meas"],
+        cp_disp_m=f["cp_disp"], cp_acc_mps2=_second_difference(f["cp_disp"], sc.fs_hz),
+        bridge_acc_at_contact_mps2=f["acc_c"], bridge_disp_at_contact_m=f["w_c"],
+        profile_m=kin.h_m[0], profile_acc_mps2=_second_difference(kin.h_m[0], sc.fs_hz),
+        tyre_force_n=f["P"], bridge_midspan_disp_m=Z[:, :nb] @ mid_row,
         frequencies_hz=np.asarray(freqs_hz), fs_hz=float(sc.fs_hz), speed_mps=float(sc.speed_mps),
-        scenario=sc)
+        scenario=sc, **rear)
 
 
-def initial_state(M, K0, C0, g0, b0, W, kT, cT, h0, hdot0, nb, nv):
-    """Vehicle at rest in static equilibrium at road level h0; consistent acceleration."""
+def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv):
+    """Vehicle at rest in static equilibrium on rigid ground at road levels h0 (per contact);
+    consistent acceleration. ``G0`` (c, m) contact rows, ``B0`` (m,) the static load vector
+    Σ_j W_j [φ(x_cj); 0]."""
     m = nb + nv
     z0 = np.zeros(m)
-    z0[nb:] = h0
+    h0 = np.asarray(h0, dtype=float)
+    if np.all(h0 == h0[0]):
+        z0[nb:] = h0[0]  # a rigid translation: suspensions unstretched, tyres at static load
+    else:
+        # (Kv + Σ kT e eᵀ) y = Σ kT h e: the body pitches to meet both road levels
+        Kv = K0[nb:, nb:].copy()
+        rhs = np.zeros(nv)
+        for j, td in enumerate(ax.tyre_dofs):
+            if td >= 0:
+                Kv[td, td] += ax.kT[j]
+                rhs[td] += ax.kT[j] * h0[j]
+        z0[nb:] = np.linalg.solve(Kv, rhs)
     v0 = np.zeros(m)
-    F0 = -W * b0 - g0 * (kT * h0 + cT * hdot0)
-    r = F0 - K0 @ z0 - kT * g0 * (g0 @ z0) - C0 @ v0 - cT * g0 * (g0 @ v0)
+    F0 = -B0 - G0.T @ (ax.kT * h0 + ax.cT * np.asarray(hdot0))
+    r = F0 - K0 @ z0 - G0.T @ (ax.kT * (G0 @ z0)) - C0 @ v0 - G0.T @ (ax.cT * (G0 @ v0))
     a0 = np.linalg.solve(M, r)
     return z0, v0, a0
 
@@ -265,7 +391,10 @@ class _Prepared:
         veh = sc.vehicle
         nv = veh.n_dof
         self.nb, self.nv, self.m = nb, nv, nb + nv
-        Mv, Cv, Kv, kT, cT = vehicle_blocks(veh)
+        ax = axles(veh, sc.gravity_mps2)
+        self.ax = ax
+        self.nc = ax.n
+        Mv, Cv, Kv = veh.mass_matrix(), veh.damping_matrix_without_tyre(), veh.stiffness_matrix_without_tyre()
         m = self.m
         M = np.zeros((m, m)); C0 = np.zeros((m, m)); K0 = np.zeros((m, m))
         M[:nb, :nb] = np.eye(nb)
@@ -278,31 +407,29 @@ class _Prepared:
         Ainv = np.linalg.inv(Khat0)
         self.Ainv = Ainv
         self.P = np.hstack([Ainv @ (self.c0 * M + self.c2 * C0), Ainv @ (self.c1 * M + C0), Ainv @ M])
-        self.kT, self.cT = kT, cT
-        self.alpha = kT + self.c2 * cT
-        self.W = veh.gross_weight_n(sc.gravity_mps2)
+        self.kT, self.cT = float(ax.kT[0]), float(ax.cT[0])
+        self.alpha = ax.kT + self.c2 * ax.cT                 # (c,)
+        self.W = float(ax.W[0])
         kin = kinematics(sc)
         self.kin = kin
-        gb = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, kin.contact_x_m)
+        gb = np.stack([bridge_fe.modal_rows(sc.bridge, mm.shapes_full, xc) for xc in kin.contact_x_m])
         gb[~kin.contact_on_bridge] = 0.0
-        self.gb = gb
+        self.gb = gb                                         # (c, n, nb)
         self.mid_row = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, [0.5 * sc.bridge.length_m])[0]
         self.n = kin.t_s.size
         self.M, self.K0, self.C0 = M, K0, C0
-        g0 = self.g_rows(0, 1)[0]
-        b0 = np.concatenate([gb[0], np.zeros(nv)])
-        self.z0, self.v0, self.a0 = initial_state(M, K0, C0, g0, b0, self.W, kT, cT,
-                                                  kin.h_m[0], kin.hdot_mps[0], nb, nv)
+        G0 = contact_rows(ax, gb[:, :1], nv)[:, 0]
+        B0 = np.concatenate([ax.W @ gb[:, 0], np.zeros(nv)])
+        self.z0, self.v0, self.a0 = initial_state(M, K0, C0, G0, B0, ax, kin.h_m[:, 0],
+                                                  kin.hdot_mps[:, 0], nb, nv)
 
     def g_rows(self, k0, k1):
-        g = np.zeros((k1 - k0, self.m))
-        g[:, :self.nb] = self.gb[k0:k1]
-        if self.nv:
-            g[:, -1] = -1.0
-        return g
+        """Rows g_k of the single (first) contact for steps k0..k1-1."""
+        return contact_rows(self.ax, self.gb[:1, k0:k1], self.nv)[0]
 
     def chunk(self, k0, k1):
-        """Per-step vectors of the folded update for steps k0..k1-1 (zero-padded past the end).
+        """Per-step vectors of the folded update for steps k0..k1-1 (zero-padded past the end),
+        single contact (used by the tyre-dashpot path).
 
         With y = P x + f_k (x = [z; v; a]), Sherman–Morrison z⁺ = y − s_k u_k (g_kᵀ y) and the
         Newmark updates x⁺ = E z⁺ + D x, E = [I; 2/Δt I; 4/Δt² I], the whole step is
@@ -310,7 +437,8 @@ class _Prepared:
             x⁺ = Q x + e_k − w_k (p_kᵀ x),   Q = E P + D,  p_k = Pᵀ g_k,  w_k = s_k E u_k,
             e_k = E f_k − w_k (g_kᵀ f_k)
 
-        (cT = 0). Returns (g, u, s, f, p, w, e) with leading axis = step.
+        (cT = 0; with c contacts w_k, p_k become 3m × c and s_k the c × c matrix S_k, see
+        ``_GroupConstants.chunk``). Returns (g, u, s, f, p, w, e) with leading axis = step.
         """
         k1c = min(k1, self.n)
         nk = k1 - k0
@@ -320,10 +448,10 @@ class _Prepared:
             gg = self.g_rows(k0, k1c)
             g[:k1c - k0] = gg
             kin = self.kin
-            F[:k1c - k0, :self.nb] = -self.W * self.gb[k0:k1c]
-            F[:k1c - k0] -= gg * (self.kT * kin.h_m[k0:k1c] + self.cT * kin.hdot_mps[k0:k1c])[:, None]
+            F[:k1c - k0, :self.nb] = -self.W * self.gb[0, k0:k1c]
+            F[:k1c - k0] -= gg * (self.kT * kin.h_m[0, k0:k1c] + self.cT * kin.hdot_mps[0, k0:k1c])[:, None]
         u = g @ self.Ainv.T
-        s = self.alpha / (1.0 + self.alpha * np.einsum("ki,ki->k", g, u))
+        s = self.alpha[0] / (1.0 + self.alpha[0] * np.einsum("ki,ki->k", g, u))
         f = F @ self.Ainv.T
         p = g @ self.P                                   # rows = (Pᵀ g_k)ᵀ
         w = s[:, None] * self._E(u)
@@ -354,14 +482,14 @@ def simulate(scenario: Scenario) -> Crossing:
 
 def simulate_batch(scenarios: Sequence[Scenario], chunk_steps: int = 4096) -> List[Crossing]:
     """Simulate many crossings together, one vectorised Newmark loop per group of equal
-    state size. Crossings of different length share the loop: they are sorted by step count
-    and the loop advances only the still-running prefix."""
+    state size and contact layout. Crossings of different length share the loop: they are
+    sorted by step count and the loop advances only the still-running prefix."""
     scenarios = list(scenarios)
     out: List[Optional[Crossing]] = [None] * len(scenarios)
     preps = [_Prepared(sc) for sc in scenarios]
     groups: dict = {}
     for i, p in enumerate(preps):
-        groups.setdefault((p.nb, p.nv), []).append(i)
+        groups.setdefault((p.nb, p.nv, p.ax.tyre_dofs), []).append(i)
     for idx in groups.values():
         idx = sorted(idx, key=lambda i: -preps[i].n)
         res = _run_group([preps[i] for i in idx], chunk_steps)
@@ -371,64 +499,82 @@ def simulate_batch(scenarios: Sequence[Scenario], chunk_steps: int = 4096) -> Li
 
 
 class _GroupConstants:
-    """Per-crossing constants stacked over a group (same bridge-mode and vehicle DOF counts),
-    so the per-step vectors of the folded update can be built for all crossings at once."""
+    """Per-crossing constants stacked over a group (same bridge-mode count, vehicle DOFs and
+    tyre DOFs), so the per-step vectors of the folded update are built for all at once."""
 
     def __init__(self, preps: List[_Prepared]):
-        nb, nv, m = preps[0].nb, preps[0].nv, preps[0].m
-        self.nb, self.nv, self.m = nb, nv, m
+        nb, nv, m, nc = preps[0].nb, preps[0].nv, preps[0].m, preps[0].nc
+        self.nb, self.nv, self.m, self.nc = nb, nv, m, nc
+        self.tyre_dofs = preps[0].ax.tyre_dofs
+        B = len(preps)
         P = np.stack([p.P for p in preps])                    # (B, m, 3m)
         Ainv = np.stack([p.Ainv for p in preps])              # (B, m, m)
-        self.Pg = np.ascontiguousarray(P[:, :nb, :])          # p = gbᵀ P_b − P_W
+        self.Pg = np.ascontiguousarray(P[:, :nb, :])          # p_j = gb_jᵀ P_b − P_tyre_j
         self.AbT = np.ascontiguousarray(Ainv[:, :, :nb].transpose(0, 2, 1))
-        if nv:
-            self.pc = -P[:, m - 1, :]
-            self.uc = -Ainv[:, :, m - 1]
-        else:
-            self.pc = np.zeros((len(preps), 3 * m))
-            self.uc = np.zeros((len(preps), m))
-        self.alpha = np.array([p.alpha for p in preps])
-        self.W = np.array([p.W for p in preps])
-        self.kT = np.array([p.kT for p in preps])
+        self.pc = np.zeros((B, nc, 3 * m))
+        self.uc = np.zeros((B, nc, m))
+        for j, td in enumerate(self.tyre_dofs):
+            if td >= 0:
+                self.pc[:, j] = -P[:, nb + td, :]
+                self.uc[:, j] = -Ainv[:, :, nb + td]
+        self.alpha = np.stack([p.alpha for p in preps])      # (B, c)
+        self.W = np.stack([p.ax.W for p in preps])            # (B, c)
+        self.kT = np.stack([p.ax.kT for p in preps])          # (B, c)
         self.c0 = np.array([p.c0 for p in preps])
         self.c2 = np.array([p.c2 for p in preps])
         self.Q = np.stack([p.Q for p in preps])               # (B, 3m, 3m)
 
     def chunk(self, preps, k0, k1):
-        """(p, w, e), each (k1−k0, na, 3m), for the first na = len(preps) crossings; steps past
-        a crossing's end keep the vehicle on flat ground (results discarded)."""
-        na, nk, nb, nv, m = len(preps), k1 - k0, self.nb, self.nv, self.m
-        GB = np.zeros((na, nk, nb))
-        H = np.zeros((na, nk))
+        """(p, w, e): p, w (k1−k0, na, c, 3m), e (k1−k0, na, 3m), for the first na crossings;
+        steps past a crossing's end keep the vehicle on flat ground (results discarded).
+
+        Rank-c fold (Woodbury): U = K̂0⁻¹ G, S = (I + A GᵀU)⁻¹ A, f = K̂0⁻¹ F,
+            x⁺ = Q x + e − W (pᵀ x),  p = Pᵀ G,  W = E U S,  e = E f − W (Gᵀ f).
+        """
+        na, nk, nb, nv, m, nc = len(preps), k1 - k0, self.nb, self.nv, self.m, self.nc
+        GB = np.zeros((na, nc, nk, nb))
+        H = np.zeros((na, nc, nk))
         for i, pr in enumerate(preps):
             e = min(k1, pr.n)
-            GB[i, :e - k0] = pr.gb[k0:e]
-            H[i, :e - k0] = pr.kin.h_m[k0:e]
-        H *= self.kT[:na, None]
-        ub = np.matmul(GB, self.AbT[:na])                     # K̂0⁻¹ [gb; 0]
-        u = ub + self.uc[:na, None, :]                        # K̂0⁻¹ g
-        f = -self.W[:na, None, None] * ub - u * H[:, :, None]  # K̂0⁻¹ F (cT = 0)
+            GB[i, :, :e - k0] = pr.gb[:, k0:e]
+            H[i, :, :e - k0] = pr.kin.h_m[:, k0:e]
+        H *= self.kT[:na, :, None]
+        ub = np.matmul(GB, self.AbT[:na, None])               # K̂0⁻¹ [gb_j; 0]  (na, c, nk, m)
+        u = ub + self.uc[:na, :, None, :]                     # K̂0⁻¹ g_j
+        f = -np.einsum("bc,bckm->bkm", self.W[:na], ub) - np.einsum("bckm,bck->bkm", u, H)
 
-        def gdot(v):  # gᵀv with g = [gb; −e_W]
-            r = np.einsum("bki,bki->bk", GB, v[:, :, :nb])
-            return r - v[:, :, m - 1] if nv else r
+        def gdot(j, v):  # g_jᵀ v with g_j = [gb_j; −e_tyre_j], v (..., nk, m)
+            r = np.einsum("bki,b...ki->b...k", GB[:, j], v[..., :nb])
+            td = self.tyre_dofs[j]
+            return r - v[..., nb + td] if td >= 0 else r
 
-        a = self.alpha[:na, None]
-        s = a / (1.0 + a * gdot(u))
-        gf = gdot(f)
-        p = np.matmul(GB, self.Pg[:na]) + self.pc[:na, None, :]
-        c2 = self.c2[:na, None, None]
-        c0 = self.c0[:na, None, None]
-        w = np.concatenate([u, c2 * u, c0 * u], axis=2) * s[:, :, None]
-        e = np.concatenate([f, c2 * f, c0 * f], axis=2) - w * gf[:, :, None]
-        tr = lambda z: np.ascontiguousarray(z.transpose(1, 0, 2))  # noqa: E731
-        return tr(p), tr(w), tr(e)
+        a = self.alpha[:na]                                   # (na, c)
+        gf = np.stack([gdot(j, f) for j in range(nc)], axis=-1)            # (na, nk, c)
+        c2 = self.c2[:na, None, None, None]
+        c0 = self.c0[:na, None, None, None]
+        Eu = np.concatenate([u, c2 * u, c0 * u], axis=3)      # (na, c, nk, 3m)
+        if nc == 1:
+            s = a[:, :, None] / (1.0 + a[:, :, None] * gdot(0, u))        # (na, 1, nk)
+            w = Eu * s[:, :, :, None]                         # (na, 1, nk, 3m)
+        else:
+            Gu = np.stack([gdot(i, u) for i in range(nc)], axis=1)        # (na, i, j, nk) = g_iᵀu_j
+            Gu = Gu.transpose(0, 3, 1, 2)                     # (na, nk, i, j)
+            Cap = np.eye(nc) + a[:, None, :, None] * Gu       # I + A GᵀU
+            S = np.linalg.solve(Cap, np.broadcast_to(a[:, None, :, None] * np.eye(nc), Cap.shape))
+            w = np.einsum("bikx,bkij->bjkx", Eu, S)           # W_j = Σ_i E u_i S_ij
+        f3 = np.concatenate([f, self.c2[:na, None, None] * f, self.c0[:na, None, None] * f], axis=2)
+        e = f3 - np.einsum("bjkx,bkj->bkx", w, gf)
+        p = np.matmul(GB, self.Pg[:na, None]) + self.pc[:na, :, None, :]  # (na, c, nk, 3m)
+        return (np.ascontiguousarray(p.transpose(2, 0, 1, 3)), np.ascontiguousarray(w.transpose(2, 0, 1, 3)),
+                np.ascontiguousarray(e.transpose(1, 0, 2)))
 
 
 def _run_group(preps: List[_Prepared], chunk_steps: int) -> List[Crossing]:
     m = preps[0].m
     lengths = np.array([p.n for p in preps])
-    any_ct = any(p.cT != 0 for p in preps)
+    any_ct = any(np.any(p.ax.cT != 0) for p in preps)
+    if any_ct and preps[0].nc != 1:
+        raise ValueError("tyre damping: supported for single-axle vehicles only")
     X = np.stack([np.concatenate([p.z0, p.v0, p.a0]) for p in preps])  # (B, 3m)
     hist = [np.empty((p.n, 3 * m)) for p in preps]
     for i, p in enumerate(preps):
@@ -473,9 +619,9 @@ def _run_group(preps: List[_Prepared], chunk_steps: int) -> List[Crossing]:
 
 
 def _loop_single(Q, p, w, e, x, buf):
-    """One crossing: x⁺ = Q x + e_k − w_k (p_k · x); three numpy calls per step."""
+    """One crossing: x⁺ = Q x + e_k − W_k (p_kᵀ x) (p_k, W_k: c × 3m); numpy calls per step."""
     for j in range(p.shape[0]):
-        x = Q @ x + e[j] - w[j] * (p[j] @ x)
+        x = Q @ x + e[j] - (p[j] @ x) @ w[j]
         buf[j] = x
 
 
@@ -483,8 +629,8 @@ def _loop_batch(Q, p, w, e, X, buf):
     """Many crossings (B, ·): batched matvec per step, same folded update."""
     x = X[:, :, None].copy()
     for j in range(p.shape[0]):
-        px = np.matmul(p[j][:, None, :], x)                 # (B, 1, 1)
-        x = np.matmul(Q, x) + e[j][:, :, None] - w[j][:, :, None] * px
+        px = np.matmul(p[j], x)                             # (B, c, 1)
+        x = np.matmul(Q, x) + e[j][:, :, None] - np.matmul(w[j].transpose(0, 2, 1), px)
         buf[j] = x[:, :, 0]
 
 

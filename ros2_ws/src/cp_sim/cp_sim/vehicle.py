@@ -1,16 +1,42 @@
-"""Vehicle models (paper Table 2, Eq. 2, Fig. 3; sprung mass of Fig. 12).
+"""Vehicle models (paper Table 2, Eq. 2, Fig. 3; sprung mass of Fig. 12; a two-axle half car).
 
 Displacements are about the static equilibrium on flat rigid ground, z up. Every model
 exposes the same small interface to the solver (vbi.py):
 
 * ``mass_matrix()``, ``damping_matrix_without_tyre()``, ``stiffness_matrix_without_tyre()``
-  — vehicle DOFs only, the tyre excluded (the solver couples it to the contact point);
-* ``tyre_stiffness_n_per_m``, ``tyre_damping_n_s_per_m``; the tyre DOF is the last one;
-* ``gross_weight_n(g)`` — the static tyre force W.
+  — vehicle DOFs only, the tyres excluded (the solver couples each to its contact point);
+* per axle j (front first): ``axle_offsets_m`` (along the track, relative to the front
+  axle: 0, −wheelbase), ``tyre_dofs`` (the vehicle DOF the tyre spring acts on),
+  ``tyre_stiffnesses_n_per_m``, ``tyre_dampings_n_s_per_m``, ``static_axle_loads_n(g)``
+  (the static tyre force W_j), ``body_dofs`` (the body point above the axle, or None);
+* single-axle models keep ``tyre_stiffness_n_per_m``, ``tyre_damping_n_s_per_m`` (the tyre
+  DOF is the last one) and ``gross_weight_n(g)`` (= the one static tyre force).
+
+Half car (``HalfCar``) — two QuarterCar axles under one rigid body in bounce and pitch.
+DOFs y = (yF, yR, wF, wR): the body points above the front and rear axles (where the body
+IMUs sit, so they read them directly) and the two axles. With a = front axle to CG,
+b = CG to rear axle, l = a + b, body CG heave yc = (b yF + a yR)/l and pitch (nose up)
+θ = (yF − yR)/l, the body's kinetic energy ½ M ẏc² + ½ J θ̇² gives the body mass matrix in
+body-point coordinates (``body_mass_matrix()``)
+
+    Mb = M/l² [b², ab; ab, a²] + J/l² [1, −1; −1, 1]
+
+which is diagonal, diag(M b/l, M a/l), exactly when J = M a b (dynamic index r²/(ab) = 1,
+r = radius of gyration): then each end is the paper's quarter car with body mass M b/l
+(8900 kg for the default 17800 kg, CG midway). Suspension and tyre of each axle are the
+Table 2 values (kV, cV between body point and axle; kT between axle and road).
+
+Eq. 5 per axle holds for ANY pitch inertia: it uses only the axle equation
+    Mw ẅj + cV(ẇj − ẏj) + kV(wj − yj) = kT (u_cp,j − wj),
+whose suspension force is set by the body point yj above that axle, whatever the body does.
+The "summed" form u_cp,j = wj + (Mw ẅj + (Mb ÿ)_j)/kT needs the body row j of Mb, i.e. the
+general force split (Mb ÿ)_j = Mb[j, F] ÿF + Mb[j, R] ÿR — both body IMUs unless the
+dynamic index is 1.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import scipy.linalg
@@ -46,6 +72,20 @@ class QuarterCar:
 
     n_dof = 2
     tyre_damping_n_s_per_m = 0.0  # the paper's tyre is a pure spring
+    axle_offsets_m = (0.0,)
+    tyre_dofs = (1,)
+    body_dofs = (0,)
+
+    @property
+    def tyre_stiffnesses_n_per_m(self):
+        return (float(self.tyre_stiffness_n_per_m),)
+
+    @property
+    def tyre_dampings_n_s_per_m(self):
+        return (0.0,)
+
+    def static_axle_loads_n(self, gravity_mps2: float = 9.80665):
+        return (self.gross_weight_n(gravity_mps2),)
 
     @property
     def total_mass_kg(self) -> float:
@@ -91,6 +131,20 @@ class SprungMass:
         _check("damping_n_s_per_m", self.damping_n_s_per_m, allow_zero=True)
 
     n_dof = 1
+    axle_offsets_m = (0.0,)
+    tyre_dofs = (0,)
+    body_dofs = (None,)
+
+    @property
+    def tyre_stiffnesses_n_per_m(self):
+        return (float(self.stiffness_n_per_m),)
+
+    @property
+    def tyre_dampings_n_s_per_m(self):
+        return (float(self.damping_n_s_per_m),)
+
+    def static_axle_loads_n(self, gravity_mps2: float = 9.80665):
+        return (self.gross_weight_n(gravity_mps2),)
 
     @property
     def tyre_stiffness_n_per_m(self) -> float:
@@ -132,6 +186,14 @@ class MovingForce:
     n_dof = 0
     tyre_stiffness_n_per_m = 0.0
     tyre_damping_n_s_per_m = 0.0
+    axle_offsets_m = (0.0,)
+    tyre_dofs = (None,)   # the force acts on the bridge only
+    body_dofs = (None,)
+    tyre_stiffnesses_n_per_m = (0.0,)
+    tyre_dampings_n_s_per_m = (0.0,)
+
+    def static_axle_loads_n(self, gravity_mps2: float = 9.80665):
+        return (self.gross_weight_n(gravity_mps2),)
 
     def gross_weight_n(self, gravity_mps2: float = 9.80665) -> float:
         return self.force_n
@@ -144,3 +206,136 @@ class MovingForce:
 
     def stiffness_matrix_without_tyre(self) -> np.ndarray:
         return np.zeros((0, 0))
+
+
+@dataclass(frozen=True)
+class HalfCar:
+    """Two-axle vehicle: rigid body (bounce + pitch) on two Table 2 axles (module docstring).
+
+    DOFs (yF, yR, wF, wR): body points above the front / rear axle, front / rear axle.
+    ``front_axle_to_cg_m`` None = CG midway (a = b = wheelbase/2). Pitch inertia: explicit
+    ``pitch_inertia_kg_m2``, else J = dynamic_index · M a b (``dynamic_index`` default 1:
+    each end is the paper's quarter car, Eq. 5 per axle with the body IMU above that axle).
+    """
+
+    body_mass_kg: float = 17800.0
+    axle_mass_kg: float = 1100.0
+    suspension_stiffness_n_per_m: float = 2e6
+    suspension_damping_n_s_per_m: float = 4e4
+    tyre_stiffness_n_per_m: float = 3.5e6
+    wheelbase_m: float = 4.0
+    front_axle_to_cg_m: Optional[float] = None
+    pitch_inertia_kg_m2: Optional[float] = None
+    dynamic_index: float = 1.0
+
+    def __post_init__(self):
+        _check("body_mass_kg", self.body_mass_kg)
+        _check("axle_mass_kg", self.axle_mass_kg)
+        _check("suspension_stiffness_n_per_m", self.suspension_stiffness_n_per_m)
+        _check("suspension_damping_n_s_per_m", self.suspension_damping_n_s_per_m, allow_zero=True)
+        _check("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m)
+        _check("wheelbase_m", self.wheelbase_m)
+        if self.wheelbase_m > 50.0:
+            raise ValueError(f"wheelbase_m={self.wheelbase_m!r}: must be in (0, 50] m")
+        a = self.front_axle_to_cg_m
+        if a is not None and not (np.isfinite(a) and 0.0 < a < self.wheelbase_m):
+            raise ValueError(f"front_axle_to_cg_m={a!r}: must be in (0, wheelbase_m="
+                             f"{self.wheelbase_m!r}) m, or None for midway")
+        if self.pitch_inertia_kg_m2 is not None:
+            _check("pitch_inertia_kg_m2", self.pitch_inertia_kg_m2)
+        _check("dynamic_index", self.dynamic_index)
+
+    n_dof = 4
+    n_axles = 2
+    tyre_damping_n_s_per_m = 0.0  # the paper's tyre is a pure spring
+    tyre_dofs = (2, 3)
+    body_dofs = (0, 1)
+
+    @property
+    def a_m(self) -> float:
+        """Front axle to CG."""
+        return 0.5 * self.wheelbase_m if self.front_axle_to_cg_m is None else float(self.front_axle_to_cg_m)
+
+    @property
+    def b_m(self) -> float:
+        """CG to rear axle."""
+        return self.wheelbase_m - self.a_m
+
+    @property
+    def pitch_inertia(self) -> float:
+        """J about the CG, kg m² (explicit, or dynamic_index · M a b)."""
+        if self.pitch_inertia_kg_m2 is not None:
+            return float(self.pitch_inertia_kg_m2)
+        return self.dynamic_index * self.body_mass_kg * self.a_m * self.b_m
+
+    @property
+    def axle_offsets_m(self):
+        return (0.0, -float(self.wheelbase_m))
+
+    @property
+    def tyre_stiffnesses_n_per_m(self):
+        return (float(self.tyre_stiffness_n_per_m),) * 2
+
+    @property
+    def tyre_dampings_n_s_per_m(self):
+        return (0.0, 0.0)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.body_mass_kg + 2 * self.axle_mass_kg
+
+    def gross_weight_n(self, gravity_mps2: float = 9.80665) -> float:
+        return self.total_mass_kg * gravity_mps2
+
+    def static_axle_loads_n(self, gravity_mps2: float = 9.80665):
+        """(W_front, W_rear): body weight split by the lever rule, plus each axle's own."""
+        l, g = self.wheelbase_m, gravity_mps2
+        return (self.body_mass_kg * g * self.b_m / l + self.axle_mass_kg * g,
+                self.body_mass_kg * g * self.a_m / l + self.axle_mass_kg * g)
+
+    def body_mass_matrix(self) -> np.ndarray:
+        """Mb in body-point coordinates (yF, yR): M/l² [b², ab; ab, a²] + J/l² [1, −1; −1, 1]."""
+        a, b, l, M, J = self.a_m, self.b_m, self.wheelbase_m, self.body_mass_kg, self.pitch_inertia
+        t = np.array([b, a]) / l
+        d = np.array([1.0, -1.0]) / l
+        return M * np.outer(t, t) + J * np.outer(d, d)
+
+    def mass_matrix(self) -> np.ndarray:
+        Mm = np.zeros((4, 4))
+        Mm[:2, :2] = self.body_mass_matrix()
+        Mm[2, 2] = Mm[3, 3] = self.axle_mass_kg
+        return Mm
+
+    def _suspension(self, k) -> np.ndarray:
+        # kV (cV) between body point j and axle j, j = front, rear
+        S = np.zeros((4, 4))
+        for i, w in ((0, 2), (1, 3)):
+            S[i, i] += k; S[w, w] += k; S[i, w] -= k; S[w, i] -= k  # noqa: E702
+        return S
+
+    def damping_matrix_without_tyre(self) -> np.ndarray:
+        return self._suspension(self.suspension_damping_n_s_per_m)
+
+    def stiffness_matrix_without_tyre(self) -> np.ndarray:
+        return self._suspension(self.suspension_stiffness_n_per_m)
+
+    def matrices(self):
+        """(M, C, K) on rigid ground, tyres included in K."""
+        K = self.stiffness_matrix_without_tyre().copy()
+        K[2, 2] += self.tyre_stiffness_n_per_m
+        K[3, 3] += self.tyre_stiffness_n_per_m
+        return self.mass_matrix(), self.damping_matrix_without_tyre(), K
+
+    def undamped_frequencies_hz(self) -> np.ndarray:
+        """Bounce, pitch and the two axle hops on rigid ground (ascending). For dynamic
+        index 1 and the defaults: 1.887, 1.887, 11.35, 11.35 Hz (two uncoupled quarter cars)."""
+        M, _, K = self.matrices()
+        return np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)) / (2 * np.pi)
+
+    def quarter_car(self, axle: int = 0) -> QuarterCar:
+        """The quarter car of one axle (body mass = the diagonal of Mb; exact for index 1)."""
+        return QuarterCar(body_mass_kg=float(self.body_mass_matrix()[axle, axle]),
+                          axle_mass_kg=self.axle_mass_kg,
+                          suspension_stiffness_n_per_m=self.suspension_stiffness_n_per_m,
+                          suspension_damping_n_s_per_m=self.suspension_damping_n_s_per_m,
+                          tyre_stiffness_n_per_m=self.tyre_stiffness_n_per_m)
