@@ -71,3 +71,93 @@ def test_seeded_and_window_independent():
 def test_validation(kw, needle):
     with pytest.raises(ValueError, match=needle):
         RoadParams(**kw)
+
+
+# --- lateral coherence (wheel-path wander): isotropic surface, ρ = z K1(z) --------------
+
+def _legacy_heights(params, x_start_m, x_end_m):
+    """The reference-track generator as it was before lateral offsets (copied verbatim)."""
+    dx = params.sample_spacing_m
+    j0 = int(np.floor(x_start_m / dx))
+    x_start_m = j0 * dx
+    n_pts = int(np.ceil((x_end_m - x_start_m) / dx)) + 1
+    period_m = max(n_pts * dx, 4.0 / params.n_min_cycles_per_m)
+    N = 1 << int(np.ceil(np.log2(period_m / dx)))
+    dn = 1.0 / (N * dx)
+    n_k = np.arange(N // 2 + 1) * dn
+    amp = np.sqrt(2.0 * params.psd_m3(n_k) * dn)
+    rng = np.random.default_rng(params.seed)
+    phase = rng.uniform(0.0, 2 * np.pi, size=n_k.size)
+    coef = 0.5 * N * amp * np.exp(1j * (phase + 2 * np.pi * np.arange(n_k.size) * ((j0 % N) / N)))
+    coef[0] = 0.0
+    coef[-1] = 0.0
+    return np.fft.irfft(coef, n=N)[:n_pts]
+
+
+def test_offset_zero_is_the_reference_track_bit_for_bit():
+    for seed, (a, b) in ((0, (-12.3, 31.0)), (3, (-11, 21)), (5, (0.0, 700.0))):
+        rp = RoadParams(seed=seed)
+        ref = _legacy_heights(rp, a, b)
+        assert np.array_equal(generate_profile(rp, a, b).height_grid_m, ref)
+        assert np.array_equal(generate_profile(rp, a, b, lateral_offset_m=0.0).height_grid_m, ref)
+
+
+def test_offset_profile_deterministic_window_independent_and_different():
+    from cp_sim.road import lateral_coherence
+    rp = RoadParams(seed=2)
+    a = generate_profile(rp, -11, 21, lateral_offset_m=0.4)
+    b = generate_profile(rp, -4.2, 40, lateral_offset_m=0.4)
+    x = np.linspace(0, 15, 301)
+    assert np.allclose(a.r(x), b.r(x), atol=1e-14)
+    assert np.array_equal(a.height_grid_m, generate_profile(rp, -11, 21, lateral_offset_m=0.4).height_grid_m)
+    ref = generate_profile(rp, -11, 21)
+    assert not np.allclose(a.r(x), ref.r(x), atol=1e-5)
+    # a tiny offset is nearly the same track (ρ → 1), continuity in y
+    tiny = generate_profile(rp, -11, 21, lateral_offset_m=1e-4)
+    assert np.abs(tiny.r(x) - ref.r(x)).max() < 1e-2 * np.std(ref.r(x))
+    assert lateral_coherence(0.5, 0.0) == 1.0
+    assert lateral_coherence(1.0, 1 / (2 * np.pi)) == pytest.approx(0.6019, abs=1e-4)  # K1(1)
+    with pytest.raises(ValueError, match="lateral_offset_m=nan"):
+        generate_profile(rp, 0, 1, lateral_offset_m=float("nan"))
+
+
+@pytest.mark.parametrize("y1,y2", [(0.0, 0.5), (0.3, 1.0), (0.0, 0.1)])
+def test_cross_spectrum_between_tracks_matches_zK1z(y1, y2):
+    from scipy.signal import csd
+
+    from cp_sim.road import lateral_coherence
+    G12, G11, G22 = 0.0, 0.0, 0.0
+    for seed in range(8):
+        rp = RoadParams(seed=seed)
+        a = generate_profile(rp, 0.0, 600.0, lateral_offset_m=y1).height_grid_m
+        b = generate_profile(rp, 0.0, 600.0, lateral_offset_m=y2).height_grid_m
+        fs = 1 / rp.sample_spacing_m
+        f, g12 = csd(a, b, fs=fs, nperseg=16384)
+        G12 = G12 + g12
+        G11 = G11 + welch(a, fs=fs, nperseg=16384)[1]
+        G22 = G22 + welch(b, fs=fs, nperseg=16384)[1]
+    coh = G12.real / np.sqrt(G11 * G22)
+    edges = np.geomspace(0.03, 2.7, 12)
+    worst = 0.0
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (f >= lo) & (f < hi)
+        worst = max(worst, abs(coh[m].mean() - lateral_coherence(f[m], y2 - y1).mean()))
+    assert worst < 0.06  # measured ≤ 0.03
+    # the same ISO PSD on the offset track
+    G = rp.psd_m3(f)
+    for lo, hi in zip(edges[:-1:2], edges[2::2]):
+        m = (f >= lo) & (f < hi)
+        assert 0.7 < (G22[m] / 8).mean() / G[m].mean() < 1.3
+
+
+def test_scenario_lateral_offset_moves_the_wheel_path():
+    from cp_sim.vbi import Scenario, kinematics
+    base = kinematics(Scenario(speed_mps=5.0, approach_m=1.0))
+    same = kinematics(Scenario(speed_mps=5.0, approach_m=1.0, road_lateral_offset_m=0.0))
+    off = kinematics(Scenario(speed_mps=5.0, approach_m=1.0, road_lateral_offset_m=0.3))
+    assert np.array_equal(base.h_m, same.h_m)
+    assert not np.allclose(base.h_m, off.h_m, atol=1e-4)
+    # long waves are shared: the two paths stay strongly correlated at 0.3 m
+    assert np.corrcoef(base.h_m[0], off.h_m[0])[0, 1] > 0.5
+    with pytest.raises(ValueError, match="road_lateral_offset_m=20"):
+        Scenario(road_lateral_offset_m=20.0)

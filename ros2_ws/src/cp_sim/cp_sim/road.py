@@ -18,6 +18,34 @@ evaluated by one inverse real FFT on a fine grid (``sample_spacing_m``, default 
 so a cubic spline through that grid gives r, r', r'' smoothly at any x. This matters:
 a coarse, linearly interpolated profile has kinks whose second derivative (the "profile
 acceleration" v² r'') floods the contact-point spectrum (DESIGN.md).
+
+Lateral coherence (wheel-path wander, ``lateral_offset_m``). The road is taken as the
+isotropic random surface of Dodds & Robson (1973, "The description of road surface
+roughness", J. Sound Vib. 31(2)) and Kamash & Robson (1978, "The application of isotropy in
+road surface modelling", J. Sound Vib. 57(1)): its 2-D PSD depends on |κ| only, and for the
+ISO waviness w = 2 the 1-D PSD n^-2 comes from S2(n, m) ∝ (n² + m²)^(-3/2) (n along, m across
+the track, cycles/m). Integrating S2 over m against e^{i2πmΔy} gives the cross-spectrum of
+two parallel tracks Δy apart, normalised by the 1-D PSD:
+
+    ρ(n, Δy) = z K1(z),   z = 2π n |Δy|   (K1: modified Bessel function of the 2nd kind),
+
+1 at Δy = 0, falling to ≈ 0.5 at z ≈ 1.3: long waves are shared by the wheel paths, short
+ones are not. (Used for w = 2 only; for other waviness the same ρ is kept as an
+approximation.)
+
+Construction (exact second-order statistics, and offset 0 is today's profile bit for bit):
+per harmonic n_k the unit complex amplitude at y = 0 is the random phase e^{iφ_k} above; at
+offset y it is
+
+    Z_k(y) = ρ_k(y) e^{iφ_k} + X_k(y) − ρ_k(y) X_k(0),   ρ_k(y) = ρ(n_k, y),
+
+with X_k(y) = L^-½ Σ_l exp(i(2π m_kl y + ψ_kl)) an independent random field whose lateral
+wavenumbers m_kl are drawn from the normalised lateral spectrum (n_k²/2)(n_k² + m²)^(-3/2)
+(a Student-t with 2 degrees of freedom scaled by n_k/√2, closed-form quantile) and ψ_kl
+uniform: E[X_k(y1) X_k(y2)*] = ρ_k(y1 − y2) exactly (the characteristic function of that
+density). Then E[Z_k(y1) Z_k(y2)*] = ρ_k(y1 − y2) for ANY two offsets, E|Z_k(y)|² = 1 (same
+ISO PSD at every offset), Z_k(0) = e^{iφ_k}; the draws come from a second stream of the same
+seed, so a given (seed, offset) is one deterministic profile.
 """
 from __future__ import annotations
 
@@ -26,9 +54,12 @@ from typing import Optional
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.special import k1 as _bessel_k1
 
 ISO_N0_CYCLES_PER_M = 0.1
 ISO_WAVINESS = 2.0
+LATERAL_COMPONENTS = 128        # lateral wavenumbers per harmonic (random-frequency sum)
+_LATERAL_STREAM = 0x1A7E2A1     # second random stream of the road seed, for the lateral field
 
 # Upper bounds of the ISO 8608 classes (paper's convention for "class A" = 32e-6 m³).
 ROUGHNESS_CLASS_GD_N0_M3 = {c: 32e-6 * 4.0 ** i for i, c in enumerate("ABCDEFGH")}
@@ -136,14 +167,40 @@ class RoadProfile:
         return self.antiderivative(b) - self.antiderivative(a)
 
 
+def lateral_coherence(n_cycles_per_m, dy_m) -> np.ndarray:
+    """ρ(n, Δy) = z K1(z), z = 2π n |Δy| (isotropic surface, w = 2); 1 at z = 0."""
+    z = 2 * np.pi * np.abs(np.asarray(n_cycles_per_m, dtype=float)) * abs(float(dy_m))
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = z * _bessel_k1(np.where(z > 0, z, 1.0))
+    return np.where(z > 0, out, 1.0)
+
+
+def lateral_amplitudes(n_k, phase, y_m: float, seed: int, n_lateral: int = LATERAL_COMPONENTS):
+    """Z_k(y) = ρ_k e^{iφ_k} + X_k(y) − ρ_k X_k(0) for the harmonics n_k (module docstring)."""
+    rng = np.random.default_rng([int(seed), _LATERAL_STREAM])
+    u = rng.uniform(0.0, 1.0, size=(n_k.size, n_lateral))
+    psi = rng.uniform(0.0, 2 * np.pi, size=(n_k.size, n_lateral))
+    u = np.clip(u, 1e-12, 1 - 1e-12)
+    # m = n t/√2, t ~ Student-t(2): F⁻¹(u) = (2u − 1)/sqrt(2u(1 − u))
+    m = n_k[:, None] * (2 * u - 1) / (2 * np.sqrt(u * (1 - u)))
+    X0 = np.exp(1j * psi).sum(axis=1) / np.sqrt(n_lateral)
+    Xy = np.exp(1j * (2 * np.pi * m * y_m + psi)).sum(axis=1) / np.sqrt(n_lateral)
+    rho = lateral_coherence(n_k, y_m)
+    return rho * np.exp(1j * phase) + Xy - rho * X0
+
+
 def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: float,
                      lateral_offset_m: float = 0.0) -> RoadProfile:
-    """Realise the ISO 8608 profile over [x_start, x_end] (random phases, seeded).
+    """Realise the ISO 8608 profile over [x_start, x_end] (random phases, seeded), on the
+    reference track or ``lateral_offset_m`` beside it (module docstring).
 
     r(x) = Σ_k A_k cos(2π n_k x + φ_k), A_k = sqrt(2 Gd(n_k) Δn), φ_k ~ U[0, 2π),
     on the harmonics n_k = k Δn of a period ≥ 4 / n_min, so the longest ISO wavelengths
-    are represented; summed with one irfft.
+    are represented; summed with one irfft. At an offset y the unit phasor e^{iφ_k} becomes
+    the lateral field's Z_k(y).
     """
+    if not np.isfinite(lateral_offset_m):
+        raise ValueError(f"lateral_offset_m={lateral_offset_m!r}: must be a finite number (m)")
     if x_end_m <= x_start_m:
         raise ValueError(f"x_end_m={x_end_m!r}: must be > x_start_m={x_start_m!r}")
     if params is None or params.is_smooth:
@@ -161,9 +218,14 @@ def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: fl
     amp = np.sqrt(2.0 * params.psd_m3(n_k) * dn)
     rng = np.random.default_rng(params.seed)
     phase = rng.uniform(0.0, 2 * np.pi, size=n_k.size)
-    if lateral_offset_m != 0.0:
-        raise NotImplementedError("lateral offset")
-    coef = 0.5 * N * amp * np.exp(1j * (phase + 2 * np.pi * np.arange(n_k.size) * ((j0 % N) / N)))
+    if lateral_offset_m == 0.0:
+        # the reference track: exactly the expression the profile always had (bit for bit)
+        coef = 0.5 * N * amp * np.exp(1j * (phase + 2 * np.pi * np.arange(n_k.size) * ((j0 % N) / N)))
+    else:
+        unit = np.exp(1j * phase)
+        inb = np.nonzero(amp > 0)[0]
+        unit[inb] = lateral_amplitudes(n_k[inb], phase[inb], lateral_offset_m, params.seed)
+        coef = 0.5 * N * amp * unit * np.exp(1j * 2 * np.pi * np.arange(n_k.size) * ((j0 % N) / N))
     coef[0] = 0.0
     coef[-1] = 0.0  # Nyquist bin (never inside the ISO band at these spacings)
     heights = np.fft.irfft(coef, n=N)[:n_pts]
