@@ -8,6 +8,7 @@ import math
 import os
 import sys
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -100,7 +101,8 @@ def test_help_lists_the_parameters(tmp_path):
         sim = group.ros2_run('cp_sim', 'bridge_pass', '--help')
         assert sim.wait(timeout=30) == 0
         out = sim.stdout()
-        for name in ('speed_mps', 'real_time_factor', 'crack_depth', 'roughness_class'):
+        for name in ('speed_mps', 'real_time_factor', 'crack_depth', 'roughness_class',
+                     'imu_rate_hz', 'fix_rate_hz', 'wheelbase_m', '__ns:=/VEHICLE'):
             assert name in out
 
 
@@ -114,3 +116,122 @@ def test_params_yaml_matches_the_declared_parameters():
     assert list(values) == [p.name for p in PARAMS]
     for p in PARAMS:
         assert values[p.name] == p.default, p.name
+
+
+def test_params_yaml_is_generated_from_the_table():
+    from cp_sim.bridge_pass_config import default_params_yaml
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        'ros2_ws', 'src', 'cp_sim', 'config', 'bridge_pass.yaml')
+    with open(path) as f:
+        assert f.read() == default_params_yaml(), (
+            'regenerate: python -m cp_sim.bridge_pass_config > config/bridge_pass.yaml')
+
+
+# --- the table's cross-parameter rules (no processes) ------------------------------------
+
+def test_per_imu_lists_and_pass_lists():
+    from cp_sim.bridge_pass_config import per_imu, validate
+    cfg = validate({'imu_rate_hz': [500.0, 1000.0], 'imu_drop_probability': [0.0, 0.1, 0.2, 0.3],
+                    'speed_range_mps': [2.0, 8.0], 'n_passes': 5,
+                    'crack_depths': [0.0, 0.0, 0.2, 0.3, 0.4]})
+    assert per_imu(cfg, 'imu_rate_hz') == {'body': 500.0, 'axle': 1000.0, 'rear_body': 500.0,
+                                           'rear_axle': 1000.0}
+    assert per_imu(cfg, 'imu_drop_probability')['rear_axle'] == 0.3
+    assert per_imu(cfg, 'imu_jitter_s') == dict.fromkeys(per_imu(cfg, 'imu_jitter_s'), 0.0)
+    assert len(cfg['speeds']) == 5 and all(2.0 <= v <= 8.0 for v in cfg['speeds'])
+    assert validate({'speed_range_mps': [2.0, 8.0], 'n_passes': 5})['speeds'] == cfg['speeds']
+    assert cfg['crack_depth_per_pass'] == [0.0, 0.0, 0.2, 0.3, 0.4]
+    assert validate({})['crack_depth_per_pass'] == [0.0]
+
+
+# --- over DDS: what a subscriber of the vehicle receives ----------------------------------
+
+FAST_PASS = ['-p', 'speed_mps:=20.0', '-p', 'approach_m:=1.0', '-p', 'runout_m:=0.5',
+             '-p', 'real_time_factor:=1.0', '-p', 'wait_for_subscribers_s:=20.0']
+N_FAST = 1 + int(math.floor(16.5 / (20.0 / topics.SAMPLE_RATE_HZ) + 1e-9))   # 1651
+
+
+def run_probe(tmp_path, sim_args, vehicle='-'):
+    probe_py = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'vehicle_probe.py')
+    with ProcGroup(tmp_path) as group:
+        probe = group.ros2_run_plain([sys.executable, probe_py, vehicle, '--idle', '3',
+                                      '--timeout', '60'], 'probe')
+        sim = group.ros2_run('cp_sim', 'bridge_pass', '--ros-args', *sim_args)
+        try:
+            assert sim.wait(timeout=60) == 0, group.report()
+            assert probe.wait(timeout=30) == 0, group.report()
+            return sim.last_json(), probe.last_json(), group.report()
+        finally:
+            group.stop_all()
+
+
+def test_namespaced_fix_only_vehicle(tmp_path):
+    from cp_msgs_py import geo
+    args = FAST_PASS + ['-r', '__ns:=/truck1', '-p', 'publish_position:=false',
+                        '-p', 'fix_rate_hz:=20.0', '-p', 'fix_noise_m:=0.5',
+                        '-p', 'geo_anchor:=[47.0, 8.0]', '-p', 'bridge_heading_deg:=30.0']
+    sent, got, report = run_probe(tmp_path, args, vehicle='truck1')
+    body, fix = '/truck1/vehicle/body/imu', '/truck1/vehicle/fix'
+    assert sent['namespace'] == '/truck1'
+    assert set(sent['published']) == {body, '/truck1/vehicle/axle/imu', fix,
+                                      topics.BRIDGE_MODES_TOPIC}, report
+    assert sent['published'][body] == N_FAST
+    for topic in (body, '/truck1/vehicle/axle/imu', fix):
+        assert got[topic]['count'] == sent['published'][topic], (topic, report)
+    assert got['/truck1/vehicle/position']['count'] == 0
+    assert sent['published'][fix] == 1 + int(16.5 / 20.0 * 20.0 + 1e-9)     # 20 Hz over 0.825 s
+    # the fixes map back onto the bridge axis: 20 m/s from 1 m before the entry
+    lat, lon = np.array(got[fix]['x']), np.array(got[fix]['z'])
+    t = np.array(got[fix]['stamps_ns']) / 1e9
+    exit_ = geo.from_local_m(15.0 * math.sin(math.radians(30)), 15.0 * math.cos(math.radians(30)),
+                             47.0, 8.0)
+    along, cross = geo.along_track_m(lat, lon, (47.0, 8.0), (float(exit_[0]), float(exit_[1])))
+    assert np.std(along - (-1.0 + 20.0 * t)) < 1.0 and np.std(cross) < 1.0
+    assert abs(np.mean(along - (-1.0 + 20.0 * t))) < 0.5
+
+
+def test_half_car_publishes_four_imus(tmp_path):
+    args = FAST_PASS + ['-p', 'vehicle_model:=half_car', '-p', 'wheelbase_m:=4.0']
+    sent, got, report = run_probe(tmp_path, args)
+    n = 1 + int(math.floor(20.5 / (20.0 / topics.SAMPLE_RATE_HZ) + 1e-9))   # + wheelbase
+    imus = [topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.REAR_BODY_IMU_TOPIC,
+            topics.REAR_AXLE_IMU_TOPIC]
+    for topic in imus:
+        assert sent['published'][topic] == n, (topic, report)
+        assert got[topic]['count'] == n, (topic, report)
+        assert got[topic]['stamps_ns'] == got[topics.BODY_IMU_TOPIC]['stamps_ns']
+    assert got[topics.REAR_BODY_IMU_TOPIC]['frame_id'] == topics.REAR_BODY_IMU_FRAME_ID
+    assert got[topics.REAR_AXLE_IMU_TOPIC]['frame_id'] == topics.REAR_AXLE_IMU_FRAME_ID
+    assert got[topics.POSITION_TOPIC]['count'] == -(-n // topics.POSITION_DECIMATION)
+    # vehicle/position is the front axle: from -approach to L + wheelbase + runout
+    xs = got[topics.POSITION_TOPIC]['x']
+    assert xs[0] == pytest.approx(-1.0) and xs[-1] == pytest.approx(19.5, abs=0.02)
+
+
+def test_imperfections_reach_the_subscriber(tmp_path):
+    # body: 500 Hz, 10 % dropped, clock 0.3 s ahead, 0.1 ms jitter; axle: 2 kHz pitched 5 deg
+    args = FAST_PASS + ['-p', 'imu_rate_hz:=[500.0, 2000.0]',
+                        '-p', 'imu_drop_probability:=[0.1, 0.0]',
+                        '-p', 'imu_clock_offset_s:=[0.3, 0.0]', '-p', 'imu_jitter_s:=[1e-4, 0.0]',
+                        '-p', 'imu_mount_pitch_deg:=[0.0, 5.0]', '-p', 'position_error_m:=1.0',
+                        '-p', 'realism_seed:=4']
+    sent, got, report = run_probe(tmp_path, args)
+    body, axle = got[topics.BODY_IMU_TOPIC], got[topics.AXLE_IMU_TOPIC]
+    n500 = 1 + (N_FAST - 1) // 4
+    dropped = sent['dropped'][topics.BODY_IMU_TOPIC]
+    assert body['count'] == sent['published'][topics.BODY_IMU_TOPIC] == n500 - dropped, report
+    assert abs(dropped - 0.1 * n500) < 4 * math.sqrt(n500 * 0.1 * 0.9), dropped
+    st = np.array(body['stamps_ns']) / 1e9
+    assert np.median(np.diff(st)) == pytest.approx(1 / 500.0, abs=2e-4)
+    assert st[0] == pytest.approx(0.3, abs=1e-3)          # the body clock's offset
+    # the 2 kHz axle IMU: every sample, on the exact grid, x = -sin(5 deg) (g + a_z)
+    assert axle['count'] == N_FAST
+    x, z = np.array(axle['x']), np.array(axle['z'])
+    assert np.mean(x) == pytest.approx(-math.sin(math.radians(5.0)) * topics.STANDARD_GRAVITY,
+                                       rel=0.02)
+    assert np.mean(np.hypot(x, z)) == pytest.approx(topics.STANDARD_GRAVITY, rel=0.02)
+    assert body['x'] == [0.0] * body['count']                # level body mount: z only
+    # the position is biased by the pass's draw
+    bias = sent['passes'][0]['position_bias_m']
+    assert bias != 0.0
+    assert got[topics.POSITION_TOPIC]['x'][0] == pytest.approx(-1.0 + bias)

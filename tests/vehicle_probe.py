@@ -32,9 +32,11 @@ def main(argv=None) -> int:
 
     def subscribe(stream):
         spec = topics.vehicle_spec(stream, vid)
-        d = data[spec.name] = {'count': 0, 'stamps_ns': [], 'x': [], 'z': []}
+        d = data[spec.name] = {'count': 0, 'stamps_ns': [], 'x': [], 'z': [], 'frame_id': None}
         if spec.type_name == topics.IMU_TYPE:
             def cb(raw):
+                if d['frame_id'] is None:
+                    d['frame_id'] = imu.parse_imu_cdr(raw).frame_id
                 s, x, _, z = imu.imu_stamp_xyz_cdr(raw)
                 d['stamps_ns'].append(s)
                 d['x'].append(x)

@@ -229,7 +229,8 @@ def coerce(p: Param, value):
             if isinstance(value, (list, tuple)) and any(isinstance(x, bool) for x in value):
                 raise TypeError
             if p.sizes and len(v) not in p.sizes:
-                n = ' or '.join(str(s) for s in p.sizes)
+                sizes = [str(s) for s in p.sizes]
+                n = ', '.join(sizes[:-1]) + ' or ' + sizes[-1] if len(sizes) > 1 else sizes[0]
                 raise ConfigError(f'{p.name}={v!r}: must have {n} value(s) ({p.description})')
             for x in v:
                 _check_number(p, x)
