@@ -83,6 +83,50 @@ def test_bridge_pass_bad_parameters(tmp_path):
     _check_all(results, cases)
 
 
+def test_bridge_pass_bad_sensor_and_vehicle_parameters():
+    """The contract v2 / realism parameters: one line naming parameter, value, range."""
+    ros = ['--ros-args', '-p']
+    cases = [
+        ('unknown vehicle', ros + ['vehicle_model:=truck'],
+         ["vehicle_model='truck'", 'one of quarter_car, sprung_mass, half_car']),
+        ('zero wheelbase', ros + ['wheelbase_m:=0.0'], ['wheelbase_m=0.0', '(0, 50]']),
+        ('zero dynamic index', ros + ['pitch_dynamic_index:=0.0'],
+         ['pitch_dynamic_index=0.0', '(0, 10]']),
+        ('IMU rate too low', ros + ['imu_rate_hz:=[5.0]'], ['imu_rate_hz', '5.0', '[10, 4000]']),
+        ('three IMU rates', ros + ['imu_rate_hz:=[500.0, 500.0, 500.0]'],
+         ['imu_rate_hz', 'must have 1, 2 or 4 value(s)']),
+        ('clock offset', ros + ['imu_clock_offset_s:=[20.0]'],
+         ['imu_clock_offset_s', '20.0', '[-10, 10]']),
+        ('negative jitter', ros + ['imu_jitter_s:=[-0.001]'], ['imu_jitter_s', '-0.001', '[0, 0.01]']),
+        ('drop everything', ros + ['imu_drop_probability:=[1.0]'],
+         ['imu_drop_probability', '1.0', '[0, 0.9]']),
+        ('mount on its side', ros + ['imu_mount_pitch_deg:=[90.0]'],
+         ['imu_mount_pitch_deg', '90.0', '[-45, 45]']),
+        ('negative wander', ros + ['wheel_path_wander_m:=-1.0'],
+         ['wheel_path_wander_m=-1.0', '[0, 2]']),
+        ('negative position error', ros + ['position_error_m:=-1.0'],
+         ['position_error_m=-1.0', '[0, 50]']),
+        ('one-sided speed range', ros + ['speed_range_mps:=[5.0]'],
+         ['speed_range_mps', 'must have 0 or 2 value(s)']),
+        ('reversed speed range', ros + ['speed_range_mps:=[5.0, 1.0]'],
+         ['speed_range_mps=[5.0, 1.0]', 'lo <= hi']),
+        ('crack depths per pass', ros + ['crack_depths:=[0.2, 0.3]'],
+         ['crack_depths=[0.2, 0.3]', '1 pass(es)']),
+        ('crack depth 1 in a list', ros + ['crack_depths:=[1.0]'], ['crack_depths', '1.0', '[0, 1)']),
+        ('slow GNSS', ros + ['fix_rate_hz:=0.5'], ['fix_rate_hz=0.5', '0 (off) or in [1, 20]']),
+        ('fast GNSS', ros + ['fix_rate_hz:=30.0'], ['fix_rate_hz=30.0', '[0, 20]']),
+        ('negative GNSS noise', ros + ['fix_noise_m:=-2.0'], ['fix_noise_m=-2.0', '[0, 100]']),
+        ('anchor at the pole', ros + ['geo_anchor:=[95.0, 0.0]'], ['geo_anchor', '95.0']),
+        ('anchor without lon', ros + ['geo_anchor:=[53.0]'], ['geo_anchor', 'must have 2 value(s)']),
+        ('heading 360', ros + ['bridge_heading_deg:=360.0'], ['bridge_heading_deg=360.0', '[0, 360)']),
+        ('no position at all', ros + ['publish_position:=false'],
+         ['publish_position=False', 'fix_rate_hz']),
+        ('negative realism seed', ros + ['realism_seed:=-1'], ['realism_seed=-1', '[0, 2147483647]']),
+    ]
+    results = run_many([('cp_sim', 'bridge_pass', *c[1]) for c in cases], jobs=3)
+    _check_all(results, cases)
+
+
 # --- cp_sim modes ----------------------------------------------------------------------
 
 def test_modes_bad_arguments():
