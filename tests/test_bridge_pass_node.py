@@ -235,3 +235,27 @@ def test_imperfections_reach_the_subscriber(tmp_path):
     bias = sent['passes'][0]['position_bias_m']
     assert bias != 0.0
     assert got[topics.POSITION_TOPIC]['x'][0] == pytest.approx(-1.0 + bias)
+
+
+def test_default_plan_is_the_contract_grid_and_pitch_zero_keeps_z_only():
+    from cp_sim import bridge_pass_sim as sim
+    from cp_sim.bridge_pass_config import validate
+    n = 101
+    t = np.arange(n) / topics.SAMPLE_RATE_HZ
+    acc = np.sin(t * 40.0)
+    data = sim.PassData(t_s=t, x_m=-1.0 + 20.0 * t, acc_mps2={'body': acc, 'axle': 2 * acc},
+                        noise_var={'body': None, 'axle': 1e-4}, frequencies_hz=[5.659])
+    start = 7 * topics.SAMPLE_PERIOD_NS
+    plan = {st.key: st for st in sim.plan_streams(validate({}), data, 0, start)}
+    assert set(plan) == {'body', 'axle', 'position'}
+    for key in ('body', 'axle'):
+        assert plan[key].kind == 'z' and plan[key].n_dropped == 0
+        assert plan[key].stamps_ns == [start + i * topics.SAMPLE_PERIOD_NS for i in range(n)]
+    assert plan['body'].values == (acc.tolist(),)
+    assert plan['axle'].noise_var == 1e-4
+    assert plan['position'].stamps_ns == plan['body'].stamps_ns[::topics.POSITION_DECIMATION]
+    # an explicit pitch of 0 on a resampled stream still publishes z only (today's bytes)
+    cfg = validate({'imu_rate_hz': [1000.0], 'imu_mount_pitch_deg': [0.0, 2.0]})
+    plan = {st.key: st for st in sim.plan_streams(cfg, data, 0, 0)}
+    assert plan['body'].kind == 'z' and plan['axle'].kind == 'xyz'
+    assert len(plan['body'].t_s) == 51

@@ -181,7 +181,12 @@ class BridgePass(Node):
             self._publish_pass(k, sc, data, start_ns)
             next_start_ns += len(data.t_s) * topics.SAMPLE_PERIOD_NS + gap_ns
         summary = {
-            'node': NODE_NAME, 'done': True, 'namespace': ns, 'published': self.published,
+            'node': NODE_NAME, 'done': True, 'namespace': ns,
+            'vehicle': {'model': cfg['vehicle_model'],
+                        'wheelbase_m': (cfg['wheelbase_m'] if len(self._imu_streams()) == 4
+                                        else None),
+                        'imu_streams': list(self._imu_streams())},
+            'published': self.published,
             'dropped': self.dropped, 'passes': self.passes, 'all_acked': self.all_acked,
             'real_time_factor': cfg['real_time_factor'], 'rate_factor': self.rate_factor,
             'max_lag_s': round(self.late_s_max, 4),
