@@ -191,9 +191,22 @@ def test_namespaced_fix_only_vehicle(tmp_path):
 
 
 def test_half_car_publishes_four_imus(tmp_path):
-    args = FAST_PASS + ['-p', 'vehicle_model:=half_car', '-p', 'wheelbase_m:=4.0']
+    # two passes at random speeds, on wandering tracks, the crack appears in the second
+    args = FAST_PASS + ['-p', 'vehicle_model:=half_car', '-p', 'wheelbase_m:=4.0',
+                        '-p', 'speed_range_mps:=[18.0, 22.0]', '-p', 'n_passes:=2',
+                        '-p', 'crack_depths:=[0.0, 0.4]', '-p', 'wheel_path_wander_m:=0.3',
+                        '-p', 'pass_gap_s:=0.5']
     sent, got, report = run_probe(tmp_path, args)
-    n = 1 + int(math.floor(20.5 / (20.0 / topics.SAMPLE_RATE_HZ) + 1e-9))   # + wheelbase
+    passes = sent['passes']
+    assert [p['crack_depth'] for p in passes] == [0.0, 0.4]
+    assert all(18.0 <= p['speed_mps'] <= 22.0 for p in passes)
+    assert passes[0]['lateral_offset_m'] != passes[1]['lateral_offset_m']
+    assert sent['published'][topics.BRIDGE_MODES_TOPIC] == 2      # the latched modes change
+    assert sent['vehicle']['wheelbase_m'] == 4.0
+    for p in passes:   # the front axle runs to L + wheelbase + runout
+        assert p['n_samples'] == 1 + int(math.floor(
+            20.5 / (p['speed_mps'] / topics.SAMPLE_RATE_HZ) + 1e-9))
+    n = sum(p['n_samples'] for p in passes)
     imus = [topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.REAR_BODY_IMU_TOPIC,
             topics.REAR_AXLE_IMU_TOPIC]
     for topic in imus:
@@ -202,10 +215,10 @@ def test_half_car_publishes_four_imus(tmp_path):
         assert got[topic]['stamps_ns'] == got[topics.BODY_IMU_TOPIC]['stamps_ns']
     assert got[topics.REAR_BODY_IMU_TOPIC]['frame_id'] == topics.REAR_BODY_IMU_FRAME_ID
     assert got[topics.REAR_AXLE_IMU_TOPIC]['frame_id'] == topics.REAR_AXLE_IMU_FRAME_ID
-    assert got[topics.POSITION_TOPIC]['count'] == -(-n // topics.POSITION_DECIMATION)
+    assert got[topics.POSITION_TOPIC]['count'] == sent['published'][topics.POSITION_TOPIC]
     # vehicle/position is the front axle: from -approach to L + wheelbase + runout
     xs = got[topics.POSITION_TOPIC]['x']
-    assert xs[0] == pytest.approx(-1.0) and xs[-1] == pytest.approx(19.5, abs=0.02)
+    assert xs[0] == pytest.approx(-1.0) and 19.38 < xs[-1] <= 19.5
 
 
 def test_imperfections_reach_the_subscriber(tmp_path):
