@@ -68,7 +68,7 @@ bridge_pass:
     imu_rate_hz: [2000.0]
     # offset of the IMU clock (added to its stamps), s; per IMU: 1, 2 or 4 values; in [-10, 10]
     imu_clock_offset_s: [0.0]
-    # std of the stamp jitter, s (stamps only: the sample is taken at the true time); per IMU: 1, 2 or 4 values; in [0, 0.01]
+    # std of the stamp jitter, s (stamps only: the sample is taken at the true time; stamps may then be out of order); per IMU: 1, 2 or 4 values; in [0, 0.01]
     imu_jitter_s: [0.0]
     # probability that a message is never published; per IMU: 1, 2 or 4 values; in [0, 0.9]
     imu_drop_probability: [0.0]
@@ -89,7 +89,8 @@ bridge_pass:
     lossless_rate_factor: 4.0  # x real time used when real_time_factor = 0; in [0.01, 1000]
     batch_period_s: 0.005  # publish the due samples every this many s; in [0.001, 0.1]
     wait_for_subscribers_s: 10.0  # how long to wait for subscribers, s; in [0, 86400]
-    min_subscribers: 1  # subscribers needed on each of the IMU and position topics; in [1, 1000]
+    # subscribers needed on each vehicle topic published (IMUs, position, fix); in [1, 1000]
+    min_subscribers: 1
     publish_without_subscribers: false  # publish anyway when the wait times out; true or false
     settle_s: 0.5  # pause after subscribers matched (reader-side discovery), s; in [0, 60]
     ack_timeout_s: 10.0  # max wait for subscribers to acknowledge a pass, s; in [0, 3600]

@@ -127,7 +127,7 @@ SECTIONS = (
         Param('imu_clock_offset_s', [0.0], 'offset of the IMU clock (added to its stamps), s'
               + _PER_IMU, -10.0, 10.0, sizes=(1, 2, 4)),
         Param('imu_jitter_s', [0.0], 'std of the stamp jitter, s (stamps only: the sample '
-              'is taken at the true time)' + _PER_IMU, 0.0, 0.01, sizes=(1, 2, 4)),
+              'is taken at the true time; stamps may then be out of order)' + _PER_IMU, 0.0, 0.01, sizes=(1, 2, 4)),
         Param('imu_drop_probability', [0.0], 'probability that a message is never published'
               + _PER_IMU, 0.0, 0.9, sizes=(1, 2, 4)),
         Param('imu_mount_pitch_deg', [0.0], 'pitch of the sensor mount, deg (non-zero: the '
@@ -157,8 +157,8 @@ SECTIONS = (
               0.1),
         Param('wait_for_subscribers_s', 10.0, 'how long to wait for subscribers, s', 0.0,
               86400.0),
-        Param('min_subscribers', 1, 'subscribers needed on each of the IMU and position '
-              'topics', 1, 1000),
+        Param('min_subscribers', 1, 'subscribers needed on each vehicle topic published '
+              '(IMUs, position, fix)', 1, 1000),
         Param('publish_without_subscribers', False, 'publish anyway when the wait times out'),
         Param('settle_s', 0.5, 'pause after subscribers matched (reader-side discovery), s',
               0.0, 60.0),
