@@ -3,7 +3,8 @@
 
 (a) one default crossing: 2 m/s, class-A road, 0.8 m rigid disk, 10 modes, fs = 2 kHz;
 (b) a batch of 100 crossings (speeds 1..10 m/s × crack depths 0..40 % at midspan and ¾
-    span) through ``simulate_batch``; steps/s = total time steps of all crossings / wall time.
+    span) through ``simulate_batch``; steps/s = total time steps of all crossings / wall time;
+(c) the same two figures for the two-axle HalfCar (rank-2 Woodbury fold), batch of 20.
 
 Both figures include everything ``simulate`` does (road, contact kinematics, modal
 analysis, integration, output signals); ``loop_only`` separates the time-stepping loop.
@@ -21,12 +22,13 @@ sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", "cp_sim"))
 
 from cp_sim import vbi  # noqa: E402
 from cp_sim.damage import Crack  # noqa: E402
+from cp_sim.vehicle import HalfCar  # noqa: E402
 
 
 def _time_loop_only(scenarios):
     """Wall time of the integration loop alone (precomputation excluded)."""
     t_total = 0.0
-    orig_single, orig_batch = vbi._loop_single, vbi._loop_batch
+    orig = vbi._integrate
 
     def wrap(fn):
         def inner(*a, **k):
@@ -36,11 +38,11 @@ def _time_loop_only(scenarios):
             t_total += time.perf_counter() - t0
         return inner
 
-    vbi._loop_single, vbi._loop_batch = wrap(orig_single), wrap(orig_batch)
+    vbi._integrate = wrap(orig)
     try:
         vbi.simulate_batch(scenarios)
     finally:
-        vbi._loop_single, vbi._loop_batch = orig_single, orig_batch
+        vbi._integrate = orig
     return t_total
 
 
@@ -72,6 +74,21 @@ def main(argv=None):
     n_batch = sum(r.t_s.size for r in res)
     loop_batch = _time_loop_only(batch)
 
+    hsc = vbi.Scenario(vehicle=HalfCar())
+    vbi.simulate(hsc)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        hc = vbi.simulate(hsc)
+    t_hsingle = (time.perf_counter() - t0) / reps
+    loop_hsingle = _time_loop_only([hsc])
+    hbatch = [vbi.Scenario(speed_mps=v, crack=cr, vehicle=HalfCar(), road=vbi.RoadParams(seed=j))
+              for v in speeds for j, cr in enumerate(cracks)][::5]
+    t0 = time.perf_counter()
+    hres = vbi.simulate_batch(hbatch)
+    t_hbatch = time.perf_counter() - t0
+    n_hbatch = sum(r.t_s.size for r in hres)
+    loop_hbatch = _time_loop_only(hbatch)
+
     out = {
         "single": {"n_steps": n_single, "wall_s": round(t_single, 4),
                    "steps_per_s": round(n_single / t_single),
@@ -81,6 +98,12 @@ def main(argv=None):
                   "steps_per_s": round(n_batch / t_batch),
                   "loop_only_steps_per_s": round(n_batch / loop_batch),
                   "target_steps_per_s": 200000},
+        "half_car_single": {"n_steps": hc.t_s.size, "wall_s": round(t_hsingle, 4),
+                            "steps_per_s": round(hc.t_s.size / t_hsingle),
+                            "loop_only_steps_per_s": round(hc.t_s.size / loop_hsingle)},
+        "half_car_batch": {"n_crossings": len(hbatch), "n_steps_total": n_hbatch,
+                           "wall_s": round(t_hbatch, 3), "steps_per_s": round(n_hbatch / t_hbatch),
+                           "loop_only_steps_per_s": round(n_hbatch / loop_hbatch)},
         "cpu_count": os.cpu_count(),
     }
     print(json.dumps(out, indent=2))

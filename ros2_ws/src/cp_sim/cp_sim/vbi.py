@@ -19,7 +19,9 @@ paper's vehicles.) Newmark average acceleration (γ = ½, β = ¼) on this coupl
 gives an effective stiffness K̂_k = K̂0 + α g_k g_kᵀ, α = kT + 2cT/Δt, a rank-1 update
 of a constant matrix. Because the speed is constant the contact kinematics g_k, h_k are
 known before integrating, so Sherman–Morrison with K̂0⁻¹ precomputed turns each step into
-a few small matvecs (``simulate_batch`` runs many crossings in one vectorised loop).
+a few small matvecs. The step loop is one numba-compiled kernel (``_integrate``, cached
+on disk; ≈ 1.3 s to compile once): measured on the default 2 m/s crossing 2.6 M steps/s
+against 0.27 M for the former numpy loop (bench/bench_sim.py).
 
 Several axles (vehicle.HalfCar: two contacts, the rear axle at x − wheelbase in the front
 wheel's track) add one such term per contact j: K̂_k = K̂0 + G_k A G_kᵀ with
@@ -28,7 +30,9 @@ Woodbury replaces Sherman–Morrison: with U = K̂0⁻¹ G,
 
     K̂_k⁻¹ r = K̂0⁻¹ r − U S (Gᵀ K̂0⁻¹ r),   S = (I + A GᵀU)⁻¹ A   (c × c "capacitance"),
 
-which for c = 1 is the scalar s = α / (1 + α gᵀu) of the single-axle solver.
+which for c = 1 is the scalar s = α / (1 + α gᵀu) of the single-axle solver; the c × c
+system is solved per step by Gaussian elimination (``_solve_small``). The tyre dashpot
+(cT ≠ 0) enters the same kernel as its RHS part U cT Gᵀ(2z/Δt + v) and α_j = kT_j + 2cT_j/Δt.
 
 ``dense_reference.py`` integrates the same equations on the full FE DOFs by assembling
 and solving the coupled matrix every step; tests/test_vbi.py checks the two agree.
@@ -56,6 +60,7 @@ import functools
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Union
 
+import numba
 import numpy as np
 
 from cp_sim import bridge_fe
@@ -423,228 +428,126 @@ class _Prepared:
         self.z0, self.v0, self.a0 = initial_state(M, K0, C0, G0, B0, ax, kin.h_m[:, 0],
                                                   kin.hdot_mps[:, 0], nb, nv)
 
-    def g_rows(self, k0, k1):
-        """Rows g_k of the single (first) contact for steps k0..k1-1."""
-        return contact_rows(self.ax, self.gb[:1, k0:k1], self.nv)[0]
-
-    def chunk(self, k0, k1):
-        """Per-step vectors of the folded update for steps k0..k1-1 (zero-padded past the end),
-        single contact (used by the tyre-dashpot path).
-
-        With y = P x + f_k (x = [z; v; a]), Sherman–Morrison z⁺ = y − s_k u_k (g_kᵀ y) and the
-        Newmark updates x⁺ = E z⁺ + D x, E = [I; 2/Δt I; 4/Δt² I], the whole step is
-
-            x⁺ = Q x + e_k − w_k (p_kᵀ x),   Q = E P + D,  p_k = Pᵀ g_k,  w_k = s_k E u_k,
-            e_k = E f_k − w_k (g_kᵀ f_k)
-
-        (cT = 0; with c contacts w_k, p_k become 3m × c and s_k the c × c matrix S_k, see
-        ``_GroupConstants.chunk``). Returns (g, u, s, f, p, w, e) with leading axis = step.
-        """
-        k1c = min(k1, self.n)
-        nk = k1 - k0
-        g = np.zeros((nk, self.m))
-        F = np.zeros((nk, self.m))
-        if k1c > k0:
-            gg = self.g_rows(k0, k1c)
-            g[:k1c - k0] = gg
-            kin = self.kin
-            F[:k1c - k0, :self.nb] = -self.W * self.gb[0, k0:k1c]
-            F[:k1c - k0] -= gg * (self.kT * kin.h_m[0, k0:k1c] + self.cT * kin.hdot_mps[0, k0:k1c])[:, None]
-        u = g @ self.Ainv.T
-        s = self.alpha[0] / (1.0 + self.alpha[0] * np.einsum("ki,ki->k", g, u))
-        f = F @ self.Ainv.T
-        p = g @ self.P                                   # rows = (Pᵀ g_k)ᵀ
-        w = s[:, None] * self._E(u)
-        e = self._E(f) - w * np.einsum("ki,ki->k", g, f)[:, None]
-        return g, u, s, f, p, w, e
-
-    def _E(self, z):
-        return np.concatenate([z, self.c2 * z, self.c0 * z], axis=1)
-
-    @property
-    def Q(self):
-        m = self.m
-        I = np.eye(m)
-        E = np.vstack([I, self.c2 * I, self.c0 * I])
-        D = np.zeros((3 * m, 3 * m))
-        D[m:2 * m, :m] = -self.c2 * I
-        D[m:2 * m, m:2 * m] = -I
-        D[2 * m:, :m] = -self.c0 * I
-        D[2 * m:, m:2 * m] = -self.c1 * I
-        D[2 * m:, 2 * m:] = -I
-        return E @ self.P + D
-
-
 def simulate(scenario: Scenario) -> Crossing:
     """Simulate one crossing (fast modal solver)."""
     return simulate_batch([scenario])[0]
 
 
-def simulate_batch(scenarios: Sequence[Scenario], chunk_steps: int = 4096) -> List[Crossing]:
-    """Simulate many crossings together, one vectorised Newmark loop per group of equal
-    state size and contact layout. Crossings of different length share the loop: they are
-    sorted by step count and the loop advances only the still-running prefix."""
-    scenarios = list(scenarios)
-    out: List[Optional[Crossing]] = [None] * len(scenarios)
-    preps = [_Prepared(sc) for sc in scenarios]
-    groups: dict = {}
-    for i, p in enumerate(preps):
-        groups.setdefault((p.nb, p.nv, p.ax.tyre_dofs), []).append(i)
-    for idx in groups.values():
-        idx = sorted(idx, key=lambda i: -preps[i].n)
-        res = _run_group([preps[i] for i in idx], chunk_steps)
-        for i, r in zip(idx, res):
-            out[i] = r
+def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
+    """Simulate many crossings (each integrated by the compiled kernel ``_integrate``; the
+    crossings are independent, and a compiled loop per crossing beats a numpy loop
+    vectorised over crossings: bench/bench_sim.py)."""
+    out: List[Crossing] = []
+    for sc in scenarios:
+        p = _Prepared(sc)
+        m = p.m
+        X = np.empty((p.n, 3 * m))
+        _integrate(p.P, p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
+                   p.ax.cT, np.array(p.ax.tyre_dofs, dtype=np.int64), p.c0, p.c1, p.c2,
+                   np.concatenate([p.z0, p.v0, p.a0]), X)
+        Z, V, A = X[:, :m], X[:, m:2 * m], X[:, 2 * m:]
+        out.append(build_crossing(sc, p.kin, p.gb, p.mid_row, Z, V, A, p.nb, p.modal.frequencies_hz))
     return out
 
 
-class _GroupConstants:
-    """Per-crossing constants stacked over a group (same bridge-mode count, vehicle DOFs and
-    tyre DOFs), so the per-step vectors of the folded update are built for all at once."""
+@numba.njit(cache=True)
+def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
+    """Newmark (γ = ½, β = ¼) with the rank-c Woodbury solve, one crossing, in place in X.
 
-    def __init__(self, preps: List[_Prepared]):
-        nb, nv, m, nc = preps[0].nb, preps[0].nv, preps[0].m, preps[0].nc
-        self.nb, self.nv, self.m, self.nc = nb, nv, m, nc
-        self.tyre_dofs = preps[0].ax.tyre_dofs
-        B = len(preps)
-        P = np.stack([p.P for p in preps])                    # (B, m, 3m)
-        Ainv = np.stack([p.Ainv for p in preps])              # (B, m, m)
-        self.Pg = np.ascontiguousarray(P[:, :nb, :])          # p_j = gb_jᵀ P_b − P_tyre_j
-        self.AbT = np.ascontiguousarray(Ainv[:, :, :nb].transpose(0, 2, 1))
-        self.pc = np.zeros((B, nc, 3 * m))
-        self.uc = np.zeros((B, nc, m))
-        for j, td in enumerate(self.tyre_dofs):
+    Per step k (x = [z; v; a] of the previous step, g_j, u_j = K̂0⁻¹ g_j of this step):
+        y  = P x + K̂0⁻¹ F_k + Σ_j u_j cT_j g_jᵀ(2z/Δt + v)     (the tyre dashpot's RHS part)
+        z⁺ = y − U s,   (I + A GᵀU) s = A Gᵀ y,   A = diag(kT_j + 2cT_j/Δt)   (Woodbury)
+        v⁺ = 2Δz/Δt − v,   a⁺ = 4Δz/Δt² − 4v/Δt − a
+    with K̂0⁻¹ F_k = −Σ_j (W_j K̂0⁻¹[gb_j; 0] + u_j (kT_j h_j + cT_j ḣ_j)). For c = 1 this is
+    Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m).
+    """
+    nc, n, nb = gb.shape
+    m = Ainv.shape[0]
+    m3 = 3 * m
+    for i in range(m3):
+        X[0, i] = x0[i]
+    g = np.zeros((nc, m))
+    ub = np.zeros((nc, m))
+    u = np.zeros((nc, m))
+    y = np.zeros(m)
+    cap = np.zeros((nc, nc))
+    r = np.zeros(nc)
+    alpha = kT + c2 * cT
+    for k in range(1, n):
+        xo = X[k - 1]
+        xn = X[k]
+        # contact rows and u_j = K̂0⁻¹ g_j = K̂0⁻¹[gb_j; 0] − K̂0⁻¹ e_tyre_j
+        for j in range(nc):
+            for i in range(nb):
+                g[j, i] = gb[j, k, i]
+            td = tyre[j]
             if td >= 0:
-                self.pc[:, j] = -P[:, nb + td, :]
-                self.uc[:, j] = -Ainv[:, :, nb + td]
-        self.alpha = np.stack([p.alpha for p in preps])      # (B, c)
-        self.W = np.stack([p.ax.W for p in preps])            # (B, c)
-        self.kT = np.stack([p.ax.kT for p in preps])          # (B, c)
-        self.c0 = np.array([p.c0 for p in preps])
-        self.c2 = np.array([p.c2 for p in preps])
-        self.Q = np.stack([p.Q for p in preps])               # (B, 3m, 3m)
-
-    def chunk(self, preps, k0, k1):
-        """(p, w, e): p, w (k1−k0, na, c, 3m), e (k1−k0, na, 3m), for the first na crossings;
-        steps past a crossing's end keep the vehicle on flat ground (results discarded).
-
-        Rank-c fold (Woodbury): U = K̂0⁻¹ G, S = (I + A GᵀU)⁻¹ A, f = K̂0⁻¹ F,
-            x⁺ = Q x + e − W (pᵀ x),  p = Pᵀ G,  W = E U S,  e = E f − W (Gᵀ f).
-        """
-        na, nk, nb, nv, m, nc = len(preps), k1 - k0, self.nb, self.nv, self.m, self.nc
-        GB = np.zeros((na, nc, nk, nb))
-        H = np.zeros((na, nc, nk))
-        for i, pr in enumerate(preps):
-            e = min(k1, pr.n)
-            GB[i, :, :e - k0] = pr.gb[:, k0:e]
-            H[i, :, :e - k0] = pr.kin.h_m[:, k0:e]
-        H *= self.kT[:na, :, None]
-        ub = np.matmul(GB, self.AbT[:na, None])               # K̂0⁻¹ [gb_j; 0]  (na, c, nk, m)
-        u = ub + self.uc[:na, :, None, :]                     # K̂0⁻¹ g_j
-        f = -np.einsum("bc,bckm->bkm", self.W[:na], ub) - np.einsum("bckm,bck->bkm", u, H)
-
-        def gdot(j, v):  # g_jᵀ v with g_j = [gb_j; −e_tyre_j], v (..., nk, m)
-            r = np.einsum("bki,b...ki->b...k", GB[:, j], v[..., :nb])
-            td = self.tyre_dofs[j]
-            return r - v[..., nb + td] if td >= 0 else r
-
-        a = self.alpha[:na]                                   # (na, c)
-        gf = np.stack([gdot(j, f) for j in range(nc)], axis=-1)            # (na, nk, c)
-        c2 = self.c2[:na, None, None, None]
-        c0 = self.c0[:na, None, None, None]
-        Eu = np.concatenate([u, c2 * u, c0 * u], axis=3)      # (na, c, nk, 3m)
-        if nc == 1:
-            s = a[:, :, None] / (1.0 + a[:, :, None] * gdot(0, u))        # (na, 1, nk)
-            w = Eu * s[:, :, :, None]                         # (na, 1, nk, 3m)
-        else:
-            Gu = np.stack([gdot(i, u) for i in range(nc)], axis=1)        # (na, i, j, nk) = g_iᵀu_j
-            Gu = Gu.transpose(0, 3, 1, 2)                     # (na, nk, i, j)
-            Cap = np.eye(nc) + a[:, None, :, None] * Gu       # I + A GᵀU
-            S = np.linalg.solve(Cap, np.broadcast_to(a[:, None, :, None] * np.eye(nc), Cap.shape))
-            w = np.einsum("bikx,bkij->bjkx", Eu, S)           # W_j = Σ_i E u_i S_ij
-        f3 = np.concatenate([f, self.c2[:na, None, None] * f, self.c0[:na, None, None] * f], axis=2)
-        e = f3 - np.einsum("bjkx,bkj->bkx", w, gf)
-        p = np.matmul(GB, self.Pg[:na, None]) + self.pc[:na, :, None, :]  # (na, c, nk, 3m)
-        return (np.ascontiguousarray(p.transpose(2, 0, 1, 3)), np.ascontiguousarray(w.transpose(2, 0, 1, 3)),
-                np.ascontiguousarray(e.transpose(1, 0, 2)))
+                g[j, nb + td] = -1.0
+            for i in range(m):
+                acc = 0.0
+                for l in range(nb):
+                    acc += Ainv[i, l] * gb[j, k, l]
+                ub[j, i] = acc
+                u[j, i] = acc - Ainv[i, nb + td] if td >= 0 else acc
+        # y = P x + K̂0⁻¹ F
+        for i in range(m):
+            acc = 0.0
+            for l in range(m3):
+                acc += P[i, l] * xo[l]
+            for j in range(nc):
+                acc -= W[j] * ub[j, i] + u[j, i] * (kT[j] * h[j, k] + cT[j] * hdot[j, k])
+            y[i] = acc
+        for j in range(nc):
+            if cT[j] != 0.0:
+                acc = 0.0
+                for l in range(m):
+                    acc += g[j, l] * (c2 * xo[l] + xo[m + l])
+                acc *= cT[j]
+                for i in range(m):
+                    y[i] += u[j, i] * acc
+        # Woodbury: capacitance (I + A GᵀU) s = A Gᵀ y
+        for a_ in range(nc):
+            acc = 0.0
+            for l in range(m):
+                acc += g[a_, l] * y[l]
+            r[a_] = alpha[a_] * acc
+            for b_ in range(nc):
+                acc = 0.0
+                for l in range(m):
+                    acc += g[a_, l] * u[b_, l]
+                cap[a_, b_] = alpha[a_] * acc + (1.0 if a_ == b_ else 0.0)
+        _solve_small(cap, r)
+        for i in range(m):
+            z = y[i]
+            for j in range(nc):
+                z -= u[j, i] * r[j]
+            dz = z - xo[i]
+            xn[i] = z
+            xn[m + i] = c2 * dz - xo[m + i]
+            xn[2 * m + i] = c0 * dz - c1 * xo[m + i] - xo[2 * m + i]
 
 
-def _run_group(preps: List[_Prepared], chunk_steps: int) -> List[Crossing]:
-    m = preps[0].m
-    lengths = np.array([p.n for p in preps])
-    any_ct = any(np.any(p.ax.cT != 0) for p in preps)
-    if any_ct and preps[0].nc != 1:
-        raise ValueError("tyre damping: supported for single-axle vehicles only")
-    X = np.stack([np.concatenate([p.z0, p.v0, p.a0]) for p in preps])  # (B, 3m)
-    hist = [np.empty((p.n, 3 * m)) for p in preps]
-    for i, p in enumerate(preps):
-        hist[i][0] = X[i]
-    if any_ct:
-        P = np.stack([p.P for p in preps])
-        consts = [np.array([getattr(p, c) for p in preps])[:, None] for c in ("c0", "c1", "c2", "cT")]
-    else:
-        gc = _GroupConstants(preps)
-        chunk_steps = min(chunk_steps, max(64, 32768 // len(preps)))  # keep chunks cache-sized
-    n_max = int(lengths.max())
-    k0 = 1
-    while k0 < n_max:
-        k1 = min(k0 + chunk_steps, n_max)
-        na = int(np.sum(lengths > k0))
-        buf = np.empty((k1 - k0, na, 3 * m))
-        if any_ct:
-            parts = [preps[i].chunk(k0, k1) for i in range(na)]
-
-            def stacked(j):
-                return np.ascontiguousarray(np.stack([q[j] for q in parts], axis=1))
-
-            _loop_damped_tyre(P[:na], *(c[:na] for c in consts), stacked(0), stacked(1),
-                              stacked(2), stacked(3), X[:na], buf, m)
-        else:
-            p, w, e = gc.chunk(preps[:na], k0, k1)
-            if na == 1:
-                _loop_single(gc.Q[0], p[:, 0], w[:, 0], e[:, 0], X[0], buf[:, 0])
-            else:
-                _loop_batch(gc.Q[:na], p, w, e, X[:na], buf)
-        X[:na] = buf[-1]
-        for i in range(na):
-            e_ = min(k1, preps[i].n)
-            hist[i][k0:e_] = buf[:e_ - k0, i]
-        k0 = k1
-    res = []
-    for p, H in zip(preps, hist):
-        Z, V, A = H[:, :m], H[:, m:2 * m], H[:, 2 * m:]
-        res.append(build_crossing(p.sc, p.kin, p.gb, p.mid_row, Z, V, A, p.nb,
-                                  p.modal.frequencies_hz))
-    return res
-
-
-def _loop_single(Q, p, w, e, x, buf):
-    """One crossing: x⁺ = Q x + e_k − W_k (p_kᵀ x) (p_k, W_k: c × 3m); numpy calls per step."""
-    for j in range(p.shape[0]):
-        x = Q @ x + e[j] - (p[j] @ x) @ w[j]
-        buf[j] = x
-
-
-def _loop_batch(Q, p, w, e, X, buf):
-    """Many crossings (B, ·): batched matvec per step, same folded update."""
-    x = X[:, :, None].copy()
-    for j in range(p.shape[0]):
-        px = np.matmul(p[j], x)                             # (B, c, 1)
-        x = np.matmul(Q, x) + e[j][:, :, None] - np.matmul(w[j].transpose(0, 2, 1), px)
-        buf[j] = x[:, :, 0]
-
-
-def _loop_damped_tyre(P, c0, c1, c2, cT, G, U, S, Fh, X, buf, m):
-    """Tyre dashpot (cT ≠ 0, sprung mass only): unfolded update, as in the module docstring."""
-    x = X.copy()
-    for j in range(G.shape[0]):
-        y = np.matmul(P, x[:, :, None])[:, :, 0] + Fh[j]
-        # RHS part of the time-varying tyre dashpot: cT g gᵀ (2z/Δt + v), through K̂0⁻¹.
-        y += cT * U[j] * np.einsum("bi,bi->b", G[j], c2 * x[:, :m] + x[:, m:2 * m])[:, None]
-        y -= (S[j] * np.einsum("bi,bi->b", G[j], y))[:, None] * U[j]   # Sherman–Morrison
-        dz = y - x[:, :m]
-        xn = buf[j]
-        xn[:, :m] = y
-        xn[:, m:2 * m] = c2 * dz - x[:, m:2 * m]             # v = 2Δz/Δt − v
-        xn[:, 2 * m:] = c0 * dz - c1 * x[:, m:2 * m] - x[:, 2 * m:]   # a = 4Δz/Δt² − 4v/Δt − a
-        x = xn
+@numba.njit(cache=True)
+def _solve_small(A, b):  # pragma: no cover
+    """Solve A s = b in place (b ← s) for a small matrix: Gaussian elimination with partial
+    pivoting (A is overwritten). For c = 1 it is the scalar division of Sherman–Morrison."""
+    n = b.size
+    for c in range(n):
+        piv = c
+        for i in range(c + 1, n):
+            if abs(A[i, c]) > abs(A[piv, c]):
+                piv = i
+        if piv != c:
+            for j in range(n):
+                A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            b[c], b[piv] = b[piv], b[c]
+        for i in range(c + 1, n):
+            f = A[i, c] / A[c, c]
+            for j in range(c, n):
+                A[i, j] -= f * A[c, j]
+            b[i] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= A[c, j] * b[j]
+        b[c] = acc / A[c, c]
