@@ -6,6 +6,7 @@ import pytest
 
 from cp_sim.bridge_fe import BridgeParams
 from cp_sim.damage import Crack
+from cp_sim.road import RoadParams
 from cp_sim.dense_reference import simulate_dense
 from cp_sim.vbi import Scenario, simulate, simulate_batch
 from cp_sim.vehicle import MovingForce, QuarterCar, SprungMass
@@ -162,3 +163,18 @@ def test_batch_equals_single():
 def test_scenario_validation(kw, needle):
     with pytest.raises(ValueError, match=needle):
         Scenario(**kw)
+
+
+def test_speed_independent_disk_table_changes_results_far_below_noise():
+    """Kinematics from the tabulated disk envelope (default) vs the disk evaluated at every
+    sample (envelope_spacing_m=None): differences ≪ the paper's 2 % noise (measured: CP and
+    profile acceleration ≤ 7e-4 rms / 1.2e-2 max of it, axle ≤ 6e-6, body ≤ 3e-8)."""
+    for v in (2.037, 6.3):
+        sc = Scenario(speed_mps=v, approach_m=1.0, runout_m=0.5, road=RoadParams(roughness_class="C"))
+        a = simulate(sc)
+        b = simulate(dataclasses.replace(sc, wheel=Wheel(envelope_spacing_m=None)))
+        for name, tol in (("cp_acc_mps2", 0.05), ("profile_acc_mps2", 0.05), ("axle_acc_mps2", 1e-3),
+                          ("body_acc_mps2", 1e-3)):
+            ref = getattr(b, name)
+            noise = 0.02 * np.sqrt(np.mean(ref**2))
+            assert np.abs(getattr(a, name) - ref).max() < tol * noise, name

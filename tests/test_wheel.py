@@ -110,3 +110,30 @@ def test_disk_over_circular_bump_analytic_envelope():
 def test_validation(kw, needle):
     with pytest.raises(ValueError, match=needle):
         Wheel(**kw)
+
+
+@pytest.mark.parametrize("speed", [2.037, 7.13])
+def test_disk_envelope_table_matches_direct_evaluation(speed):
+    """The speed-independent table + quintic Hermite vs the disk evaluated at every sample:
+    the profile acceleration (2nd difference at 2 kHz) far below a 2 % noise level."""
+    from cp_sim.wheel import disk_envelope
+    w = Wheel("disk")
+    env = disk_envelope(w, PROFILE, -1.0, 11.0)
+    x = np.arange(0.0, 10.0, speed / 2000.0)
+    a, b = env.contact(x), contact(w, PROFILE, x)
+    assert np.abs(a.h_m - b.h_m).max() < 1e-9   # measured 2e-11 (class C)
+    fs = 2000.0
+    pa, pb = np.diff(a.h_m, 2) * fs**2, np.diff(b.h_m, 2) * fs**2   # profile acceleration
+    noise = 0.02 * np.sqrt(np.mean(pb**2))
+    assert np.sqrt(np.mean((pa - pb) ** 2)) < 0.01 * noise   # measured ≤ 1e-3
+    assert np.abs(pa - pb).max() < 0.1 * noise               # measured ≤ 1.2e-2
+    assert np.median(np.abs(a.contact_x_m - b.contact_x_m)) < 1e-9
+    assert np.allclose(a.dh_dx, b.dh_dx, atol=1e-5)
+    with pytest.raises(ValueError, match="outside the tabulated envelope"):
+        env.contact([12.0])
+
+
+def test_envelope_spacing_validation():
+    with pytest.raises(ValueError, match="envelope_spacing_m=0.5"):
+        Wheel(envelope_spacing_m=0.5)
+    assert Wheel(envelope_spacing_m=None).envelope_spacing_m is None

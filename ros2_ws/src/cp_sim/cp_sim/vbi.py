@@ -69,7 +69,7 @@ from cp_sim.damage import Crack
 from cp_sim.noise import add_noise
 from cp_sim.road import RoadParams, generate_profile
 from cp_sim.vehicle import HalfCar, MovingForce, QuarterCar, SprungMass
-from cp_sim.wheel import Wheel, contact
+from cp_sim.wheel import Wheel, contact, disk_envelope
 
 Vehicle = Union[QuarterCar, SprungMass, MovingForce, HalfCar]
 GRAVITY_MPS2 = 9.80665
@@ -251,13 +251,19 @@ def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n
                 offsets=(0.0,), lateral_m=0.0) -> Kinematics:
     t = np.arange(n) * (1.0 / fs_hz)
     x = -approach_m + speed_mps * t
-    reach = wheel.reach_m
-    prof = generate_profile(road, x[0] + min(offsets) - reach - 0.05, x[-1] + reach + 0.05,
-                            lateral_offset_m=lateral_m)
     # Every axle reads the same road profile at its own position (the rear wheel runs in
     # the front wheel's track).
     xa = np.stack([x + o for o in offsets])
-    cs = [contact(wheel, prof, xj) for xj in xa]
+    lo, hi = float(xa.min()), float(xa.max())
+    if wheel.model == "disk" and wheel.envelope_spacing_m is not None and not (road is None or road.is_smooth):
+        # the disk envelope does not depend on speed: tabulate once per road/wheel/offset
+        # (window snapped to 5 m so scenarios of different speed share it), interpolate here
+        env = _envelope(road, wheel, lateral_m, 5.0 * np.floor(lo / 5.0 - 1e-3), 5.0 * np.ceil(hi / 5.0 + 1e-3))
+        cs = [env.contact(xj) for xj in xa]
+    else:
+        reach = wheel.reach_m
+        prof = generate_profile(road, lo - reach - 0.05, hi + reach + 0.05, lateral_offset_m=lateral_m)
+        cs = [contact(wheel, prof, xj) for xj in xa]
     xc = np.stack([c.contact_x_m for c in cs])
     onb = (xc >= 0.0) & (xc <= length_m)
     kin = Kinematics(t, x, xa, xc, onb, np.stack([c.h_m for c in cs]),
@@ -265,6 +271,13 @@ def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n
     for f in dataclasses.fields(kin):
         getattr(kin, f.name).flags.writeable = False
     return kin
+
+
+@functools.lru_cache(maxsize=8)
+def _envelope(road, wheel, lateral_m, lo, hi):
+    prof = generate_profile(road, lo - wheel.reach_m - 0.05, hi + wheel.reach_m + 0.05,
+                            lateral_offset_m=lateral_m)
+    return disk_envelope(wheel, prof, lo, hi)
 
 
 def vehicle_blocks(v: Vehicle):
@@ -412,9 +425,6 @@ class _Prepared:
         Ainv = np.linalg.inv(Khat0)
         self.Ainv = Ainv
         self.P = np.hstack([Ainv @ (self.c0 * M + self.c2 * C0), Ainv @ (self.c1 * M + C0), Ainv @ M])
-        self.kT, self.cT = float(ax.kT[0]), float(ax.cT[0])
-        self.alpha = ax.kT + self.c2 * ax.cT                 # (c,)
-        self.W = float(ax.W[0])
         kin = kinematics(sc)
         self.kin = kin
         gb = np.stack([bridge_fe.modal_rows(sc.bridge, mm.shapes_full, xc) for xc in kin.contact_x_m])
@@ -427,6 +437,7 @@ class _Prepared:
         B0 = np.concatenate([ax.W @ gb[:, 0], np.zeros(nv)])
         self.z0, self.v0, self.a0 = initial_state(M, K0, C0, G0, B0, ax, kin.h_m[:, 0],
                                                   kin.hdot_mps[:, 0], nb, nv)
+
 
 def simulate(scenario: Scenario) -> Crossing:
     """Simulate one crossing (fast modal solver)."""

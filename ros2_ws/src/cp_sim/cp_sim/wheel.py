@@ -17,10 +17,21 @@ wheel-centre height minus the radius) and the contact location x_c(x):
   steps that the second time-derivative turns into noise). By the envelope theorem
   h'(x) = (x_c − x)/s with s = sqrt(R² − (x_c − x)²), and
   h''(x) = (R²/s³) r''(x_c) / (R²/s³ − r''(x_c)) away from contact jumps.
+
+Speed-independent set-up (``disk_envelope``): the disk's h depends on road, wheel and the
+lateral offset, not on speed, so vbi tabulates h, h', h'' once on a uniform grid
+(``Wheel.envelope_spacing_m``, 2.5 mm = half the road grid) and every speed (and both axles
+of a half car) interpolates it with the C² quintic Hermite through h, h', h'' at the two
+cell ends; the contact location follows from the interpolated slope, x_c − x =
+R h'/sqrt(1 + h'²) (inverting h' = (x_c − x)/s). Measured against direct evaluation on
+class A and C roads at 2.0–9.9 m/s: h within 4e-10 m, the profile acceleration (second
+difference at 2 kHz) within 0.1 % rms / 0.8 % max of a 2 % noise level (0.4 % / 5 % at a 5 mm
+grid); a cell that straddles a contact jump smooths the kink over one cell.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -35,6 +46,7 @@ class Wheel:
     diameter_m: float = 0.8
     patch_length_m: float = 0.2
     search_spacing_m: float = 0.02  # coarse ξ grid for the disk; Newton polishes after
+    envelope_spacing_m: Optional[float] = 0.0025  # disk table for vbi; None = evaluate per sample
 
     def __post_init__(self):
         if self.model not in WHEEL_MODELS:
@@ -45,6 +57,9 @@ class Wheel:
             raise ValueError(f"patch_length={self.patch_length_m!r}: must be in (0, 2] m")
         if not 0.0 < self.search_spacing_m <= self.diameter_m / 8:
             raise ValueError(f"search_spacing_m={self.search_spacing_m!r}: must be in (0, diameter/8]")
+        e = self.envelope_spacing_m
+        if e is not None and not (np.isfinite(e) and 0.0 < e <= 0.01):
+            raise ValueError(f"envelope_spacing_m={e!r}: must be in (0, 0.01] m, or None")
 
     @property
     def reach_m(self) -> float:
@@ -151,3 +166,60 @@ def _disk_chunk(wheel: Wheel, profile, x: np.ndarray, n_newton: int = 5):
     a = R * R / s**3
     d2h = a * r2 / (a - r2)
     return h, dh, d2h, xc
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The rigid-disk road input tabulated at x_i = x0 + i·Δ (h, h', h'' from ``contact``);
+    ``contact(x)`` interpolates it (quintic Hermite, C²) — see the module docstring."""
+
+    x0_m: float
+    spacing_m: float
+    radius_m: float
+    h_m: np.ndarray
+    dh_dx: np.ndarray
+    d2h_dx2_per_m: np.ndarray
+
+    def contact(self, x_m) -> Contact:
+        x = np.asarray(x_m, dtype=float).ravel()
+        dx = self.spacing_m
+        n = self.h_m.size
+        u = (x - self.x0_m) / dx
+        if x.size and (u.min() < -1e-9 or u.max() > n - 1 + 1e-9):
+            raise ValueError(f"x outside the tabulated envelope [{self.x0_m:.3f}, "
+                             f"{self.x0_m + (n - 1) * dx:.3f}] m")
+        i = np.clip(u.astype(np.intp), 0, n - 2)
+        t = u - i
+        p0, p1 = self.h_m[i], self.h_m[i + 1]
+        m0, m1 = self.dh_dx[i] * dx, self.dh_dx[i + 1] * dx
+        a0, a1 = self.d2h_dx2_per_m[i] * dx * dx, self.d2h_dx2_per_m[i + 1] * dx * dx
+        t2 = t * t
+        t3 = t2 * t
+        t4 = t3 * t
+        t5 = t4 * t
+        # quintic Hermite basis: value, slope, curvature at t = 0 and t = 1
+        h = ((1 - 10 * t3 + 15 * t4 - 6 * t5) * p0 + (t - 6 * t3 + 8 * t4 - 3 * t5) * m0
+             + (0.5 * t2 - 1.5 * t3 + 1.5 * t4 - 0.5 * t5) * a0 + (0.5 * t3 - t4 + 0.5 * t5) * a1
+             + (-4 * t3 + 7 * t4 - 3 * t5) * m1 + (10 * t3 - 15 * t4 + 6 * t5) * p1)
+        d1 = ((-30 * t2 + 60 * t3 - 30 * t4) * (p0 - p1) + (1 - 18 * t2 + 32 * t3 - 15 * t4) * m0
+              + (t - 4.5 * t2 + 6 * t3 - 2.5 * t4) * a0 + (1.5 * t2 - 4 * t3 + 2.5 * t4) * a1
+              + (-12 * t2 + 28 * t3 - 15 * t4) * m1) / dx
+        d2 = ((-60 * t + 180 * t2 - 120 * t3) * (p0 - p1) + (-36 * t + 96 * t2 - 60 * t3) * m0
+              + (1 - 9 * t + 18 * t2 - 10 * t3) * a0 + (3 * t - 12 * t2 + 10 * t3) * a1
+              + (-24 * t + 84 * t2 - 60 * t3) * m1) / (dx * dx)
+        R = self.radius_m
+        xc = x + R * d1 / np.sqrt(1.0 + d1 * d1)   # h' = (x_c − x)/sqrt(R² − (x_c − x)²)
+        return Contact(h, d1, d2, xc)
+
+
+def disk_envelope(wheel: Wheel, profile, x_lo_m: float, x_hi_m: float,
+                  spacing_m: Optional[float] = None) -> Envelope:
+    """Tabulate the rigid-disk contact over [x_lo, x_hi] (grid start x_lo, spacing default
+    ``wheel.envelope_spacing_m``); the profile must cover [x_lo − R, x_hi + R]."""
+    if wheel.model != "disk":
+        raise ValueError(f"wheel={wheel.model!r}: the envelope table is for the disk model")
+    dx = float(spacing_m if spacing_m is not None else wheel.envelope_spacing_m)
+    n = int(np.ceil((x_hi_m - x_lo_m) / dx - 1e-9)) + 1
+    xg = x_lo_m + dx * np.arange(n)
+    c = contact(wheel, profile, xg)
+    return Envelope(float(x_lo_m), dx, 0.5 * wheel.diameter_m, c.h_m, c.dh_dx, c.d2h_dx2_per_m)
