@@ -201,3 +201,24 @@ def test_noise_independent_per_signal():
 def test_validation(kw, needle):
     with pytest.raises(ValueError, match=needle):
         HalfCar(**kw)
+
+
+def test_starts_in_static_equilibrium_on_a_rough_road_and_offset_track():
+    """Front and rear wheels at different road levels: the body starts pitched in static
+    equilibrium (zero acceleration), and an offset wheel path is shared by both axles."""
+    sc = Scenario(speed_mps=5.0, vehicle=HalfCar(dynamic_index=0.8), approach_m=2.0,
+                  road=dataclasses.replace(Scenario().road, roughness_class="C"),
+                  road_lateral_offset_m=0.35)
+    c = simulate(sc)
+    assert abs(c.profile_m[0] - c.rear_profile_m[0]) > 1e-4  # really different levels
+    typical = np.std(c.axle_acc_mps2)
+    for a in (c.body_acc_mps2, c.axle_acc_mps2, c.rear_body_acc_mps2, c.rear_axle_acc_mps2):
+        assert abs(a[0]) < 1e-9 * typical
+    Wf, Wr = sc.vehicle.static_axle_loads_n()
+    assert c.tyre_force_n[0] == pytest.approx(Wf, rel=1e-9)
+    assert c.rear_tyre_force_n[0] == pytest.approx(Wr, rel=1e-9)
+    tau = sc.vehicle.wheelbase_m / sc.speed_mps
+    k = int(round(tau * sc.fs_hz))  # 4 m at 5 m/s = 1600 samples exactly
+    off = (c.rear_contact_x_m[k:] < -0.5) & (c.contact_x_m[:-k] < -0.5)
+    assert np.abs(c.rear_profile_m[k:] - c.profile_m[:-k])[off].max() < 1e-9
+    assert off.sum() > 100

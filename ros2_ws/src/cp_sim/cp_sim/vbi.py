@@ -82,6 +82,10 @@ class Scenario:
     Defaults: the paper's 2 m/s passage of the Table 2 quarter car over the Table 1 bridge
     on a class-A road (Gd(n0) = 32e-6 m³, seed 0) with the 0.8 m rigid disk, fs = 2 kHz,
     10 m approach and 5 m run-out on rigid ground, 10 bridge modes, no noise.
+    ``vehicle=HalfCar()`` gives two contacts (rear axle ``wheelbase_m`` behind, same wheel
+    track); approach / run-out then refer to the front / rear axle, so both cross the whole
+    bridge. ``road_lateral_offset_m`` (default 0 = the reference track) shifts the wheel
+    path sideways on the isotropic road surface (road.py).
     """
 
     speed_mps: float = 2.0
@@ -273,7 +277,7 @@ def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n
     return kin
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)  # ≈ 0.4 MB each (3 arrays on a 40 m track)
 def _envelope(road, wheel, lateral_m, lo, hi):
     prof = generate_profile(road, lo - wheel.reach_m - 0.05, hi + wheel.reach_m + 0.05,
                             lateral_offset_m=lateral_m)
