@@ -4,7 +4,10 @@
 (a) one default crossing: 2 m/s, class-A road, 0.8 m rigid disk, 10 modes, fs = 2 kHz;
 (b) a batch of 100 crossings (speeds 1..10 m/s × crack depths 0..40 % at midspan and ¾
     span) through ``simulate_batch``; steps/s = total time steps of all crossings / wall time;
-(c) the same two figures for the two-axle HalfCar (rank-2 Woodbury fold), batch of 20.
+(c) the same two figures for the two-axle HalfCar (rank-2 Woodbury fold), batch of 20;
+(d) set-up time (road + contact kinematics, caches cleared) of one default 2 m/s crossing
+    and of 24 crossings at random speeds 2–10 m/s on one road, with the disk envelope
+    tabulated once (default) and evaluated at every sample (``envelope_spacing_m=None``).
 
 Both figures include everything ``simulate`` does (road, contact kinematics, modal
 analysis, integration, output signals); ``loop_only`` separates the time-stepping loop.
@@ -23,6 +26,20 @@ sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", "cp_sim"))
 from cp_sim import vbi  # noqa: E402
 from cp_sim.damage import Crack  # noqa: E402
 from cp_sim.vehicle import HalfCar  # noqa: E402
+from cp_sim.wheel import Wheel  # noqa: E402
+
+
+def _setup_s(scenarios, reps=3):
+    """Best-of-reps wall time of the contact kinematics of all scenarios, caches cleared."""
+    best = float("inf")
+    for _ in range(reps):
+        vbi._kinematics.cache_clear()
+        vbi._envelope.cache_clear()
+        t0 = time.perf_counter()
+        for sc in scenarios:
+            vbi.kinematics(sc)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _time_loop_only(scenarios):
@@ -89,6 +106,15 @@ def main(argv=None):
     n_hbatch = sum(r.t_s.size for r in hres)
     loop_hbatch = _time_loop_only(hbatch)
 
+    import numpy as np
+    speeds24 = np.random.default_rng(1).uniform(2.0, 10.0, 24)
+    setup = {}
+    for label, wheel in (("tabulated", Wheel()), ("per_sample", Wheel(envelope_spacing_m=None))):
+        setup[label] = {
+            "default_2mps_s": round(_setup_s([vbi.Scenario(wheel=wheel)]), 4),
+            "24_random_speeds_s": round(_setup_s([vbi.Scenario(wheel=wheel, speed_mps=float(v))
+                                                  for v in speeds24]), 4)}
+
     out = {
         "single": {"n_steps": n_single, "wall_s": round(t_single, 4),
                    "steps_per_s": round(n_single / t_single),
@@ -104,6 +130,7 @@ def main(argv=None):
         "half_car_batch": {"n_crossings": len(hbatch), "n_steps_total": n_hbatch,
                            "wall_s": round(t_hbatch, 3), "steps_per_s": round(n_hbatch / t_hbatch),
                            "loop_only_steps_per_s": round(n_hbatch / loop_hbatch)},
+        "setup_kinematics": setup,
         "cpu_count": os.cpu_count(),
     }
     print(json.dumps(out, indent=2))

@@ -246,7 +246,6 @@ class HalfCar:
         _check("dynamic_index", self.dynamic_index)
 
     n_dof = 4
-    n_axles = 2
     tyre_damping_n_s_per_m = 0.0  # the paper's tyre is a pure spring
     tyre_dofs = (2, 3)
     body_dofs = (0, 1)
