@@ -29,7 +29,7 @@ two parallel tracks Δy apart, normalised by the 1-D PSD:
 
     ρ(n, Δy) = z K1(z),   z = 2π n |Δy|   (K1: modified Bessel function of the 2nd kind),
 
-1 at Δy = 0, falling to ≈ 0.5 at z ≈ 1.3: long waves are shared by the wheel paths, short
+1 at Δy = 0, falling to 0.5 at z = 1.257 (e.g. n = 0.4 cycles/m for Δy = 0.5 m): long waves are shared by the wheel paths, short
 ones are not. (Used for w = 2 only; for other waviness the same ρ is kept as an
 approximation.)
 

@@ -48,6 +48,13 @@ from −approach to L + wheelbase + runout, so the rear axle crosses the whole b
 ``road_lateral_offset_m`` realises the road at a lateral offset from the reference track
 (wheel-path wander; road.py, isotropic surface).
 
+Two axles, one physical effect worth knowing: while one axle loads the bridge, the other
+axle's contact crosses a support where the deck has an end rotation w'(0) or w'(L) ≠ 0, so
+its CP velocity jumps by v·w' (a kink in u_cp; a one-sample spike of ≈ v w'/Δt in
+``cp_acc_mps2``, ≈ 0.4 m/s² for the default half car at 2 m/s at the front exit). It is
+real (rigid approach slab, no joint model) and lies exactly at the ends of that axle's
+on-bridge window; Eq. 5 reproduces it from the vehicle accelerations (tests/test_half_car.py).
+
 Derived signals: ``cp_acc_mps2`` and ``profile_acc_mps2`` are second central differences
 of the sampled u_cp(t) and h(x(t)) — independent of the vehicle equations (so the Eq. 5
 estimator is not tested against itself) and consistent for every wheel model, including
