@@ -222,3 +222,15 @@ def test_starts_in_static_equilibrium_on_a_rough_road_and_offset_track():
     off = (c.rear_contact_x_m[k:] < -0.5) & (c.contact_x_m[:-k] < -0.5)
     assert np.abs(c.rear_profile_m[k:] - c.profile_m[:-k])[off].max() < 1e-9
     assert off.sum() > 100
+
+
+def test_woodbury_cross_terms_matter_and_match_dense():
+    """At Δt = 5 ms K̂0 is no longer mass-dominated, so the capacitance's cross terms
+    g_Fᵀ K̂0⁻¹ g_R (both tyres on the bridge) count: dropping them gives 4e-5 error here
+    (3e-8 at 2 kHz, below the main test's tolerance); the full rank-2 solve 4e-9."""
+    sc = Scenario(speed_mps=10.0, vehicle=HalfCar(dynamic_index=0.8), approach_m=2.0, runout_m=1.0,
+                  crack=Crack(0.5, 0.3), n_modes=2 * B.n_elements, fs_hz=200.0)
+    dense, fast = simulate_dense(sc), simulate(sc)
+    for name in ("axle_acc_mps2", "cp_acc_mps2", "bridge_midspan_disp_m", "tyre_force_n") + REAR:
+        ref = getattr(dense, name)
+        assert np.abs(getattr(fast, name) - ref).max() < 1e-6 * np.abs(ref).max(), name
