@@ -201,3 +201,36 @@ def test_noise_independent_per_signal():
 def test_validation(kw, needle):
     with pytest.raises(ValueError, match=needle):
         HalfCar(**kw)
+
+
+def test_starts_in_static_equilibrium_on_a_rough_road_and_offset_track():
+    """Front and rear wheels at different road levels: the body starts pitched in static
+    equilibrium (zero acceleration), and an offset wheel path is shared by both axles."""
+    sc = Scenario(speed_mps=5.0, vehicle=HalfCar(dynamic_index=0.8), approach_m=2.0,
+                  road=dataclasses.replace(Scenario().road, roughness_class="C"),
+                  road_lateral_offset_m=0.35)
+    c = simulate(sc)
+    assert abs(c.profile_m[0] - c.rear_profile_m[0]) > 1e-4  # really different levels
+    typical = np.std(c.axle_acc_mps2)
+    for a in (c.body_acc_mps2, c.axle_acc_mps2, c.rear_body_acc_mps2, c.rear_axle_acc_mps2):
+        assert abs(a[0]) < 1e-9 * typical
+    Wf, Wr = sc.vehicle.static_axle_loads_n()
+    assert c.tyre_force_n[0] == pytest.approx(Wf, rel=1e-9)
+    assert c.rear_tyre_force_n[0] == pytest.approx(Wr, rel=1e-9)
+    tau = sc.vehicle.wheelbase_m / sc.speed_mps
+    k = int(round(tau * sc.fs_hz))  # 4 m at 5 m/s = 1600 samples exactly
+    off = (c.rear_contact_x_m[k:] < -0.5) & (c.contact_x_m[:-k] < -0.5)
+    assert np.abs(c.rear_profile_m[k:] - c.profile_m[:-k])[off].max() < 1e-9
+    assert off.sum() > 100
+
+
+def test_woodbury_cross_terms_matter_and_match_dense():
+    """At Δt = 5 ms K̂0 is no longer mass-dominated, so the capacitance's cross terms
+    g_Fᵀ K̂0⁻¹ g_R (both tyres on the bridge) count: dropping them gives 4e-5 error here
+    (3e-8 at 2 kHz, below the main test's tolerance); the full rank-2 solve 4e-9."""
+    sc = Scenario(speed_mps=10.0, vehicle=HalfCar(dynamic_index=0.8), approach_m=2.0, runout_m=1.0,
+                  crack=Crack(0.5, 0.3), n_modes=2 * B.n_elements, fs_hz=200.0)
+    dense, fast = simulate_dense(sc), simulate(sc)
+    for name in ("axle_acc_mps2", "cp_acc_mps2", "bridge_midspan_disp_m", "tyre_force_n") + REAR:
+        ref = getattr(dense, name)
+        assert np.abs(getattr(fast, name) - ref).max() < 1e-6 * np.abs(ref).max(), name
