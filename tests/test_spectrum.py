@@ -66,3 +66,60 @@ def test_band_is_configurable():
 def test_bad_config(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         SpectrumConfig(**kw)
+
+
+# --- the scipy-free fast paths equal the scipy reference to round-off -------
+
+def test_next_fast_len_matches_scipy():
+    from scipy import fft as sp_fft
+
+    from cp_estimator.spectrum import next_fast_len_real
+
+    targets = list(range(1, 2000)) + [8 * 30000, 8 * 30001, 8 * 29999, 1234567, 10**7 + 1]
+    for n in targets:
+        assert next_fast_len_real(n) == sp_fft.next_fast_len(n, real=True), n
+
+
+def test_local_maxima_match_scipy_find_peaks_with_plateaus():
+    from scipy import signal
+
+    from cp_estimator.spectrum import _local_maxima
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 4, 17, 1000):
+        x = rng.standard_normal(n)
+        for y in (x, np.round(2 * x) / 2):  # rounding makes flat-topped peaks
+            assert np.array_equal(_local_maxima(y), signal.find_peaks(y)[0])
+
+
+def test_hann_window_matches_scipy():
+    from scipy import signal
+
+    from cp_estimator.spectrum import _window
+
+    for n in (1, 2, 8, 30000):
+        assert np.allclose(_window("hann", n), signal.get_window("hann", n, fftbins=False), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [3000, 15000, 30000, 31234])
+def test_band_limited_spectrum_equals_padded_rfft(n):
+    # the chirp-z band equals the first lines of the 8x padded rfft, on the same grid
+    from scipy import fft as sp_fft
+    from scipy import signal
+
+    rng = np.random.default_rng(n)
+    t = np.arange(n) / FS
+    x = np.sin(2 * np.pi * 5.66 * t) + 0.3 * np.sin(2 * np.pi * 11.35 * t) + 0.05 * rng.standard_normal(n)
+    w = signal.get_window("hann", n, fftbins=False)
+    nfft = sp_fft.next_fast_len(8 * n, real=True)
+    ref = np.abs(sp_fft.rfft(w * x, nfft)) * (2.0 / w.sum())
+    spec = amplitude_spectrum(x, FS, max_hz=22.0)
+    k = spec.amplitude.size
+    assert spec.frequencies_hz[-1] > 22.0 and k < ref.size
+    assert np.array_equal(spec.frequencies_hz, np.arange(k) * (FS / nfft))
+    assert np.max(np.abs(spec.amplitude - ref[:k])) < 1e-13 * ref.max()
+    full = amplitude_spectrum(x, FS)
+    assert full.amplitude.size == ref.size and np.max(np.abs(full.amplitude - ref)) < 1e-13 * ref.max()
+    est, s2 = identify_frequency(x, FS)
+    assert est.valid and est.frequency_hz == pytest.approx(5.66, abs=0.01 * est.resolution_hz + 1e-4)
+    assert s2.frequencies_hz[-1] >= SpectrumConfig().plot_max_hz

@@ -1,8 +1,10 @@
 """Amplitude spectrum of one crossing and identification of its dominant peak.
 
-Spectrum: x is windowed (``scipy.signal.get_window``, Hann by default),
+Spectrum: x is windowed (``scipy.signal.get_window`` names, Hann by default),
 zero-padded to ≥ ``zero_pad_factor`` × N samples and transformed:
     A(f) = 2 |FFT(w·x)| / Σw        (single-sided amplitude, window gain undone)
+For identification only the lines up to the band / plot top are computed (a
+chirp-z transform on the padded grid: same lines, 4× cheaper at N = 30 000).
 The resolution of one crossing is 1/T = fs/N (v/L: 0.13 Hz at 2 m/s on 15 m);
 zero padding only interpolates the spectrum between those bins, it does not
 resolve closer peaks. The peak is then refined by a parabola through the
@@ -40,8 +42,13 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import fft as sp_fft
-from scipy import signal
+
+# No scipy at import time, and none on the default path (Hann window, peak
+# search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
+# pulls scipy.stats/interpolate/optimize. The FFTs are numpy's pocketfft (the
+# same library scipy.fft wraps); scipy.signal is imported only for windows
+# other than Hann.
+_HANN_NAMES = ("hann", "hanning")
 
 
 @dataclass(frozen=True)
@@ -59,7 +66,7 @@ class SpectrumConfig:
 
     def __post_init__(self) -> None:
         try:
-            signal.get_window(self.window, 8)
+            _window(self.window, 8)
         except Exception as exc:  # scipy raises ValueError/TypeError variously
             raise ValueError(f"window={self.window!r}: not a scipy.signal.get_window name ({exc})")
         if not (isinstance(self.zero_pad_factor, (int, np.integer)) and 1 <= self.zero_pad_factor <= 64):
@@ -118,12 +125,79 @@ class FrequencyEstimate:
 
 
 @lru_cache(maxsize=16)
-def _window(name: str, n: int) -> np.ndarray:
+def _window(name, n: int) -> np.ndarray:
+    if isinstance(name, str) and name.lower() in _HANN_NAMES:
+        # scipy.signal.get_window('hann', n, fftbins=False): the symmetric Hann
+        # 0.5 − 0.5 cos(2πk/(n−1)); np.hanning is that formula.
+        return np.hanning(n)
+    from scipy import signal
+
     return signal.get_window(name, n, fftbins=False)
 
 
-def amplitude_spectrum(x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig()) -> Spectrum:
-    """A(f) = 2|FFT(w·x)|/Σw on a grid zero-padded to ≥ zero_pad_factor × N."""
+def next_fast_len_real(target: int) -> int:
+    """Smallest 2^a 3^b 5^c ≥ target: ``scipy.fft.next_fast_len(target, real=True)``.
+
+    The zero-padded grid f_k = k fs / nfft must stay the one the tests and
+    reports were made with, so nfft is chosen by scipy's rule exactly.
+    """
+    target = int(target)
+    if target <= 6:
+        return max(target, 1)
+    best = 1 << (target - 1).bit_length()  # a power of 2 ≥ target
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            # smallest 2^a with 2^a · p35 ≥ target
+            q = -(-target // p35)
+            p2 = 1 << (q - 1).bit_length()
+            n = p2 * p35
+            if n < best:
+                best = n
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
+@lru_cache(maxsize=8)
+def _zoom_plan(n: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """Bluestein (chirp-z) plan for the first m bins of an nfft-point DFT of n samples.
+
+    X[k] = Σ x[j] W^{jk}, W = e^{−2πi/nfft}; with jk = (j² + k² − (k−j)²)/2,
+    X[k] = c[k] Σ (x[j] c[j]) c*[k−j], c[j] = e^{−iπ j²/nfft}: one circular
+    convolution of length L ≥ n + m − 1 instead of an nfft-point transform.
+    j² is reduced mod 2·nfft in integers so the chirp phase is exact for any n.
+    """
+    big = max(n, m)
+    j = np.arange(big, dtype=np.int64)
+    chirp = np.exp((-1j * np.pi / nfft) * ((j * j) % (2 * nfft)))
+    L = next_fast_len_real(n + m - 1)
+    b = np.zeros(L, dtype=complex)
+    b[:m] = np.conj(chirp[:m])
+    b[L - n + 1 :] = np.conj(chirp[1:n][::-1])
+    return L, chirp, np.fft.fft(b)
+
+
+def _zoom_rfft(x: np.ndarray, nfft: int, m: int) -> np.ndarray:
+    """First m bins of rfft(x, nfft) (x real, len(x) ≤ nfft), by chirp-z."""
+    n = x.size
+    L, chirp, fb = _zoom_plan(n, nfft, m)
+    a = np.fft.fft(x * chirp[:n], L)
+    return np.fft.ifft(a * fb)[:m] * chirp[:m]
+
+
+def amplitude_spectrum(
+    x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig(), max_hz: float | None = None
+) -> Spectrum:
+    """A(f) = 2|FFT(w·x)|/Σw on a grid zero-padded to ≥ zero_pad_factor × N.
+
+    max_hz=None: the whole grid 0 … fs/2. Otherwise only the grid lines up to
+    max_hz (plus the next one, so a search up to max_hz has one line of
+    context), same f_k = k fs/nfft and, to round-off, the same values: they are
+    computed by a chirp-z transform when that is cheaper than the padded rfft
+    (at the default 8× padding and a 20 Hz top at 2 kHz: ~7× fewer points).
+    """
     if not (np.isfinite(fs_hz) and fs_hz > 0.0):
         raise ValueError(f"fs_hz={fs_hz!r}: must be finite and > 0 Hz")
     x = np.asarray(x, dtype=float)
@@ -131,10 +205,39 @@ def amplitude_spectrum(x: np.ndarray, fs_hz: float, config: SpectrumConfig = Spe
         raise ValueError(f"x: must be 1-D with at least 4 samples, got shape {x.shape}")
     n = x.size
     w = _window(config.window, n)
-    nfft = sp_fft.next_fast_len(config.zero_pad_factor * n, real=True)
-    amp = np.abs(sp_fft.rfft(w * x, nfft)) * (2.0 / w.sum())
+    nfft = next_fast_len_real(config.zero_pad_factor * n)
+    n_full = nfft // 2 + 1
+    m = n_full
+    if max_hz is not None:
+        m = min(n_full, int(math.floor(max_hz * nfft / fs_hz)) + 2)
+    # chirp-z: two complex transforms of length ~(n + m) against one real one
+    # of nfft; measured break-even well above 2 (n + m) < nfft / 2.
+    if 4 * (n + m) <= nfft:
+        spec = _zoom_rfft(w * x, nfft, m)
+    else:
+        spec = np.fft.rfft(w * x, nfft)[:m]
+    amp = np.abs(spec) * (2.0 / w.sum())
     f = np.arange(amp.size) * (fs_hz / nfft)
     return Spectrum(frequencies_hz=f, amplitude=amp, resolution_hz=fs_hz / n, n_samples=n)
+
+
+def _local_maxima(x: np.ndarray) -> np.ndarray:
+    """Indices of local maxima: ``scipy.signal.find_peaks(x)[0]`` with no conditions.
+
+    Same rule as scipy: a sample (or a flat run of equal samples) higher than
+    both neighbours, not touching either end; a flat run gives its middle
+    index (left + right) // 2.
+    """
+    if x.size < 3:
+        return np.zeros(0, dtype=np.intp)
+    # compress runs of equal values, then strict maxima of the run values
+    start = np.flatnonzero(np.concatenate(([True], x[1:] != x[:-1])))
+    end = np.concatenate((start[1:], [x.size])) - 1
+    v = x[start]
+    if v.size < 3:
+        return np.zeros(0, dtype=np.intp)
+    peak = np.flatnonzero((v[1:-1] > v[:-2]) & (v[1:-1] > v[2:])) + 1
+    return ((start[peak] + end[peak]) // 2).astype(np.intp)
 
 
 def _parabolic_log(f: np.ndarray, a: np.ndarray, i: int) -> float:
@@ -178,7 +281,7 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
     # local maxima with one sample of context either side of the band, so that
     # a peak exactly on an edge is still seen as a peak
     lo_c, hi_c = max(lo - 1, 0), min(hi + 1, a.size)
-    pk, _ = signal.find_peaks(a[lo_c:hi_c])
+    pk = _local_maxima(a[lo_c:hi_c])
     pk = pk + lo_c
     pk = pk[(pk >= lo) & (pk < hi)]
     median = float(np.median(band))
@@ -224,6 +327,12 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
 def identify_frequency(
     x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig()
 ) -> tuple[FrequencyEstimate, Spectrum]:
-    """Spectrum of x and its dominant in-band peak."""
-    spec = amplitude_spectrum(x, fs_hz, config)
+    """Spectrum of x and its dominant in-band peak.
+
+    The spectrum covers 0 … max(band_high_hz, plot_max_hz) + 2 resolution
+    bins (what the peak search, the plots and ``multi_crossing.band_of`` read),
+    not up to fs/2: the search only sees in-band lines plus one either side.
+    """
+    top = max(config.band_high_hz, config.plot_max_hz)
+    spec = amplitude_spectrum(x, fs_hz, config, max_hz=top + 2.0 * fs_hz / np.asarray(x).size)
     return identify_peak(spec, config), spec
