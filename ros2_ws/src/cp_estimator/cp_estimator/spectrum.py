@@ -135,6 +135,7 @@ def _window(name, n: int) -> np.ndarray:
     return signal.get_window(name, n, fftbins=False)
 
 
+@lru_cache(maxsize=64)
 def next_fast_len_real(target: int) -> int:
     """Smallest 2^a 3^b 5^c ≥ target: ``scipy.fft.next_fast_len(target, real=True)``.
 
