@@ -5,6 +5,13 @@ Prints JSON. Input: a quarter car (paper Eq. 2, scipy lsim) driven by a
 timed work is the real one (offset removal, two derivative bands, Eq. 5,
 discontinuity check, three spectra). The first call (filter design cache,
 FFT plans) is reported separately.
+
+"stages_ms" times the steps process_crossing is made of, called the same way
+it calls them (medians over the same repeats, so they add up to about the
+whole): where the time of one crossing goes.
+
+Timings on a shared machine are noisy: compare medians taken in the same run
+(bench/bench_startup.py --ref REV runs this against another revision).
 """
 import json
 import os
@@ -14,33 +21,90 @@ import time
 import numpy as np
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", "cp_estimator"))
+if os.environ.get("CP_BENCH_NO_SRC_PATH") != "1":  # bench_startup.py --ref sets its own path
+    sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", "cp_estimator"))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
-from qc_ode import quarter_car_response, sines  # noqa: E402
-
-from cp_estimator.pipeline import PipelineConfig, process_crossing  # noqa: E402
 
 FS_HZ = 2000.0
 DURATION_S = 15.0
 REPEATS = 20
 
 
-def main():
-    t = np.arange(int(DURATION_S * FS_HZ)) / FS_HZ
+def make_crossing(duration_s: float = DURATION_S, fs_hz: float = FS_HZ):
+    """(t, body, axle) as measured: quarter-car response + g + 2 % noise."""
+    from qc_ode import quarter_car_response, sines
+
+    t = np.arange(int(duration_s * fs_hz)) / fs_hz
     ub, _ = sines(t, [5.659], 0.05, seed=1)
     ur, _ = sines(t, np.linspace(1.2, 18, 30), 0.004, seed=2)
     body, axle = quarter_car_response(t, ub + ur, x0=np.array([2e-3, 1e-4, 0.0, 0.0]))
     rng = np.random.default_rng(0)
     body = body + 9.81 + 0.02 * body.std() * rng.standard_normal(t.size)
     axle = axle + 9.81 + 0.02 * axle.std() * rng.standard_normal(t.size)
-    out = {"n_samples": int(t.size), "duration_s": DURATION_S, "fs_hz": FS_HZ, "repeats": REPEATS}
+    return t, body, axle
+
+
+def _median_ms(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return round(1e3 * float(np.median(times)), 3)
+
+
+def stage_times(t, body, axle, repeats=REPEATS):
+    """Median ms of each step of process_crossing (default config)."""
+    from cp_estimator.cp_response import cp_from_derivatives
+    from cp_estimator.derivatives import DerivativeConfig, band_limited_derivatives
+    from cp_estimator.discontinuities import remove_discontinuities
+    from cp_estimator.pipeline import PipelineConfig
+    from cp_estimator.spectrum import identify_frequency
+
+    cfg = PipelineConfig()
+    fs = 1.0 / float(np.median(np.diff(t)))
+    d = cfg.derivative
+    wide = DerivativeConfig(cutoff_hz=min(cfg.discontinuity_cutoff_hz, 0.4 * fs), method=d.method,
+                            filter_order=d.filter_order, pad_cycles=d.pad_cycles, end_fit_s=d.end_fit_s,
+                            end_fit_degree=d.end_fit_degree, detrend=d.detrend,
+                            savgol_polyorder=d.savgol_polyorder)
+    ax, bd = band_limited_derivatives(axle, fs, d), band_limited_derivatives(body, fs, d)
+    axw, bdw = band_limited_derivatives(axle, fs, wide), band_limited_derivatives(body, fs, wide)
+    cp = cp_from_derivatives(cfg.formula, ax, bd, cfg.vehicle)
+    cpw = cp_from_derivatives(cfg.formula, axw, bdw, cfg.vehicle)
+    win = max(8, int(round(cfg.discontinuity_window_s * fs)))
+
+    def spectra():
+        for x in (cp, ax[0], bd[0]):
+            identify_frequency(x, fs, cfg.spectrum)
+
+    return {
+        "input_checks": _median_ms(lambda: (np.count_nonzero(~np.isfinite(t)), np.count_nonzero(~np.isfinite(body)),
+                                            np.count_nonzero(~np.isfinite(axle)), np.median(np.diff(t))), repeats),
+        "derivatives_30hz_x2": _median_ms(lambda: (band_limited_derivatives(axle, fs, d),
+                                                   band_limited_derivatives(body, fs, d)), repeats),
+        "derivatives_wide_x2": _median_ms(lambda: (band_limited_derivatives(axle, fs, wide),
+                                                   band_limited_derivatives(body, fs, wide)), repeats),
+        "cp_eq5_x2": _median_ms(lambda: (cp_from_derivatives(cfg.formula, ax, bd, cfg.vehicle),
+                                         cp_from_derivatives(cfg.formula, axw, bdw, cfg.vehicle)), repeats),
+        "discontinuities": _median_ms(lambda: remove_discontinuities(cpw, cfg.discontinuity_threshold_factor, win),
+                                      repeats),
+        "spectra_x3": _median_ms(spectra, repeats),
+    }
+
+
+def run(repeats=REPEATS):
+    from cp_estimator.pipeline import PipelineConfig, process_crossing
+
+    t, body, axle = make_crossing()
+    out = {"n_samples": int(t.size), "duration_s": DURATION_S, "fs_hz": FS_HZ, "repeats": repeats}
     for name, cfg in (("default", PipelineConfig()),
                       ("no_discontinuity_removal", PipelineConfig(remove_discontinuities=False))):
         t0 = time.perf_counter()
         r = process_crossing(t, body, axle, 1.0, cfg)
         first = time.perf_counter() - t0
         times = []
-        for _ in range(REPEATS):
+        for _ in range(repeats):
             t0 = time.perf_counter()
             process_crossing(t, body, axle, 1.0, cfg)
             times.append(time.perf_counter() - t0)
@@ -51,7 +115,12 @@ def main():
             "f_cp_hz": round(float(r.f_cp_hz), 4),
             "valid": bool(r.valid),
         }
-    print(json.dumps(out))
+    out["stages_ms"] = stage_times(t, body, axle, repeats)
+    return out
+
+
+def main():
+    print(json.dumps(run()))
 
 
 if __name__ == "__main__":
