@@ -6,6 +6,9 @@ timed work is the real one (offset removal, two derivative bands, Eq. 5,
 discontinuity check, three spectra). The first call (filter design cache,
 FFT plans) is reported separately.
 
+"default_new_length_each_call": the default config on a crossing a few
+samples shorter each call, as live crossings are (per-length caches miss).
+
 "stages_ms" times the steps process_crossing is made of, called the same way
 it calls them (medians over the same repeats, so they add up to about the
 whole): where the time of one crossing goes.
@@ -115,6 +118,16 @@ def run(repeats=REPEATS):
             "f_cp_hz": round(float(r.f_cp_hz), 4),
             "valid": bool(r.valid),
         }
+    # Live crossings differ in length by a few samples, so per-length caches
+    # (FFT plans, chirp-z plan) miss: the same crossing cut 3 samples shorter each call.
+    times = []
+    for i in range(repeats):
+        k = t.size - 3 * (i + 1)
+        t0 = time.perf_counter()
+        process_crossing(t[:k], body[:k], axle[:k], 1.0)
+        times.append(time.perf_counter() - t0)
+    out["default_new_length_each_call"] = {"median_s": round(float(np.median(times)), 4),
+                                           "max_s": round(float(np.max(times)), 4)}
     out["stages_ms"] = stage_times(t, body, axle, repeats)
     return out
 

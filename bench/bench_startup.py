@@ -167,6 +167,8 @@ def main(argv=None) -> int:
                    "f_cp_hz": runs[0][name]["f_cp_hz"], "valid": runs[0][name]["valid"]}
             for name in ("default", "no_discontinuity_removal")
         }
+        tree["process_crossing"]["default_new_length_each_call_median_s"] = med(
+            [r["default_new_length_each_call"]["median_s"] for r in runs if "default_new_length_each_call" in r])
         tree["process_crossing"]["stages_ms"] = {
             s: med([r["stages_ms"][s] for r in runs]) for s in runs[0]["stages_ms"]
         }

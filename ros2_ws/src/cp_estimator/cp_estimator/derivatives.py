@@ -279,6 +279,16 @@ def _impulse_rfft(order: int, cutoff_hz: float, fs_hz: float, n_fft: int) -> tup
     return np.fft.rfft(h, n_fft), np.fft.rfft(tail, n_fft)
 
 
+def _conv_len(target: int) -> int:
+    """FFT length ≥ target for the long convolutions: a 2^a 3^b 5^c multiple of 256.
+
+    Any length ≥ target gives the same result; a coarse set of lengths lets the
+    next crossing (a few samples longer or shorter) reuse the cached rfft of h
+    (``_impulse_rfft``) at ≤ 7 % more transform length.
+    """
+    return 256 * next_fast_len_real(-(-int(target) // 256))
+
+
 def _conv_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Full linear convolution of two short arrays by FFT (np.convolve is O(len²))."""
     n = a.size + b.size - 1
@@ -295,7 +305,7 @@ def _causal(x: np.ndarray, order: int, cutoff_hz: float, fs_hz: float) -> np.nda
     """
     h, tail = _butter_impulse(order, cutoff_hz, fs_hz)
     n = x.size
-    n_fft = next_fast_len_real(n + h.size - 1)
+    n_fft = _conv_len(n + h.size - 1)
     y = np.fft.irfft(np.fft.rfft(x, n_fft) * _impulse_rfft(order, cutoff_hz, fs_hz, n_fft)[0], n_fft)[:n]
     k = min(h.size, n)
     y[:k] += x[0] * tail[:k]
@@ -317,7 +327,7 @@ def _zero_phase(x: np.ndarray, order: int, cutoff_hz: float, fs_hz: float) -> np
     if n < 4 * m:  # short record: the plain two passes
         y = _causal(x, order, cutoff_hz, fs_hz)
         return _causal(y[::-1], order, cutoff_hz, fs_hz)[::-1]
-    n_fft = next_fast_len_real(n + m - 1)
+    n_fft = _conv_len(n + m - 1)
     hf, tf = _impulse_rfft(order, cutoff_hz, fs_hz, n_fft)
     yf = np.fft.rfft(x, n_fft) * hf + x[0] * tf
     z = np.fft.irfft(yf * np.conj(hf), n_fft)[:n]

@@ -89,7 +89,11 @@ class SpectrumConfig:
 
 @dataclass(frozen=True)
 class Spectrum:
-    """Single-sided amplitude spectrum on the zero-padded grid."""
+    """Single-sided amplitude spectrum on the zero-padded grid.
+
+    From 0 Hz up to fs/2, or up to the max_hz asked of ``amplitude_spectrum``
+    (``identify_frequency`` asks for the band / plot top plus two bins of 1/T).
+    """
 
     frequencies_hz: np.ndarray
     amplitude: np.ndarray  # same unit as the signal
