@@ -131,8 +131,9 @@ def main(argv=None) -> int:
         raw = {k: {m: {"s": [], "wall": [], "heavy": None} for m in ("(python -c pass)",) + MODULES}
                for k in trees}
         first = {k: [] for k in trees}
-        for _ in range(args.repeats):  # interleaved: run r of every tree and module back to back
-            for k, env in envs.items():
+        order = list(envs.items())
+        for r in range(args.repeats):  # interleaved: run r of every tree and module back to back,
+            for k, env in (order if r % 2 == 0 else order[::-1]):  # trees in turn first
                 _, wall = _run_json("print('{}')", env)
                 raw[k]["(python -c pass)"]["wall"].append(wall)
                 for mod in MODULES:
@@ -142,8 +143,8 @@ def main(argv=None) -> int:
                     raw[k][mod]["heavy"] = res["heavy"]
                 first[k].append(_run_json(_FIRST_CROSSING_PROBE.format(bench=bench_dir), env)[0])
         pipe = {k: [] for k in trees}
-        for _ in range(args.pipeline_rounds):
-            for k, env in envs.items():
+        for r in range(args.pipeline_rounds):
+            for k, env in (order if r % 2 == 0 else order[::-1]):
                 pipe[k].append(_run_json(_PIPELINE_PROBE.format(bench=bench_dir, repeats=args.pipeline_repeats),
                                          env)[0])
         dominant = {k: _dominant(env) for k, env in envs.items()}
