@@ -79,8 +79,8 @@ from .spectrum import next_fast_len_real
 # No scipy on the default path ('butter', any detrend): ``import scipy.signal``
 # is ~0.5 s of a fresh process (it pulls scipy.stats, interpolate, optimize),
 # more than a whole replay of the demo bag should take. The Butterworth is
-# designed in closed form and applied as its (truncated, exact to < 1e-17)
-# impulse response by FFT convolution with the same initial conditions as
+# designed in closed form and applied as its impulse response (cut where what
+# is left is < 1e-17 of it) by FFT convolution with the initial conditions of
 # ``scipy.signal.sosfiltfilt(..., padtype=None)``; tests/test_derivatives.py
 # checks it against scipy to round-off. 'savgol' imports scipy.signal when used.
 
