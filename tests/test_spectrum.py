@@ -123,3 +123,19 @@ def test_band_limited_spectrum_equals_padded_rfft(n):
     est, s2 = identify_frequency(x, FS)
     assert est.valid and est.frequency_hz == pytest.approx(5.66, abs=0.01 * est.resolution_hz + 1e-4)
     assert s2.frequencies_hz[-1] >= SpectrumConfig().plot_max_hz
+
+
+def test_other_windows_still_come_from_scipy():
+    from scipy import fft as sp_fft
+    from scipy import signal
+
+    t = _t(3.0)
+    x = np.sin(2 * np.pi * 5.66 * t)
+    cfg = SpectrumConfig(window="blackman")
+    w = signal.get_window("blackman", t.size, fftbins=False)
+    nfft = sp_fft.next_fast_len(8 * t.size, real=True)
+    ref = np.abs(sp_fft.rfft(w * x, nfft)) * (2.0 / w.sum())
+    spec = amplitude_spectrum(x, FS, cfg, max_hz=25.0)
+    assert np.max(np.abs(spec.amplitude - ref[: spec.amplitude.size])) < 1e-13 * ref.max()
+    est, _ = identify_frequency(x, FS, cfg)
+    assert est.valid and est.frequency_hz == pytest.approx(5.66, abs=0.01)
