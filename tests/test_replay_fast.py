@@ -32,7 +32,7 @@ from cp_estimator.estimator_config import build_configs  # noqa: E402
 from cp_estimator.replay import replay_bag  # noqa: E402
 from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402
-from cp_msgs_py.imu import imu_stamp_z, imu_stamp_z_cdr  # noqa: E402
+from cp_msgs_py.imu import imu_stamp_xyz, imu_stamp_z_cdr  # noqa: E402
 from cp_msgs_py.modes import parse_bridge_modes  # noqa: E402
 from cp_msgs_py.position import parse_position  # noqa: E402
 
@@ -134,7 +134,8 @@ def reference_replay(path, config):
     callbacks do the same with the messages in the same order)."""
     segmenter = CrossingSegmenter(config.segmenter)
     baseline = BaselineTracker(config.baseline_crossings)
-    results, counts, modes = [], {"body": 0, "axle": 0, "position": 0}, []
+    results, modes = [], []
+    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes_per_crossing = []
     stream_of = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
 
@@ -151,8 +152,8 @@ def reference_replay(path, config):
         for msg in bag.messages(wanted, raw=True):
             stream = stream_of.get(msg.topic)
             if stream is not None:
-                stamp_ns, z = imu_stamp_z(msg.data)
-                segmenter.add_imu(stream, stamp_ns, z)
+                stamp_ns, x, y, z = imu_stamp_xyz(msg.data)
+                segmenter.add_imu(stream, stamp_ns, (x, y, z))
                 counts[stream] += 1
             elif msg.topic == topics.POSITION_TOPIC:
                 p = parse_position(msg.data)
@@ -164,7 +165,7 @@ def reference_replay(path, config):
         handle(segmenter.flush())
         problems = list(bag.problems)
     return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-                     "bridge_modes_per_crossing": modes_per_crossing}
+                     "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""]}
 
 
 def same_value(a, b):
@@ -402,7 +403,7 @@ def assert_same_state(a, b):
         assert (sa.latest_ns, sa.out_of_order, sa.duplicates) == \
             (sb.latest_ns, sb.out_of_order, sb.duplicates)
         assert len(sa.samples) == len(sb.samples)
-        assert all(p == q or (p[0] == q[0] and math.isnan(p[1]) and math.isnan(q[1]))
+        assert all(p[0] == q[0] and np.array_equal(p[1], q[1], equal_nan=True)
                    for p, q in zip(sa.samples, sb.samples))
 
 

@@ -14,6 +14,7 @@ estimator:
       suspension_stiffness_n_per_m: 2000000.0
       suspension_damping_n_s_per_m: 40000.0
       tyre_stiffness_n_per_m: 3500000.0
+      wheelbase_m: 4.0
     derivative:
       cutoff_hz: 30.0
       method: butter
@@ -41,15 +42,24 @@ estimator:
       min_samples: 256
       max_dt_jitter_ratio: 0.05
     segmentation:
-      sample_rate_hz: 2000.0
+      sample_rate_hz: 0.0
       margin_s: 5.0
       max_crossing_s: 120.0
-      max_missing_fraction: 0.0
+      max_missing_fraction: 0.01
+      max_gap_s: 0.005
+      gravity_window_s: 1.0
       clock_reset_s: 0.5
       position_timeout_s: 5.0
       backwards_tolerance_m: 0.05
       exit_wait_s: 0.5
       max_imu_lag_s: 5.0
+    clock:
+      streams:
+      - ''
+      offsets_s:
+      - 0.0
+    gnss:
+      registry_file: ''
     bridges:
       ids:
       - sim_bridge

@@ -30,8 +30,18 @@ def analyse_segment(segment: CrossingSegment, config: PipelineConfig
         bridge_id=segment.bridge_id, crossing_index=segment.crossing_index,
         speed_mps=segment.speed_mps, n_samples=int(segment.t_s.size),
         t_enter=segment.t_enter_s, t_exit=segment.t_exit_s, hardware_id=PRODUCER,
+        vehicle_id=segment.vehicle_id,
     )
-    extra = {"n_missing": int(segment.stats.get("n_missing", 0))}
+    stats = segment.stats
+    extra = {
+        "n_missing": int(stats.get("n_missing", 0)),
+        # lost IMU samples bridged by interpolation (grid points inside short gaps), and the
+        # longest time without a sample of any stream over the crossing
+        "n_filled": int(stats.get("n_filled", 0)),
+        "largest_gap_s": float(stats.get("largest_gap_s", 0.0)),
+        "sample_rate_hz": float(stats.get("grid_rate_hz", math.nan)),
+        "notes": "; ".join(segment.notes),
+    }
     if not segment.complete:
         return CrossingReport(valid=False, reason=segment.reason, level=WARN, extra=extra, **base), None
     try:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Tuple
 
 import yaml
+from cp_msgs_py import topics
 from cp_msgs_py.cli import read_yaml
 
 from .cp_response import QuarterCar
@@ -34,7 +35,9 @@ _SECTIONS = {
     "spectrum": SpectrumConfig,
 }
 _PIPELINE_SCALARS = [f.name for f in dataclasses.fields(PipelineConfig) if f.name not in _SECTIONS]
-_SEGMENTATION_SCALARS = [f.name for f in dataclasses.fields(SegmenterConfig) if f.name != "bridge_lengths_m"]
+# bridge lengths, clock offsets and the wheelbase have parameters of their own (below)
+_SEGMENTATION_SCALARS = [f.name for f in dataclasses.fields(SegmenterConfig)
+                         if f.name not in ("bridge_lengths_m", "clock_offsets_s", "wheelbase_m")]
 
 DEFAULT_BRIDGES = {"sim_bridge": 15.0}
 
@@ -59,6 +62,14 @@ _DESCRIPTIONS = {
     "bridges.lengths_m": "bridge lengths in m, one per id",
     "bridges.file": "YAML file mapping bridge id -> length in m (overrides ids/lengths_m)",
     "baseline_crossings": "valid crossings averaged into each bridge's baseline f_cp",
+    "vehicle.wheelbase_m": "front-to-rear axle distance, m (two-axle crossings end at x = L + wheelbase)",
+    "segmentation.sample_rate_hz": "analysis grid rate, Hz; 0 = the slowest IMU stream's median rate",
+    "segmentation.max_gap_s": "longest gap (time without an IMU sample) bridged by interpolation, s",
+    "segmentation.max_missing_fraction": "share of an IMU stream's samples that may be lost (bridged)",
+    "segmentation.gravity_window_s": "time before the entry over which each IMU's gravity direction is estimated, s",
+    "clock.streams": "IMUs with a clock offset: stream name (axle) or vehicle_id/stream",
+    "clock.offsets_s": "per entry of clock.streams: how far that IMU's clock is behind the position clock, s",
+    "gnss.registry_file": "bridge registry YAML for vehicle/fix (id: entry [lat, lon], exit [lat, lon], span_m)",
 }
 
 
@@ -82,6 +93,10 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     segmentation = SegmenterConfig()
     for name in _SEGMENTATION_SCALARS:
         specs.append(_spec(f"segmentation.{name}", getattr(segmentation, name)))
+    specs.append(_spec("vehicle.wheelbase_m", segmentation.wheelbase_m))
+    specs.append(_spec("clock.streams", [""]))
+    specs.append(_spec("clock.offsets_s", [0.0]))
+    specs.append(_spec("gnss.registry_file", ""))
     specs.append(_spec("bridges.ids", list(DEFAULT_BRIDGES)))
     specs.append(_spec("bridges.lengths_m", [float(v) for v in DEFAULT_BRIDGES.values()]))
     specs.append(_spec("bridges.file", ""))
@@ -98,6 +113,9 @@ class EstimatorConfig:
     segmenter: SegmenterConfig
     pipeline: PipelineConfig
     baseline_crossings: int
+    gnss_registry_file: str = ""
+    # bridge id -> gnss.BridgeSite (vehicle/fix is used only with a registry)
+    registry: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -111,21 +129,44 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
         _check_type(name, value, table[name].default)
     sections = {
         section: _build(section, cls, {f.name: _cast(merged[f"{section}.{f.name}"], getattr(cls(), f.name))
-                                       for f in dataclasses.fields(cls)})
+                                       for f in dataclasses.fields(cls)
+                                       if f"{section}.{f.name}" in merged})
         for section, cls in _SECTIONS.items()
     }
     pipeline = _build("pipeline", PipelineConfig,
                       {n: _cast(merged[f"pipeline.{n}"], getattr(PipelineConfig(), n)) for n in _PIPELINE_SCALARS},
                       **sections)
     bridges = bridge_lengths(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
+    registry = {}
+    if merged["gnss.registry_file"]:
+        from .gnss import load_registry
+        registry = load_registry(merged["gnss.registry_file"])
+        # the registry's spans are the lengths of its bridges
+        bridges.update({bridge_id: site.span_m for bridge_id, site in registry.items()})
     segmenter = _build("segmentation", SegmenterConfig,
                        {n: _cast(merged[f"segmentation.{n}"], getattr(SegmenterConfig(), n))
-                        for n in _SEGMENTATION_SCALARS}, bridge_lengths_m=bridges)
+                        for n in _SEGMENTATION_SCALARS}, bridge_lengths_m=bridges,
+                       clock_offsets_s=clock_offsets(merged["clock.streams"], merged["clock.offsets_s"]),
+                       wheelbase_m=float(merged["vehicle.wheelbase_m"]))
     _check_band(segmenter, pipeline)
     baseline = merged["baseline_crossings"]
     if not (isinstance(baseline, int) and baseline >= 1):
         raise ValueError(f"baseline_crossings={baseline!r}: must be an integer >= 1")
-    return EstimatorConfig(segmenter, pipeline, baseline)
+    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry)
+
+
+def clock_offsets(streams, offsets) -> Dict[str, float]:
+    """{stream or vehicle_id/stream: offset s} from the parallel clock.* lists ('' = unused)."""
+    if len(streams) != len(offsets):
+        raise ValueError(f"clock.streams has {len(streams)} entries but clock.offsets_s has {len(offsets)}")
+    out = {}
+    for key, value in zip(streams, offsets):
+        if key == "":
+            continue
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ValueError(f"clock.offsets_s for {key!r}={value!r}: must be a number of seconds")
+        out[str(key)] = float(value)
+    return out
 
 
 def _build(section, cls, fields, **other):
@@ -141,15 +182,18 @@ def _build(section, cls, fields, **other):
 
 
 def _check_band(segmenter: SegmenterConfig, pipeline: PipelineConfig) -> None:
-    """The sampling rate must resolve every frequency the pipeline works with (Nyquist)."""
-    nyquist = 0.5 * segmenter.sample_rate_hz
+    """A given grid rate must resolve every frequency the pipeline searches (Nyquist). The
+    discontinuity band follows the rate (clipped to 0.4 x the rate in the pipeline). With the
+    rate from the data (0) the band is checked against the contract's 2 kHz here (a band no
+    IMU resolves is a typo) and per crossing, against the data's rate, by the pipeline."""
+    rate = segmenter.sample_rate_hz or topics.SAMPLE_RATE_HZ
+    nyquist = 0.5 * rate
     for name, value in (("spectrum.band_high_hz", pipeline.spectrum.band_high_hz),
-                        ("derivative.cutoff_hz", pipeline.derivative.cutoff_hz),
-                        ("pipeline.discontinuity_cutoff_hz", pipeline.discontinuity_cutoff_hz)):
+                        ("derivative.cutoff_hz", pipeline.derivative.cutoff_hz)):
         if not value < nyquist:
             raise ValueError(
                 f"{name}={value!r}: must be below the Nyquist frequency {nyquist:g} Hz of "
-                f"segmentation.sample_rate_hz={segmenter.sample_rate_hz!r} (raise the sampling rate "
+                f"segmentation.sample_rate_hz={rate!r} (raise the sampling rate "
                 f"or lower {name})")
 
 

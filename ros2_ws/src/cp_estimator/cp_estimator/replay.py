@@ -26,34 +26,39 @@ import numpy as np
 import yaml
 
 from cp_msgs_py import topics
-from cp_msgs_py.imu import imu_stamp_z
+from cp_msgs_py.imu import imu_stamp_xyz
 from cp_msgs_py.modes import parse_bridge_modes
+from cp_msgs_py.navsat import parse_fix
 from cp_msgs_py.position import parse_position
 
-from .bag_io import BagError, open_bag
+from .bag_io import IMU_TOPICS, BagError, open_bag
 from .crossing_analysis import BaselineTracker, analyse_segment, report_line
 from .estimator_config import NODE_PARAMS, build_configs, load_params_file
-from .segmentation import CrossingSegmenter
+from .vehicles import Fleet
 
-_STREAM_OF_TOPIC = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
-_WANTED = (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.POSITION_TOPIC, topics.BRIDGE_MODES_TOPIC)
+_IMU_STREAMS = frozenset(topics.IMU_STREAMS)
 
 
 class UsageError(Exception):
     pass
 
 
+def _is_wanted(name: str) -> bool:
+    return name == topics.BRIDGE_MODES_TOPIC or topics.parse_vehicle_topic(name) is not None
+
+
 def replay_bag(path, config, on_result=None):
-    """Run the live node's segmentation and analysis over a bag.
+    """Run the live node's segmentation and analysis over a bag, every vehicle in it.
 
     Returns (results, info): results is a list of (CrossingReport, CrossingEstimate | None) in
-    crossing order; info holds message counts, the true bridge modes if recorded, and the
-    problems met while reading (damage is skipped, not fatal, and named here).
+    crossing order; info holds message counts (all vehicles), the vehicles, the true bridge
+    modes if recorded, and the problems met while reading (damage is skipped, not fatal, and
+    named here; a GNSS zone that could not be placed is named too).
     """
-    segmenter = CrossingSegmenter(config.segmenter)
+    fleet = Fleet(config.segmenter, config.registry)
     baseline = BaselineTracker(config.baseline_crossings)
     results = []
-    counts = {"body": 0, "axle": 0, "position": 0}
+    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes = []
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
 
@@ -66,53 +71,67 @@ def replay_bag(path, config, on_result=None):
             if on_result is not None:
                 on_result(report, estimate)
 
-    with open_bag(path) as bag:
-        wanted = [t for t in _WANTED if t in bag.topics]
-        imu_topics = [t for t in wanted if t in _STREAM_OF_TOPIC]
-        add_imu, add_imu_batch = segmenter.add_imu, segmenter.add_imu_batch
+    with open_bag(path, required=()) as bag:
+        wanted = [t for t in bag.topics if _is_wanted(t)]
+        vehicles = sorted({topics.parse_vehicle_topic(t)[0] for t in wanted
+                           if topics.parse_vehicle_topic(t) is not None and bag.topics[t].count})
+        # every vehicle needs its body and axle IMUs (the one-line MissingTopicsError)
+        bag.check([topics.vehicle_topic(s, v) for v in vehicles or [""] for s in ("body", "axle")])
+        imu_topics = [t for t in wanted if (topics.parse_vehicle_topic(t) or ("", ""))[1] in _IMU_STREAMS]
         for block in bag.columns(wanted, imu_topics=imu_topics):
-            # IMU samples come parsed, per stream; every other row (position, modes, an IMU
-            # message left as bytes) is an event, handled in order after the IMU samples
+            # IMU samples come parsed, per stream; every other row (position, fix, modes, an
+            # IMU message left as bytes) is an event, handled in order after the IMU samples
             # before it - what feeding the messages one by one does. Between two events the
-            # two streams do not interact, so each stream's samples go in as one batch.
+            # streams do not interact, so each stream's samples go in as one batch.
+            routes = [fleet.route(t) for t in block.topics]
             runs = []
-            for ti, topic in enumerate(block.topics):
-                stream = _STREAM_OF_TOPIC.get(topic)
-                if stream is None:
+            for ti, route in enumerate(routes):
+                if route is None or route[1] not in _IMU_STREAMS:
                     continue
                 is_topic = block.topic == ti
-                counts[stream] += int(np.count_nonzero(is_topic))
+                counts[route[1]] += int(np.count_nonzero(is_topic))
                 rows = np.flatnonzero(is_topic & block.parsed)
                 if rows.size:
-                    runs.append([stream, block.stamp_ns[rows], block.z[rows], rows, 0])
+                    runs.append([route[0].segmenter, route[1], block.stamp_ns[rows], block.xyz[rows], rows, 0])
             events = np.flatnonzero(~block.parsed)
             for run in runs:
-                run[3] = np.searchsorted(run[3], events).tolist()
-            ev_topics = [block.topics[i] for i in block.topic[events].tolist()]
-            for k, (topic, data) in enumerate(zip(ev_topics, block.data[events].tolist())):
+                run[4] = np.searchsorted(run[4], events).tolist()
+            ev_topics = block.topic[events].tolist()
+            for k, (ti, data) in enumerate(zip(ev_topics, block.data[events].tolist())):
                 for run in runs:
-                    a, b = run[4], run[3][k]
+                    a, b = run[5], run[4][k]
                     if b > a:
-                        add_imu_batch(run[0], run[1][a:b], run[2][a:b])
-                        run[4] = b
-                stream = _STREAM_OF_TOPIC.get(topic)
-                if stream is not None:
-                    stamp_ns, z = imu_stamp_z(data)   # an irregular message: raises as before
-                    add_imu(stream, stamp_ns, z)
-                elif topic == topics.POSITION_TOPIC:
+                        run[0].add_imu_batch(run[1], run[2][a:b], run[3][a:b])
+                        run[5] = b
+                route = routes[ti]
+                if route is None:
+                    if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
+                        from cp_msgs_py.bag import deserialize
+                        modes = parse_bridge_modes(deserialize(data, topics.BRIDGE_MODES_TYPE))
+                    continue
+                vehicle, stream = route
+                if stream in _IMU_STREAMS:
+                    stamp_ns, x, y, z = imu_stamp_xyz(data)   # an irregular message: raises as before
+                    vehicle.segmenter.add_imu(stream, stamp_ns, (x, y, z))
+                elif stream == "position":
                     p = parse_position(data)
                     counts["position"] += 1
-                    handle(segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
-                elif topic == topics.BRIDGE_MODES_TOPIC:
-                    from cp_msgs_py.bag import deserialize
-                    modes = parse_bridge_modes(deserialize(data, topics.BRIDGE_MODES_TYPE))
+                    handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
+                elif stream == "fix":
+                    f = parse_fix(data)
+                    counts["fix"] += 1
+                    handle(vehicle.add_fix(f.stamp_ns, f.latitude_deg, f.longitude_deg, f.status))
             for run in runs:
-                if run[4] < run[1].size:
-                    add_imu_batch(run[0], run[1][run[4]:], run[2][run[4]:])
-        handle(segmenter.flush())
+                if run[5] < run[2].size:
+                    run[0].add_imu_batch(run[1], run[2][run[5]:], run[3][run[5]:])
+        handle(fleet.flush())
         problems = list(bag.problems)
+    for v in fleet.vehicles.values():
+        if v.tracker is not None:
+            problems += [f"vehicle '{v.vehicle_id}': {p}" for p in v.tracker.problems]
     return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-                     "bridge_modes_per_crossing": modes_per_crossing}
+                     "bridge_modes_per_crossing": modes_per_crossing,
+                     "vehicles": sorted(fleet.vehicles)}
 
 
 def _jsonable(value):

@@ -1,17 +1,25 @@
 """Cut the sample streams into bridge crossings (pure Python/numpy, no ROS).
 
-The live estimator node and bag replay both feed messages into one `CrossingSegmenter`, so the
-two see exactly the same crossings. The position stream decides: a crossing starts when the
-axle passes x = 0 (the entry joint) and ends when it passes x = L (the bridge length for that
-bridge id); entry and exit times are interpolated between position samples. Body and axle
-samples are kept while on the bridge only (plus a short rolling margin before entry, because the
-position message that reveals the entry can arrive after the IMU samples that follow it), so
-memory is bounded by the maximum crossing duration.
+The live estimator node and bag replay both feed messages into one `CrossingSegmenter` per
+vehicle, so the two see exactly the same crossings. The position stream decides: a crossing
+starts when the (front) axle passes x = 0 (the entry joint) and ends when it passes x = L (the
+bridge length for that bridge id) - or, for a two-axle vehicle (rear_* IMU streams present),
+when the rear axle exits (front x = L + wheelbase_m); entry and exit times are interpolated
+between position samples. IMU samples are kept while on the bridge only (plus a rolling margin
+before entry, because the position message that reveals the entry can arrive after the IMU
+samples that follow it, and the gravity window before the entry), so memory is bounded by the
+maximum crossing duration. `hold` keeps more while a GNSS fit is pending (see gnss.py).
 
-A finished crossing is checked before anyone computes a frequency from it: both streams present,
-stamps strictly increasing, no duplicates, no gaps beyond the tolerance, all samples finite, the
-crossing seen from entry to exit. Any failure gives `problems`, and the report built from the
-segment is then invalid with that reason.
+Each IMU stream is its own time series: samples are (stamp, x, y, z of linear_acceleration).
+At the end of a crossing every stream goes through `ingest` (clock offset, gravity direction
+and projection, gaps, anti-aliasing) onto ONE uniform analysis grid (`sample_rate_hz`, or the
+slowest stream's median rate when 0). Stamps are never paired.
+
+A finished crossing is checked before anyone computes a frequency from it: body and axle
+present, stamps strictly increasing, no duplicates, no gap over `max_gap_s` and no more than
+`max_missing_fraction` of a stream lost (shorter gaps are bridged and counted: `n_filled`,
+`largest_gap_s`), all samples finite, the crossing seen from entry to exit. Any failure gives
+`problems`, and the report built from the segment is then invalid with that reason.
 """
 from __future__ import annotations
 
@@ -23,7 +31,10 @@ from typing import Deque, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
-STREAMS = ("body", "axle")
+from . import ingest
+
+STREAMS = ("body", "axle")                          # always expected
+ALL_STREAMS = ("body", "axle", "rear_body", "rear_axle")
 
 
 @dataclass(frozen=True)
@@ -31,14 +42,29 @@ class SegmenterConfig:
     """How crossings are cut and when their data is good enough to analyse."""
 
     bridge_lengths_m: Mapping[str, float] = field(default_factory=lambda: {"sim_bridge": 15.0})
-    sample_rate_hz: float = 2000.0
+    # Rate of the analysis grid every IMU stream is resampled onto; 0 = from the data (the
+    # slowest stream's median rate, so nothing is upsampled).
+    sample_rate_hz: float = 0.0
     # IMU samples kept before the entry is known: the position stream may arrive seconds
     # behind the IMU streams under load (as much as the lag tolerated the other way round).
     margin_s: float = 5.0
     # A crossing longer than this is abandoned (bounded memory) and reported invalid.
     max_crossing_s: float = 120.0
-    # Missing samples tolerated in a crossing (fraction of the expected count).
-    max_missing_fraction: float = 0.0
+    # Lost samples tolerated per stream (fraction of its expected count over the crossing),
+    # bridged by interpolation and counted (n_filled) ...
+    max_missing_fraction: float = 0.01
+    # ... as long as no gap (time without a sample) is longer than this: a few IMU periods.
+    # A longer gap makes the crossing invalid (interpolating over it would invent data).
+    max_gap_s: float = 0.005
+    # Samples before the entry over which each IMU's gravity direction is estimated (the
+    # vehicle at constant speed: the mean specific force is gravity, in the sensor's axes).
+    gravity_window_s: float = 1.0
+    # Distance between the front and the rear axle, m: a two-axle crossing lasts until the rear
+    # axle exits (front x = L + wheelbase_m). Parameter vehicle.wheelbase_m.
+    wheelbase_m: float = 4.0
+    # Per IMU: how far its clock is BEHIND the position clock, s (added to its stamps before
+    # resampling). Keys: stream name ('axle'), or 'vehicle_id/stream' for one vehicle.
+    clock_offsets_s: Mapping[str, float] = field(default_factory=dict)
     # Off the bridge: a stamp this far behind the newest one means the sender's clock started
     # again (a new simulator run, a restarted driver): the stream starts over. Less than this
     # counts as disorder.
@@ -62,7 +88,20 @@ class SegmenterConfig:
         for bridge_id, length in self.bridge_lengths_m.items():
             if not (isinstance(length, (int, float)) and math.isfinite(length) and length > 0):
                 raise ValueError(f"bridge length for '{bridge_id}'={length!r}: must be a positive number of metres")
-        _positive("sample_rate_hz", self.sample_rate_hz)
+        if not (isinstance(self.sample_rate_hz, (int, float)) and math.isfinite(self.sample_rate_hz)
+                and self.sample_rate_hz >= 0):
+            raise ValueError(f"sample_rate_hz={self.sample_rate_hz!r}: must be >= 0 Hz (0 = from the data)")
+        _positive("max_gap_s", self.max_gap_s)
+        _positive("gravity_window_s", self.gravity_window_s)
+        if not (isinstance(self.wheelbase_m, (int, float)) and math.isfinite(self.wheelbase_m)
+                and self.wheelbase_m >= 0):
+            raise ValueError(f"wheelbase_m={self.wheelbase_m!r}: must be >= 0 m")
+        for key, offset in self.clock_offsets_s.items():
+            if key.rsplit("/", 1)[-1] not in ALL_STREAMS:
+                raise ValueError(f"clock offset key {key!r}: must be an IMU stream "
+                                 f"({', '.join(ALL_STREAMS)}), optionally 'vehicle_id/stream'")
+            if not (isinstance(offset, (int, float)) and math.isfinite(offset) and abs(offset) < 1.0):
+                raise ValueError(f"clock offset of {key!r}={offset!r}: must be a number of seconds, |x| < 1")
         _positive("margin_s", self.margin_s)
         _positive("max_crossing_s", self.max_crossing_s)
         _positive("position_timeout_s", self.position_timeout_s)
@@ -82,7 +121,11 @@ def _positive(name, value):
 
 @dataclass(frozen=True)
 class CrossingSegment:
-    """One crossing's aligned samples and what was wrong with them, if anything."""
+    """One crossing's samples on one grid and what was wrong with them, if anything.
+
+    t_s/body/axle cover the front axle on the bridge (x from 0 to L). A two-axle crossing also
+    carries `window_t_s` and `window` (stream -> array on the same grid) from the front
+    axle's entry to the rear axle's exit, all four streams; else `window` is empty."""
 
     bridge_id: str
     crossing_index: int
@@ -93,7 +136,11 @@ class CrossingSegment:
     body: np.ndarray         # as measured (REP-145 specific force, m/s^2)
     axle: np.ndarray
     problems: Tuple[str, ...] = ()
-    stats: Mapping[str, int] = field(default_factory=dict)
+    stats: Mapping[str, float] = field(default_factory=dict)
+    vehicle_id: str = ""
+    notes: Tuple[str, ...] = ()
+    window_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    window: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -155,7 +202,7 @@ class _Stream:
         self._duplicates = value
 
     def columns(self) -> Tuple[np.ndarray, np.ndarray]:
-        """(stamps int64, values float64) of all samples, oldest first."""
+        """(stamps int64 (n,), values float64 (n, 3): x, y, z) of all samples, oldest first."""
         self._settle()
         stamps, values = _columns(self._samples)
         if self._tail is not None:
@@ -164,7 +211,7 @@ class _Stream:
         return stamps, values
 
     # ---- changes -------------------------------------------------------------------------------
-    def add(self, stamp_ns: int, value: float):
+    def add(self, stamp_ns: int, value: Tuple[float, float, float]):
         if self._batches:
             self._settle()
         if self._tail is not None:
@@ -288,7 +335,7 @@ class _Stream:
         if self._tail is not None:
             stamps, values = self._tail
             self._tail = None
-            self._samples.extend(zip(stamps.tolist(), values.tolist()))
+            self._samples.extend(zip(stamps.tolist(), map(tuple, values.tolist())))
 
 
 @dataclass
@@ -301,6 +348,8 @@ class _Crossing:
     t_exit_ns: Optional[int] = None
     problem: Optional[str] = None
     max_x_m: float = -math.inf      # furthest the axle got: backing up is measured from here
+    exit_x_m: float = math.nan      # front-axle x at which the crossing ends (L, or L + wheelbase)
+    t_front_exit_ns: Optional[int] = None
 
 
 class CrossingSegmenter:
@@ -311,9 +360,17 @@ class CrossingSegmenter:
     and returns whatever was still open, marked incomplete.
     """
 
-    def __init__(self, config: SegmenterConfig = SegmenterConfig()):
+    def __init__(self, config: SegmenterConfig = SegmenterConfig(), vehicle_id: str = ""):
         self.config = config
+        self.vehicle_id = vehicle_id
+        # body and axle always; rear_body / rear_axle from their first sample (two axles)
         self.streams: Dict[str, _Stream] = {name: _Stream() for name in STREAMS}
+        # stream -> problem noted by the caller (e.g. two publishers on one topic), reported
+        # with (and making invalid) the next crossing
+        self.stream_problems: Dict[str, str] = {}
+        self._hold_ns: Optional[int] = None
+        self._late_positions = False
+        self._pre_ns = int((config.gravity_window_s + 0.05) * 1e9)
         self.crossing: Optional[_Crossing] = None
         self.pending: List[_Crossing] = []      # exited, waiting for the IMU streams to catch up
         self.counters: Dict[str, int] = {}
@@ -325,17 +382,37 @@ class CrossingSegmenter:
         self._ready: List[CrossingSegment] = []
 
     # ---- input ---------------------------------------------------------------------------------
-    def add_imu(self, stream: str, stamp_ns: int, value: float) -> None:
-        s = self.streams[stream]
+    def _stream(self, stream: str) -> _Stream:
+        s = self.streams.get(stream)
+        if s is None:
+            if stream not in ALL_STREAMS:
+                raise KeyError(stream)
+            s = self.streams[stream] = _Stream()
+        return s
+
+    def hold(self, since_ns: Optional[int]) -> None:
+        """Keep every IMU sample from `since_ns` on while no crossing is open (None: the usual
+        rolling margin again). For a position that comes late by design: a GNSS fit emits the
+        crossing's positions after the vehicle has left the bridge."""
+        self._hold_ns = None if since_ns is None else int(since_ns)
+
+    def _margin_for(self, newest_ns: int) -> int:
+        if self._hold_ns is None:
+            return self._margin_ns
+        return max(self._margin_ns, newest_ns - self._hold_ns)
+
+    def add_imu(self, stream: str, stamp_ns: int, value) -> None:
+        """One sample: `value` is (x, y, z) of linear_acceleration as sent, or a bare z."""
+        s = self._stream(stream)
         stamp_ns = int(stamp_ns)
         if self.crossing is None and not self.pending:
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
-            s.add(stamp_ns, float(value))
-            s.trim_before(s.latest_ns - self._margin_ns)
+            s.add(stamp_ns, _xyz(value))
+            s.trim_before(s.latest_ns - self._margin_for(s.latest_ns))
             s.reset_counters()
         else:
-            s.add(stamp_ns, float(value))
+            s.add(stamp_ns, _xyz(value))
             self._check_stalled(s.latest_ns)
 
     def add_imu_batch(self, stream: str, stamps_ns, values) -> None:
@@ -346,11 +423,11 @@ class CrossingSegmenter:
         pending - which no IMU sample changes) the rolling margin is trimmed and the counters
         reset after every sample. The arrays are copied; the work is deferred and vectorised.
         """
-        s = self.streams[stream]
+        s = self._stream(stream)
         stamps = _copy_1d(stamps_ns, np.int64)
-        vals = _copy_1d(values, np.float64)
-        if stamps.size != vals.size:
-            raise ValueError(f"add_imu_batch: {stamps.size} stamps but {vals.size} values")
+        vals = _xyz_columns(values)
+        if stamps.size != vals.shape[0]:
+            raise ValueError(f"add_imu_batch: {stamps.size} stamps but {vals.shape[0]} values")
         while stamps.size:
             idle = self.crossing is None and not self.pending
             if not idle:
@@ -358,7 +435,7 @@ class CrossingSegmenter:
                 self._check_stalled(s.latest_ns)
                 if self.crossing is None and not self.pending:
                     # closed by this batch: what add_imu's per-sample trimming would have left
-                    s.trim_before(s.latest_ns - self._margin_ns)
+                    s.trim_before(s.latest_ns - self._margin_for(s.latest_ns))
                     s.reset_counters()
                 break
             # Off the bridge a clock that goes back by more than clock_reset_s restarts the stream,
@@ -372,7 +449,10 @@ class CrossingSegmenter:
                 s.restart()
                 continue
             cut = int(jumps[0]) if jumps.size else stamps.size
-            s.add_batch(stamps[:cut], vals[:cut], self._margin_ns)
+            newest = int(stamps[:cut].max()) if cut else 0
+            if s.latest_ns is not None:
+                newest = max(newest, s.latest_ns)
+            s.add_batch(stamps[:cut], vals[:cut], self._margin_for(newest))
             stamps, vals = stamps[cut:], vals[cut:]
 
     def add_position(self, stamp_ns: int, bridge_id: str, x_m: float) -> List[CrossingSegment]:
@@ -389,13 +469,17 @@ class CrossingSegmenter:
             elif x_m < c.max_x_m - self.config.backwards_tolerance_m:
                 self._abandon(c, f"crossing cut short: position went back from "
                                  f"{c.max_x_m:.2f} m to {x_m:.2f} m")
-            elif x_m >= c.length_m:
+            elif x_m >= c.exit_x_m:
                 c.positions.append((stamp_ns, x_m))
-                c.t_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.length_m)
+                if c.t_front_exit_ns is None:
+                    c.t_front_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.length_m)
+                c.t_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.exit_x_m)
                 self.pending.append(c)
                 self.crossing = None
             else:
                 c.positions.append((stamp_ns, x_m))
+                if x_m >= c.length_m and c.t_front_exit_ns is None:
+                    c.t_front_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.length_m)
                 c.max_x_m = max(c.max_x_m, x_m)
                 start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
                 if stamp_ns - start > self.config.max_crossing_s * 1e9:
@@ -404,6 +488,19 @@ class CrossingSegmenter:
             self._maybe_enter(previous, stamp_ns, bridge_id, float(x_m), out)
         out.extend(self.poll())
         return out
+
+    def add_positions(self, samples) -> List[CrossingSegment]:
+        """Position samples (stamp_ns, bridge_id, x_m) that come late by design - a GNSS fit
+        emitted after the vehicle left the bridge (gnss.FixTracker): `add_position` of each,
+        without taking the IMU streams being ahead for a stopped position stream; then `poll`."""
+        out: List[CrossingSegment] = []
+        self._late_positions = True
+        try:
+            for stamp_ns, bridge_id, x_m in samples:
+                out += self.add_position(stamp_ns, bridge_id, x_m)
+        finally:
+            self._late_positions = False
+        return out + self.poll()
 
     def _maybe_enter(self, previous, stamp_ns, bridge_id, x_m, out):
         """Start a crossing when x passes 0, or when we first see a vehicle already on the span."""
@@ -433,11 +530,15 @@ class CrossingSegmenter:
                           problem="joined mid-crossing: no entry seen (estimator started or "
                                   "position stream resumed while on the bridge)")
         c.max_x_m = x_m
+        two_axles = any(self.streams[n].latest_ns is not None for n in ("rear_body", "rear_axle")
+                        if n in self.streams)
+        c.exit_x_m = length + (self.config.wheelbase_m if two_axles else 0.0)
         self.crossing = c
         for s in self.streams.values():
             s.reset_counters()
             if c.t_enter_ns is not None:
-                s.trim_before(c.t_enter_ns)
+                # keep the gravity window before the entry
+                s.trim_before(c.t_enter_ns - self._pre_ns)
         if x_m >= length:
             self._abandon(c, c.problem)
 
@@ -457,7 +558,7 @@ class CrossingSegmenter:
         """Finalise exited crossings whose IMU data is in (or will not come: `idle`, or waited out)."""
         out = self._take_ready()
         c = self.crossing
-        if c is not None and self.last_position is not None:
+        if c is not None and self.last_position is not None and not self._late_positions:
             newest_imu = max((s.latest_ns or 0) for s in self.streams.values())
             start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
             if idle or newest_imu - self.last_position[0] > self.config.position_timeout_s * 1e9:
@@ -485,7 +586,7 @@ class CrossingSegmenter:
         is pending. Nobody polls between position messages in replay, so without this the
         buffers would grow with the IMU stream; while positions flow, finalising stays with
         add_position / poll (one rule for the live node and replay)."""
-        if self.last_position is None:
+        if self.last_position is None or self._late_positions:
             return
         stalled = newest_imu_ns - self.last_position[0] > self.config.position_timeout_s * 1e9
         c = self.crossing
@@ -509,22 +610,26 @@ class CrossingSegmenter:
             self._abandon(self.crossing, "crossing cut short: data ended on the bridge")
         return self.poll(idle=True)
 
+    def _clock_offset_ns(self, stream: str) -> int:
+        offsets = self.config.clock_offsets_s
+        key = f"{self.vehicle_id}/{stream}"
+        value = offsets.get(key, offsets.get(stream, 0.0))
+        return int(round(value * 1e9))
+
     def _finalise(self, c: _Crossing) -> CrossingSegment:
         cfg = self.config
         t0 = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
         t1 = c.t_exit_ns
         problems = [c.problem] if c.problem else []
-        stats: Dict[str, int] = {}
-        columns = {}
+        notes: List[str] = []
+        stats: Dict[str, float] = {}
+        raw = {}
         for name, s in self.streams.items():
+            if name not in STREAMS and s.latest_ns is None:
+                continue
             stats[f"n_{name}_out_of_order"] = s.out_of_order
             stats[f"n_{name}_duplicates"] = s.duplicates
             all_stamps, all_values = s.columns()
-            on_bridge = (all_stamps >= t0) & (all_stamps <= t1)
-            stamps, values = all_stamps[on_bridge], all_values[on_bridge]
-            order = np.argsort(stamps, kind="stable")
-            columns[name] = (stamps[order], values[order])
-            stats[f"n_{name}"] = int(stamps.size)
             if s.out_of_order:
                 problems.append(f"{s.out_of_order} {name} stamps out of order")
             if s.duplicates:
@@ -533,41 +638,105 @@ class CrossingSegmenter:
             later = np.flatnonzero(all_stamps >= t1 + 1)     # trim_before(t1 + 1), at once
             s.drop_first(int(later[0]) if later.size else all_stamps.size)
             s.reset_counters()
-        body_stamps, body = columns["body"]
-        axle_stamps, axle = columns["axle"]
-        for name, (stamps, _) in columns.items():
-            if stamps.size == 0:
+            # this stream's clock onto the position clock, then sorted (disorder is flagged above)
+            stamps = all_stamps + self._clock_offset_ns(name)
+            order = np.argsort(stamps, kind="stable")
+            stamps, values = stamps[order], all_values[order]
+            if stamps.size > 1:
+                distinct = np.concatenate(([True], np.diff(stamps) > 0))
+                stamps, values = stamps[distinct], values[distinct]
+            on = (stamps >= t0) & (stamps <= t1)
+            stats[f"n_{name}"] = int(np.count_nonzero(on))
+            if not on.any():
                 problems.append(f"no {name} samples on the bridge")
-        common, ib, ia = np.intersect1d(body_stamps, axle_stamps, assume_unique=False, return_indices=True)
-        body, axle = body[ib], axle[ia]
-        expected = int(round((t1 - t0) * 1e-9 * cfg.sample_rate_hz))
-        missing = max(0, expected - int(common.size))
-        stats["n_expected"] = expected
-        stats["n_missing"] = missing
-        if common.size and (body_stamps.size and axle_stamps.size):
-            unpaired = body_stamps.size + axle_stamps.size - 2 * common.size
-            if unpaired:
-                problems.append(f"{unpaired} body/axle samples without a partner at the same stamp")
-        if expected and missing > cfg.max_missing_fraction * expected:
-            gaps = _largest_gap_s(common, cfg.sample_rate_hz)
-            problems.append(f"{missing} of {expected} samples missing (largest gap {gaps * 1e3:.1f} ms; "
-                            f"tolerance {cfg.max_missing_fraction:.2%})")
-        finite = np.isfinite(body) & np.isfinite(axle)
-        if not finite.all():
-            problems.append(f"{int((~finite).sum())} non-finite (NaN/Inf) samples")
-        stats["n_nonfinite"] = int((~finite).sum())
+            problem = self.stream_problems.pop(name, None)
+            if problem:
+                problems.append(problem)
+            raw[name] = (stamps, values, on)
+        # the analysis grid: the given rate, or the slowest stream's
+        periods = {n: ingest.median_period_ns(st[on]) for n, (st, _, on) in raw.items()}
+        known = [p for p in periods.values() if p]
+        if cfg.sample_rate_hz > 0:
+            period = int(round(1e9 / cfg.sample_rate_hz))
+        else:
+            period = max(known) if known else 0
+        slowest = max((n for n in raw if periods[n]), key=lambda n: periods[n], default=None)
+        first = None
+        if slowest is not None:
+            st = raw[slowest][0]
+            k = int(np.searchsorted(st, t0))
+            first = int(st[k]) if k < st.size else None
+        grid = ingest.analysis_grid(t0, t1, period, first) if period else np.zeros(0, np.int64)
+        gravity_from = t0 - int(cfg.gravity_window_s * 1e9)
+        signals = {}
+        n_expected = n_missing = n_filled = 0
+        largest_gap = 0.0
+        nonfinite = 0
+        for name, (stamps, values, on) in raw.items():
+            if not on.any():
+                signals[name] = np.full(grid.size, np.nan)
+                continue
+            before = (stamps >= gravity_from) & (stamps < t0)
+            source = "before the bridge"
+            if np.count_nonzero(before) < 16:
+                before, source = on, "on the bridge (none before it)"
+            direction, why = ingest.gravity_direction(values[before])
+            if direction is None:
+                notes.append(f"{name}: no usable acceleration vector {source} ({why}); "
+                             f"vertical = linear_acceleration.z as sent")
+            elif source != "before the bridge":
+                notes.append(f"{name}: gravity direction estimated {source}")
+            vertical = ingest.project_vertical(values, direction)
+            bad = ~np.isfinite(vertical)
+            nonfinite += int(np.count_nonzero(bad & on))
+            keep = ~bad
+            r = ingest.resample_stream(stamps[keep], vertical[keep], grid, t0, t1)
+            signals[name] = r.values
+            n_expected += r.n_expected
+            n_missing += r.n_missing
+            n_filled += r.n_filled
+            largest_gap = max(largest_gap, r.largest_gap_s)
+            stats[f"n_{name}_missing"] = r.n_missing
+            stats[f"{name}_rate_hz"] = 1e9 / periods[name] if periods[name] else math.nan
+            if r.n_expected and (r.largest_gap_s > cfg.max_gap_s
+                                 or r.n_missing > cfg.max_missing_fraction * r.n_expected):
+                problems.append(
+                    f"{r.n_missing} of {r.n_expected} {name} samples missing (largest gap "
+                    f"{r.largest_gap_s * 1e3:.1f} ms; tolerated: gaps up to "
+                    f"{cfg.max_gap_s * 1e3:g} ms, {cfg.max_missing_fraction:.2%} of the samples)")
+        stats["n_expected"] = n_expected
+        stats["n_missing"] = n_missing
+        stats["n_filled"] = n_filled
+        stats["largest_gap_s"] = largest_gap
+        stats["n_nonfinite"] = nonfinite
+        stats["grid_rate_hz"] = 1e9 / period if period else math.nan
+        if nonfinite:
+            problems.append(f"{nonfinite} non-finite (NaN/Inf) samples")
         positions = np.array(c.positions, dtype=float)
         speed = float("nan")
         if len(positions) >= 2 and positions[-1, 0] > positions[0, 0]:
             speed = float(np.polyfit(positions[:, 0] * 1e-9, positions[:, 1], 1)[0])
         if not (math.isfinite(speed) and speed > 0):
             problems.append("no forward speed from the position stream")
+        # the front axle's own crossing; the whole window (to the rear axle's exit) besides
+        two_axles = any(n in raw for n in ("rear_body", "rear_axle"))
+        window_t = np.zeros(0)
+        window: Dict[str, np.ndarray] = {}
+        front = np.ones(grid.size, bool)
+        if two_axles:
+            window_t = (grid - t0) * 1e-9
+            window = {n: signals[n] for n in ALL_STREAMS if n in signals}
+            t_front = c.t_front_exit_ns if c.t_front_exit_ns is not None else t1
+            front = grid <= t_front
+            stats["t_rear_exit_s"] = t1 * 1e-9
+            t1 = t_front
         # Deduplicate problem strings but keep their order.
         problems = list(dict.fromkeys(p for p in problems if p))
         return CrossingSegment(
             bridge_id=c.bridge_id, crossing_index=c.index, t_enter_s=t0 * 1e-9, t_exit_s=t1 * 1e-9,
-            speed_mps=speed, t_s=(common - t0) * 1e-9, body=body, axle=axle,
-            problems=tuple(problems), stats=stats)
+            speed_mps=speed, t_s=(grid[front] - t0) * 1e-9, body=signals["body"][front],
+            axle=signals["axle"][front], problems=tuple(problems), stats=stats,
+            vehicle_id=self.vehicle_id, notes=tuple(notes), window_t_s=window_t, window=window)
 
 
 def _copy_1d(values, dtype) -> np.ndarray:
@@ -579,9 +748,28 @@ def _copy_1d(values, dtype) -> np.ndarray:
 def _columns(samples) -> Tuple[np.ndarray, np.ndarray]:
     """(stamps int64, values float64) of a stream's (stamp, value) samples."""
     if not samples:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=float)
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=float)
     stamps, values = zip(*samples)
-    return np.array(stamps, dtype=np.int64), np.array(values, dtype=float)
+    return np.array(stamps, dtype=np.int64), np.array(values, dtype=float).reshape(-1, 3)
+
+
+def _xyz(value) -> Tuple[float, float, float]:
+    """A sample's (x, y, z): a bare number is z of a level mount (x = y = 0)."""
+    if isinstance(value, (tuple, list, np.ndarray)):
+        x, y, z = value
+        return float(x), float(y), float(z)
+    return 0.0, 0.0, float(value)
+
+
+def _xyz_columns(values) -> np.ndarray:
+    """(n, 3) float64 copy of values: (n, 3) vectors, or (n,) z of a level mount."""
+    a = np.array(values, dtype=np.float64)
+    if a.ndim == 2 and a.shape[1] == 3:
+        return a
+    a = a.reshape(-1)
+    out = np.zeros((a.size, 3))
+    out[:, 2] = a
+    return out
 
 
 def _interpolate_crossing_time(two_positions, x_target) -> int:

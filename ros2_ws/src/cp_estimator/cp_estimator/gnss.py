@@ -1,0 +1,180 @@
+"""vehicle/fix (sensor_msgs/NavSatFix, 1-20 Hz, metres of error) -> along-bridge position samples.
+
+A bridge registry (YAML) names, per bridge id, the entry and exit joint coordinates and the span:
+
+    sim_bridge:
+      entry: [48.137000, 11.575000]     # lat, lon in degrees (WGS84) of the entry joint
+      exit:  [48.137000, 11.575201]
+      span_m: 15.0
+
+(`bridges: {...}` around it is accepted too.) `FixTracker` map-matches each fix to the bridge it
+is near (cp_msgs_py.geo.along_track_m: along = distance past the entry on the entry->exit
+axis, cross = offset from it): a fix within `corridor_m` of the axis and from `approach_m`
+before the entry to `approach_m` past the exit belongs to that bridge's zone. When the vehicle
+leaves the zone, a robust constant-speed fit (least squares, then fixes off by more than 3
+robust sigmas dropped, three times) over the zone's fixes gives x(t) = x0 + v (t - tm), which
+is emitted as position samples at `rate_hz` over the zone - the same samples
+/vehicle/position would have carried, so the segmentation is unchanged.
+
+Accuracy the segmentation needs: the crossing window is [t(x=0), t(x=L)]. An entry/exit time
+off by dt shifts the window by v dt; for the frequency that matters little as long as it is a
+small part of the crossing (say < 5 % of L: 0.75 m on 15 m). The fit over N fixes of sigma
+s_m metres puts x at the joints within ~ 2 s_m / sqrt(N): 2 m fixes at 10 Hz over a 75 m zone at
+2 m/s (~370 fixes) give ~0.2 m. A fix outage on the bridge is bridged by the same fit (constant
+speed) if the fixes before and after the bridge cover both joints (at least `min_fixes`, at
+least one before the entry and one past the exit); otherwise no positions are emitted for that
+zone and the crossing is not cut (a note in `problems`). The fit's residual RMS and the fixes
+used are in `last_fit`.
+
+Until the zone is over, the IMU samples must stay buffered: `hold_since_ns` tells the
+segmenter from when (CrossingSegmenter.hold).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from cp_msgs_py.geo import along_track_m
+
+
+@dataclass(frozen=True)
+class BridgeSite:
+    bridge_id: str
+    entry: Tuple[float, float]      # lat, lon (deg)
+    exit: Tuple[float, float]
+    span_m: float
+
+
+def parse_registry(data) -> Dict[str, BridgeSite]:
+    """Registry mapping from parsed YAML; ValueError with the entry at fault."""
+    if isinstance(data, dict) and isinstance(data.get("bridges"), dict):
+        data = data["bridges"]
+    if not isinstance(data, dict) or not data:
+        raise ValueError("bridge registry: must map bridge ids to {entry: [lat, lon], exit: [lat, lon], span_m}")
+    out = {}
+    for bridge_id, entry in data.items():
+        try:
+            lat0, lon0 = (float(v) for v in entry["entry"])
+            lat1, lon1 = (float(v) for v in entry["exit"])
+            span = float(entry["span_m"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"bridge registry: '{bridge_id}' needs entry: [lat, lon], exit: [lat, lon], "
+                             f"span_m: metres") from None
+        if not all(math.isfinite(v) for v in (lat0, lon0, lat1, lon1, span)) or span <= 0 \
+                or abs(lat0) > 90 or abs(lat1) > 90:
+            raise ValueError(f"bridge registry: '{bridge_id}': coordinates must be finite degrees and "
+                             f"span_m > 0")
+        if (lat0, lon0) == (lat1, lon1):
+            raise ValueError(f"bridge registry: '{bridge_id}': entry and exit coincide")
+        out[str(bridge_id)] = BridgeSite(str(bridge_id), (lat0, lon0), (lat1, lon1), span)
+    return out
+
+
+def load_registry(path: str) -> Dict[str, BridgeSite]:
+    from cp_msgs_py.cli import read_yaml
+    try:
+        return parse_registry(read_yaml(path))
+    except ValueError as exc:
+        raise ValueError(f"gnss.registry_file={path!r}: {exc}") from None
+
+
+def robust_line_fit(t_s: np.ndarray, x_m: np.ndarray, rounds: int = 3):
+    """(x at tm, v, tm, rms, mask of fixes kept): x = x0 + v (t - tm), outliers dropped."""
+    keep = np.ones(t_s.size, bool)
+    tm = float(t_s.mean())
+    x0 = v = rms = math.nan
+    for _ in range(rounds + 1):
+        if keep.sum() < 2:
+            break
+        tt = t_s[keep] - tm
+        v, x0 = np.polyfit(tt, x_m[keep], 1)
+        res = x_m - (x0 + v * (t_s - tm))
+        mad = float(np.median(np.abs(res[keep])))
+        rms = float(np.sqrt(np.mean(res[keep] ** 2)))
+        new = np.abs(res) <= max(3.0 * 1.4826 * mad, 1e-3)
+        if (new == keep).all():
+            break
+        keep = new
+    return float(x0), float(v), tm, rms, keep
+
+
+class FixTracker:
+    """Fixes of one vehicle in, position samples (stamp_ns, bridge_id, x_m) out."""
+
+    def __init__(self, registry: Dict[str, BridgeSite], corridor_m: float = 15.0,
+                 approach_m: float = 30.0, rate_hz: float = 50.0, min_fixes: int = 8,
+                 max_zone_s: float = 120.0, extra_exit_m: float = 0.0):
+        self.registry = registry
+        self.corridor_m = corridor_m
+        self.approach_m = approach_m
+        self.rate_hz = rate_hz
+        self.min_fixes = min_fixes
+        self.max_zone_s = max_zone_s
+        self.extra_exit_m = extra_exit_m      # a two-axle crossing ends wheelbase later
+        self.zone: Optional[str] = None
+        self.fixes: List[Tuple[int, float]] = []
+        self.problems: List[str] = []
+        self.last_fit: Optional[dict] = None
+        self.n_fixes = 0
+
+    @property
+    def hold_since_ns(self) -> Optional[int]:
+        return self.fixes[0][0] if self.zone is not None and self.fixes else None
+
+    def _match(self, lat, lon):
+        best = None
+        for site in self.registry.values():
+            along, cross = along_track_m(lat, lon, site.entry, site.exit)
+            along, cross = float(along), float(cross)
+            lo, hi = -self.approach_m, site.span_m + self.extra_exit_m + self.approach_m
+            if abs(cross) <= self.corridor_m and lo <= along <= hi:
+                if best is None or abs(cross) < best[2]:
+                    best = (site.bridge_id, along, abs(cross))
+        return best
+
+    def add_fix(self, stamp_ns: int, lat_deg: float, lon_deg: float, status: int = 0
+                ) -> List[Tuple[int, str, float]]:
+        """One fix; returns the position samples of a zone this fix ended (else [])."""
+        self.n_fixes += 1
+        if not (status >= 0 and math.isfinite(lat_deg) and math.isfinite(lon_deg)):
+            return []                       # no fix: an outage, bridged by the fit
+        match = self._match(lat_deg, lon_deg)
+        out: List[Tuple[int, str, float]] = []
+        if self.zone is not None and (match is None or match[0] != self.zone
+                                      or stamp_ns - self.fixes[0][0] > self.max_zone_s * 1e9):
+            out = self._close()
+        if match is not None:
+            if self.zone is None:
+                self.zone = match[0]
+            self.fixes.append((int(stamp_ns), match[1]))
+        return out
+
+    def flush(self) -> List[Tuple[int, str, float]]:
+        return self._close() if self.zone is not None else []
+
+    def _close(self) -> List[Tuple[int, str, float]]:
+        bridge_id, fixes = self.zone, self.fixes
+        self.zone, self.fixes = None, []
+        site = self.registry[bridge_id]
+        t_ns = np.array([f[0] for f in fixes], np.int64)
+        x = np.array([f[1] for f in fixes], float)
+        end_x = site.span_m + self.extra_exit_m
+        if t_ns.size < self.min_fixes or not (x.min() < 0.0 and x.max() > end_x):
+            self.problems.append(
+                f"{bridge_id}: {t_ns.size} fixes from x = {x.min():.1f} to {x.max():.1f} m do not cover "
+                f"the bridge (need {self.min_fixes}, before the entry and past the exit): no crossing cut")
+            return []
+        t_s = (t_ns - t_ns[0]) * 1e-9
+        x0, v, tm, rms, keep = robust_line_fit(t_s, x)
+        if not (math.isfinite(v) and v > 0):
+            self.problems.append(f"{bridge_id}: no forward speed from the fixes (v = {v:.2f} m/s)")
+            return []
+        self.last_fit = {"bridge_id": bridge_id, "speed_mps": v, "rms_m": rms,
+                         "n_fixes": int(t_ns.size), "n_used": int(keep.sum())}
+        step = int(round(1e9 / self.rate_hz))
+        stamps = np.arange(int(t_ns[0]), int(t_ns[-1]) + 1, step, dtype=np.int64)
+        xs = x0 + v * ((stamps - t_ns[0]) * 1e-9 - tm)
+        return [(int(s), bridge_id, float(xv)) for s, xv in zip(stamps.tolist(), xs.tolist())]

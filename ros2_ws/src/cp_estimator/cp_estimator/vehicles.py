@@ -1,0 +1,77 @@
+"""One `CrossingSegmenter` per vehicle (a ROS namespace), fed by the live node and by replay alike.
+
+A vehicle's topics are cp_msgs_py.topics.vehicle_topic(stream, vehicle_id): body/axle (and
+rear_body/rear_axle of a two-axle vehicle) IMUs, vehicle/position, or vehicle/fix with a bridge
+registry (gnss.FixTracker turns the fixes into position samples). `Fleet.route(topic)` gives
+(vehicle, stream) for a topic, creating the vehicle on first sight; segments come back tagged
+with their vehicle_id.
+"""
+from __future__ import annotations
+
+from typing import Dict, List, Optional, Tuple
+
+from cp_msgs_py import topics
+
+from .gnss import FixTracker
+from .segmentation import CrossingSegment, CrossingSegmenter, SegmenterConfig
+
+
+class Vehicle:
+    def __init__(self, vehicle_id: str, config: SegmenterConfig, registry=None):
+        self.vehicle_id = vehicle_id
+        self.segmenter = CrossingSegmenter(config, vehicle_id)
+        self.registry = registry
+        self.tracker: Optional[FixTracker] = None
+        self._hold_pad_ns = int((config.gravity_window_s + 1.0) * 1e9)
+
+    def add_fix(self, stamp_ns: int, lat: float, lon: float, status: int = 0) -> List[CrossingSegment]:
+        if not self.registry:
+            return []
+        if self.tracker is None:
+            two_axles = "rear_axle" in self.segmenter.streams or "rear_body" in self.segmenter.streams
+            self.tracker = FixTracker(self.registry, max_zone_s=self.segmenter.config.max_crossing_s,
+                                      extra_exit_m=self.segmenter.config.wheelbase_m if two_axles else 0.0)
+        samples = self.tracker.add_fix(stamp_ns, lat, lon, status)
+        out = self.segmenter.add_positions(samples) if samples else []
+        self._update_hold()
+        return out
+
+    def _update_hold(self):
+        since = self.tracker.hold_since_ns if self.tracker is not None else None
+        self.segmenter.hold(None if since is None else since - self._hold_pad_ns)
+
+    def flush(self) -> List[CrossingSegment]:
+        out: List[CrossingSegment] = []
+        if self.tracker is not None:
+            samples = self.tracker.flush()
+            if samples:
+                out += self.segmenter.add_positions(samples)
+            self._update_hold()
+        return out + self.segmenter.flush()
+
+
+class Fleet:
+    """Vehicles by id, created as their topics appear."""
+
+    def __init__(self, config: SegmenterConfig, registry=None):
+        self.config = config
+        self.registry = registry
+        self.vehicles: Dict[str, Vehicle] = {}
+
+    def vehicle(self, vehicle_id: str) -> Vehicle:
+        v = self.vehicles.get(vehicle_id)
+        if v is None:
+            v = self.vehicles[vehicle_id] = Vehicle(vehicle_id, self.config, self.registry)
+        return v
+
+    def route(self, topic: str) -> Optional[Tuple[Vehicle, str]]:
+        parsed = topics.parse_vehicle_topic(topic)
+        if parsed is None:
+            return None
+        return self.vehicle(parsed[0]), parsed[1]
+
+    def poll(self, idle: bool = False) -> List[CrossingSegment]:
+        return [s for v in self.vehicles.values() for s in v.segmenter.poll(idle=idle)]
+
+    def flush(self) -> List[CrossingSegment]:
+        return [s for v in self.vehicles.values() for s in v.flush()]
