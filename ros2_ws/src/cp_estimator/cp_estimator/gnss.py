@@ -119,6 +119,9 @@ class FixTracker:
         self.problems: List[str] = []
         self.last_fit: Optional[dict] = None
         self.n_fixes = 0
+        # fix noise at the zone's edges: it ends after this long outside it (or another bridge)
+        self.leave_s = 2.0
+        self._outside_since: Optional[int] = None
 
     @property
     def hold_since_ns(self) -> Optional[int]:
@@ -143,10 +146,17 @@ class FixTracker:
             return []                       # no fix: an outage, bridged by the fit
         match = self._match(lat_deg, lon_deg)
         out: List[Tuple[int, str, float]] = []
-        if self.zone is not None and (match is None or match[0] != self.zone
-                                      or stamp_ns - self.fixes[0][0] > self.max_zone_s * 1e9):
-            out = self._close()
-        if match is not None:
+        if self.zone is not None:
+            inside = match is not None and match[0] == self.zone
+            if inside:
+                self._outside_since = None
+            elif self._outside_since is None:
+                self._outside_since = stamp_ns
+            if (not inside and (stamp_ns - self._outside_since >= self.leave_s * 1e9
+                                or match is not None)) \
+                    or stamp_ns - self.fixes[0][0] > self.max_zone_s * 1e9:
+                out = self._close()
+        if match is not None and (self.zone is None or match[0] == self.zone):
             if self.zone is None:
                 self.zone = match[0]
             self.fixes.append((int(stamp_ns), match[1]))
@@ -157,11 +167,13 @@ class FixTracker:
 
     def _close(self) -> List[Tuple[int, str, float]]:
         bridge_id, fixes = self.zone, self.fixes
-        self.zone, self.fixes = None, []
+        self.zone, self.fixes, self._outside_since = None, [], None
         site = self.registry[bridge_id]
         t_ns = np.array([f[0] for f in fixes], np.int64)
         x = np.array([f[1] for f in fixes], float)
         end_x = site.span_m + self.extra_exit_m
+        if x.max() < 0.0 or x.min() > end_x:
+            return []           # near the bridge, never on it (a parallel road, the edge's noise)
         if t_ns.size < self.min_fixes or not (x.min() < 0.0 and x.max() > end_x):
             self.problems.append(
                 f"{bridge_id}: {t_ns.size} fixes from x = {x.min():.1f} to {x.max():.1f} m do not cover "
