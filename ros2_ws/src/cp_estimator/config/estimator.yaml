@@ -69,3 +69,6 @@ estimator:
     baseline_crossings: 3
     idle_timeout_s: 2.0
     report_jsonl: ''
+    vehicles:
+    - ''
+    discover_vehicles: true

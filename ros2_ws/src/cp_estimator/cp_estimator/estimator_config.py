@@ -45,6 +45,8 @@ DEFAULT_BRIDGES = {"sim_bridge": 15.0}
 NODE_PARAMS = {
     "idle_timeout_s": (2.0, "wall seconds without any message after which an open crossing is closed"),
     "report_jsonl": ("", "if set, append every report as one JSON line to this file"),
+    "vehicles": ([""], "vehicle ids (namespaces without '/', '' = none) subscribed at start"),
+    "discover_vehicles": (True, "also take every other vehicle namespace found in the graph"),
 }
 DEFAULT_BASELINE_CROSSINGS = 3
 

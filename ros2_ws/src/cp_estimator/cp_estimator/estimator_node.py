@@ -1,14 +1,24 @@
 """`ros2 run cp_estimator estimator` — the live node.
 
-Subscribes to the body and axle IMU streams and the position stream, cuts crossings with the
-shared `CrossingSegmenter`, runs the shared `analyse_segment` on each (exactly what replay
-runs), and publishes per crossing a Float64 on /cp/bridge_frequency (valid crossings only) and
-a DiagnosticArray on /cp/crossing_report with the change of f_cp against the bridge's baseline.
+Vehicles are namespaces (contract v2): per vehicle it subscribes to the body and axle IMU
+streams (rear_body / rear_axle of a two-axle vehicle), vehicle/position and vehicle/fix (used
+with a bridge registry, gnss.registry_file), cuts crossings with one shared-code
+`CrossingSegmenter` per vehicle (vehicles.Fleet, what replay uses), runs the shared
+`analyse_segment` on each, and publishes per crossing a Float64 on /cp/bridge_frequency (valid
+crossings only) and a DiagnosticArray on /cp/crossing_report (with vehicle_id) with the change
+of f_cp against the bridge's baseline.
+
+Which vehicles: `vehicles` (default [''], the vehicle without a namespace) are subscribed at
+start; with `discover_vehicles` (default true) every other namespace whose topics match
+cp_msgs_py.topics.parse_vehicle_topic is subscribed when it appears in the graph (checked once
+a second). Two publishers on one IMU topic (two devices, or a replayed bag beside the live
+vehicle) are reported - a warning in the log and the vehicle's next crossing invalid with the
+reason - never silently mixed.
 
 Throughput: the IMU topics carry 2 x 2000 msg/s. They are taken as raw CDR bytes and only the
-stamp and linear_acceleration.z are read (cp_msgs_py's fixed-offset extractor), so a message
-costs one callback and a struct unpack, on the events executor (cp_msgs_py.rx, measured ~4x
-less CPU per message than the default executor).
+stamp and the linear_acceleration vector are read (cp_msgs_py's fixed-offset extractor: one
+unpack of three doubles), so a message costs one callback and a struct unpack, on the events
+executor (cp_msgs_py.rx, measured ~4x less CPU per message than the default executor).
 """
 import json
 import sys
@@ -19,11 +29,12 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix
 from geometry_msgs.msg import PointStamped
 
 from cp_msgs_py import qos, topics
-from cp_msgs_py.imu import imu_stamp_z_cdr
+from cp_msgs_py.imu import imu_stamp_xyz_cdr
+from cp_msgs_py.navsat import parse_fix_cdr
 from cp_msgs_py.position import parse_position_cdr
 from cp_msgs_py.report import build_bridge_frequency, build_crossing_report
 from cp_msgs_py.cli import check_ros_args, usage_from_table
@@ -33,7 +44,7 @@ from std_msgs.msg import Float64
 
 from .crossing_analysis import BaselineTracker, analyse_segment, report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
-from .segmentation import CrossingSegmenter
+from .vehicles import Fleet
 
 class ParameterError(Exception):
     pass
@@ -52,7 +63,8 @@ class Estimator(Node):
         except InvalidParameterTypeException as exc:
             # rclpy's text: "Trying to set parameter 'x' to 'v' of type 'STRING', expecting type 'DOUBLE': x"
             raise ParameterError(str(exc).rsplit(": ", 1)[0]) from None
-        declared = set(values) | set(NODE_PARAMS) | {"use_sim_time", "start_type_description_service"}
+        declared = set(values) | set(NODE_PARAMS) | {"use_sim_time",
+                                                                            "start_type_description_service"}
         unknown = sorted(set(getattr(self, "_parameter_overrides", {})) - declared)
         if unknown:
             raise ParameterError(f"unknown parameter '{unknown[0]}' for the estimator "
@@ -65,46 +77,96 @@ class Estimator(Node):
         if not self.idle_timeout_s > 0:
             raise ParameterError(f"idle_timeout_s={self.idle_timeout_s}: must be > 0 s")
         self.report_path = self.get_parameter("report_jsonl").value
-        self.segmenter = CrossingSegmenter(self.config.segmenter)
+        self.fleet = Fleet(self.config.segmenter, self.config.registry)
         self.baseline = BaselineTracker(self.config.baseline_crossings)
-        self.counts = {"body": 0, "axle": 0, "position": 0, "reports": 0}
+        self.counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0,
+                       "reports": 0}
         self.last_message = time.monotonic()
+        self._subscribed = {}          # topic -> (vehicle_id, stream)
+        self._multi_publisher_warned = set()
 
         self.freq_pub = self.create_publisher(Float64, topics.BRIDGE_FREQUENCY_TOPIC, qos.results_qos())
         self.report_pub = self.create_publisher(DiagnosticArray, topics.CROSSING_REPORT_TOPIC, qos.results_qos())
-        self.create_subscription(Imu, topics.BODY_IMU_TOPIC, self._imu_callback("body"), qos.imu_qos(), raw=True)
-        self.create_subscription(Imu, topics.AXLE_IMU_TOPIC, self._imu_callback("axle"), qos.imu_qos(), raw=True)
-        self.create_subscription(PointStamped, topics.POSITION_TOPIC, self._on_position, qos.position_qos(),
-                                 raw=True)
+        vehicles = [str(v).strip("/") for v in self.get_parameter("vehicles").value]
+        self.discover = bool(self.get_parameter("discover_vehicles").value)
+        for vehicle_id in vehicles:
+            for stream in topics.VEHICLE_STREAMS:
+                self._subscribe(vehicle_id, stream)
         self.create_timer(0.1, self._on_timer)
+        self.create_timer(1.0, self._on_graph)
         bridges = ", ".join(f"{k} ({v:g} m)" for k, v in self.config.segmenter.bridge_lengths_m.items())
         self.get_logger().info(f"estimating CP response for bridges: {bridges}; "
                                f"formula {self.config.pipeline.formula}, "
                                f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz")
 
-    def _imu_callback(self, stream):
-        add = self.segmenter.add_imu
+    def _subscribe(self, vehicle_id, stream):
+        topic = topics.vehicle_topic(stream, vehicle_id)
+        if topic in self._subscribed:
+            return
+        self._subscribed[topic] = (vehicle_id, stream)
+        vehicle = self.fleet.vehicle(vehicle_id)
+        if stream in topics.IMU_STREAMS:
+            self.create_subscription(Imu, topic, self._imu_callback(vehicle, stream), qos.imu_qos(), raw=True)
+        elif stream == "position":
+            self.create_subscription(PointStamped, topic, self._position_callback(vehicle), qos.position_qos(),
+                                     raw=True)
+        elif stream == "fix":
+            self.create_subscription(NavSatFix, topic, self._fix_callback(vehicle), qos.fix_qos(), raw=True)
+
+    def _on_graph(self):
+        """New vehicles from the graph; two publishers on one IMU topic reported."""
+        names = self.get_topic_names_and_types()
+        for name, _ in names:
+            parsed = topics.parse_vehicle_topic(name)
+            if parsed is None:
+                continue
+            if self.discover:
+                self._subscribe(*parsed)
+            if parsed[1] in topics.IMU_STREAMS and name in self._subscribed:
+                n = self.count_publishers(name)
+                if n > 1:
+                    problem = (f"{n} publishers on {name}: samples of different devices would be "
+                               f"mixed (crossing not analysed)")
+                    self.fleet.vehicle(parsed[0]).segmenter.stream_problems[parsed[1]] = problem
+                    if name not in self._multi_publisher_warned:
+                        self._multi_publisher_warned.add(name)
+                        self.get_logger().warning(problem)
+                else:
+                    self._multi_publisher_warned.discard(name)
+
+    def _imu_callback(self, vehicle, stream):
+        add = vehicle.segmenter.add_imu
         counts = self.counts
         monotonic = time.monotonic
 
         def callback(raw):
-            stamp_ns, z = imu_stamp_z_cdr(raw)
-            add(stream, stamp_ns, z)
+            stamp_ns, x, y, z = imu_stamp_xyz_cdr(raw)
+            add(stream, stamp_ns, (x, y, z))
             counts[stream] += 1
             # any stream counts as alive: under load the executor may run seconds behind,
             # and a backlog of IMU samples is not silence
             self.last_message = monotonic()
         return callback
 
-    def _on_position(self, raw):
-        sample = parse_position_cdr(raw)
-        self.counts["position"] += 1
-        self.last_message = time.monotonic()
-        self._publish(self.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m))
+    def _position_callback(self, vehicle):
+        def callback(raw):
+            sample = parse_position_cdr(raw)
+            self.counts["position"] += 1
+            self.last_message = time.monotonic()
+            self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m))
+        return callback
+
+    def _fix_callback(self, vehicle):
+        def callback(raw):
+            fix = parse_fix_cdr(raw)
+            self.counts["fix"] += 1
+            self.last_message = time.monotonic()
+            self._publish(vehicle.add_fix(fix.stamp_ns, fix.latitude_deg, fix.longitude_deg, fix.status))
+        return callback
 
     def _on_timer(self):
         idle = time.monotonic() - self.last_message > self.idle_timeout_s
-        self._publish(self.segmenter.poll(idle=idle))
+        self._publish(self.fleet.poll(idle=idle))
 
     def _publish(self, segments):
         """Analyse, then record before publishing: at shutdown (SIGINT) the rclpy context is
@@ -133,7 +195,7 @@ class Estimator(Node):
         """Close what is open (reported as cut short) and print the message counts as one JSON
         line on stdout, ``{"node": "estimator", "received": {...}}``, for benches and tests."""
         try:
-            self._publish(self.segmenter.flush())
+            self._publish(self.fleet.flush())
         finally:
             print(json.dumps({"node": "estimator", "received": self.counts}), flush=True)
 
@@ -149,7 +211,8 @@ def _jsonable(d):
 
 def usage() -> str:
     rows = [(spec.name, spec.default, spec.description) for spec in parameter_table()]
-    rows += [(name, default, description) for name, (default, description) in NODE_PARAMS.items()]
+    rows += [(name, default, description)
+             for name, (default, description) in NODE_PARAMS.items()]
     return usage_from_table("ros2 run cp_estimator estimator", rows)
 
 

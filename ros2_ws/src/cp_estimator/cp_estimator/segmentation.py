@@ -403,16 +403,20 @@ class CrossingSegmenter:
 
     def add_imu(self, stream: str, stamp_ns: int, value) -> None:
         """One sample: `value` is (x, y, z) of linear_acceleration as sent, or a bare z."""
-        s = self._stream(stream)
+        s = self.streams.get(stream) or self._stream(stream)
         stamp_ns = int(stamp_ns)
+        # the live node's fast path hands a tuple of three floats (struct.unpack): kept as is
+        if type(value) is not tuple or len(value) != 3:
+            value = _xyz(value)
         if self.crossing is None and not self.pending:
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
-            s.add(stamp_ns, _xyz(value))
-            s.trim_before(s.latest_ns - self._margin_for(s.latest_ns))
+            s.add(stamp_ns, value)
+            s.trim_before(s.latest_ns - (self._margin_ns if self._hold_ns is None
+                                         else self._margin_for(s.latest_ns)))
             s.reset_counters()
         else:
-            s.add(stamp_ns, _xyz(value))
+            s.add(stamp_ns, value)
             self._check_stalled(s.latest_ns)
 
     def add_imu_batch(self, stream: str, stamps_ns, values) -> None:
