@@ -76,7 +76,7 @@ def _rotate_y(f_z, tilt_deg):
 def write_bag(path, *, body_rate=2000.0, axle_rate=2000.0, jitter_s=0.0, axle_offset_s=0.0,
               drop_fraction=0.0, gap=None, tilt_deg=0.0, position=True, fix_rate=0.0,
               fix_noise_m=0.0, fix_outage=None, noise=0.01, seed=0, vehicle_id="", z_only=False,
-              rear_delay_s=None):
+              rear_delay_s=None, fix_margins_s=(20.0, 20.0)):
     """Write one crossing's bag; returns the truth crossing.
 
     gap: (t_s, duration_s) lost on both streams (in the simulation's time, 0 = x at -approach).
@@ -134,7 +134,7 @@ def write_bag(path, *, body_rate=2000.0, axle_rate=2000.0, jitter_s=0.0, axle_of
         from cp_msgs_py.geo import from_local_m
         topic = topics.vehicle_topic("fix", vehicle_id)
         # fixes from well before to well after the bridge (the recording runs on)
-        for t in np.arange(-20.0, t_end + 20.0, 1.0 / fix_rate):
+        for t in np.arange(-fix_margins_s[0], t_end + fix_margins_s[1], 1.0 / fix_rate):
             if fix_outage is not None and fix_outage[0] <= t < fix_outage[0] + fix_outage[1]:
                 continue
             east = x_of(t) + rng.normal(0, fix_noise_m)
@@ -169,3 +169,77 @@ def true_cp_rms(crossing, estimate, config):
     dcfg = config.pipeline.derivative
     cp_f = low_pass(remove_offset(cp, dcfg.detrend), fs, dcfg)
     return float(np.sqrt(np.mean(cp_f ** 2))), float(np.sqrt(np.mean(estimate.cp_acc_mps2 ** 2)))
+
+
+def play(argv) -> int:
+    """`python real_vehicle_bags.py play BAG [--rate-factor F] [--second-axle-publisher]`:
+    publish every vehicle topic of the bag (any namespace) in log-time order, F x real time,
+    once the estimator has subscribed to all of them (it discovers them from the graph)."""
+    import argparse
+    import json
+    import sys
+    import time
+    ap = argparse.ArgumentParser(prog="real_vehicle_bags.py play")
+    ap.add_argument("bag")
+    ap.add_argument("--rate-factor", type=float, default=3.0)
+    ap.add_argument("--wait-timeout", type=float, default=30.0)
+    ap.add_argument("--second-axle-publisher", action="store_true")
+    a = ap.parse_args(argv)
+    import rclpy
+    from rclpy.duration import Duration
+    from cp_estimator import bag_io
+    from cp_msgs_py import qos, topics
+    with bag_io.open_bag(a.bag, required=()) as bag:
+        names = [t for t in bag.topics if topics.parse_vehicle_topic(t)]
+        msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages(names)]
+    rclpy.init()
+    node = rclpy.create_node("real_vehicle_player")
+    pubs = {}
+    for name in names:
+        vehicle_id, stream = topics.parse_vehicle_topic(name)
+        spec = topics.vehicle_spec(stream, vehicle_id)
+        pubs[name] = node.create_publisher(topics.message_class(spec.type_name), name, qos.profile_for(
+            topics.BY_NAME[topics.vehicle_topic(stream)]))
+    extra = []
+    if a.second_axle_publisher:
+        for name in names:
+            if topics.parse_vehicle_topic(name)[1] == "axle":
+                extra.append(node.create_publisher(topics.message_class(topics.IMU_TYPE), name,
+                                                   qos.imu_qos()))
+    deadline = time.monotonic() + a.wait_timeout
+    while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        if time.monotonic() > deadline:
+            print(json.dumps({"error": "no subscriber"}), flush=True)
+            return 1
+        time.sleep(0.05)
+    time.sleep(1.5)   # the estimator's graph check runs once a second
+    first = msgs[0][1]
+    t0 = time.monotonic()
+    counts = {}
+    i = 0
+    while i < len(msgs):
+        due_ns = first + (time.monotonic() - t0) * a.rate_factor * 1e9
+        while i < len(msgs) and msgs[i][1] <= due_ns:
+            topic, _, data = msgs[i]
+            pubs[topic].publish(data)
+            counts[topic] = counts.get(topic, 0) + 1
+            i += 1
+        time.sleep(0.004)
+    acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in pubs.values())
+    print(json.dumps({"published": counts, "acked": acked, "wall_s": round(time.monotonic() - t0, 3)}),
+          flush=True)
+    time.sleep(0.3)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    import os
+    import sys
+    here = os.path.dirname(os.path.abspath(__file__))
+    sys.path.insert(0, here)
+    import conftest  # noqa: F401 - the workspace sources on sys.path
+    if len(sys.argv) > 1 and sys.argv[1] == "play":
+        sys.exit(play(sys.argv[2:]))
+    sys.exit(f"usage: {sys.argv[0]} play BAG [--rate-factor F] [--second-axle-publisher]")

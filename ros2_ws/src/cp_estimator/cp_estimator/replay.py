@@ -9,7 +9,10 @@ gravity and offsets removed, band-limited as the pipeline uses them). `--plot PN
 and axle spectra of every analysed crossing with the bridge's true frequencies when the bag
 carries /sim/bridge_modes.
 
-Needs no ROS runtime: any rosbag2 MCAP bag with the contract topics works, whoever wrote it.
+Needs no ROS runtime: any rosbag2 MCAP bag with the contract topics works, whoever wrote it:
+every vehicle in it (namespaces, contract v2) gets its own segmentation; IMU streams of any
+rate and clock are resampled onto one grid per crossing (ingest.py); vehicle/fix is used with
+gnss.registry_file.
 """
 from __future__ import annotations
 
@@ -126,12 +129,13 @@ def replay_bag(path, config, on_result=None):
                     run[0].add_imu_batch(run[1], run[2][run[5]:], run[3][run[5]:])
         handle(fleet.flush())
         problems = list(bag.problems)
-    for v in fleet.vehicles.values():
-        if v.tracker is not None:
-            problems += [f"vehicle '{v.vehicle_id}': {p}" for p in v.tracker.problems]
-    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-                     "bridge_modes_per_crossing": modes_per_crossing,
-                     "vehicles": sorted(fleet.vehicles)}
+    position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
+                         if v.tracker is not None for p in v.tracker.problems]
+    info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
+            "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(fleet.vehicles)}
+    if position_problems:
+        info["position_problems"] = position_problems   # GNSS zones that could not be placed
+    return results, info
 
 
 def _jsonable(value):
@@ -264,15 +268,20 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - start
     for problem in info["problems"]:
         print(f"replay: warning: skipped damaged data: {problem}", file=sys.stderr)
+    for problem in info.get("position_problems", []):
+        print(f"replay: warning: {problem}", file=sys.stderr)
     if args.plot:
         where = plot_spectra(args.plot, results, info["bridge_modes_per_crossing"])
         print(f"replay: spectra written to {where}" if where else "replay: nothing to plot", file=sys.stderr)
     c = info["counts"]
-    print(f"replay: {len(results)} crossings from {c['body']} body, {c['axle']} axle, {c['position']} position "
-          f"messages in {elapsed:.2f} s", file=sys.stderr)
+    extra = "".join(f", {c[k]} {k}" for k in ("rear_body", "rear_axle", "fix") if c[k])
+    vehicles = info["vehicles"]
+    who = f" of {len(vehicles)} vehicles ({', '.join(v or '(none)' for v in vehicles)})" if len(vehicles) > 1 else ""
+    print(f"replay: {len(results)} crossings{who} from {c['body']} body, {c['axle']} axle, {c['position']} position"
+          f"{extra} messages in {elapsed:.2f} s", file=sys.stderr)
     if not results:
-        print("replay: warning: no crossing found (does the position stream pass x = 0 and x = L?)",
-              file=sys.stderr)
+        print("replay: warning: no crossing found (does the position stream pass x = 0 and x = L? "
+              "for vehicle/fix: is gnss.registry_file set?)", file=sys.stderr)
     return 0
 
 

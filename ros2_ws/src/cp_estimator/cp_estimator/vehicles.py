@@ -40,6 +40,17 @@ class Vehicle:
         since = self.tracker.hold_since_ns if self.tracker is not None else None
         self.segmenter.hold(None if since is None else since - self._hold_pad_ns)
 
+    def poll(self, idle: bool = False) -> List[CrossingSegment]:
+        """`CrossingSegmenter.poll`; when idle (no message for a while) a GNSS zone still open is
+        closed first: the fixes stopped, the fit over what came is all there will be."""
+        out: List[CrossingSegment] = []
+        if idle and self.tracker is not None and self.tracker.zone is not None:
+            samples = self.tracker.flush()
+            if samples:
+                out += self.segmenter.add_positions(samples)
+            self._update_hold()
+        return out + self.segmenter.poll(idle=idle)
+
     def flush(self) -> List[CrossingSegment]:
         out: List[CrossingSegment] = []
         if self.tracker is not None:
@@ -71,7 +82,7 @@ class Fleet:
         return self.vehicle(parsed[0]), parsed[1]
 
     def poll(self, idle: bool = False) -> List[CrossingSegment]:
-        return [s for v in self.vehicles.values() for s in v.segmenter.poll(idle=idle)]
+        return [s for v in self.vehicles.values() for s in v.poll(idle=idle)]
 
     def flush(self) -> List[CrossingSegment]:
         return [s for v in self.vehicles.values() for s in v.flush()]
