@@ -216,6 +216,27 @@ def test_vectorised_imu_fields_equal_the_parser(frame_id):
         assert struct.pack('<d', z[i]) == struct.pack('<d', z_ref)
 
 
+@pytest.mark.parametrize('pad', [0, 3, 8])
+def test_vectorised_imu_vector_equals_the_parser(pad):
+    """x, y, z of linear_acceleration (the tilted-mount path), at aligned and unaligned offsets."""
+    from cp_estimator.bag_columns import imu_stamp_xyz_columns
+    rng = np.random.default_rng(pad)
+    w = imu.ImuCdrWriter('vehicle_axle_imu')
+    vec = rng.standard_normal((200, 3)) * 9.81
+    msgs = [w.pack_vector(T0 + k * 500_000, *v) for k, v in enumerate(vec.tolist())]
+    buf, starts = b'', []
+    for m in msgs:
+        buf += b'\x55' * pad
+        starts.append(len(buf))
+        buf += m
+    st, xyz, ok = imu_stamp_xyz_columns(buf, np.array(starts, np.int64),
+                                        np.array([len(m) for m in msgs], np.int64))
+    assert ok.all()
+    for i, m in enumerate(msgs):
+        s_ref, *v_ref = imu.imu_stamp_xyz_cdr(m)
+        assert st[i] == s_ref and list(xyz[i]) == v_ref
+
+
 def test_irregular_imu_messages_are_left_to_the_parser():
     good = imu_cdr(T0 + 5, 1.5, 'body')
     msgs = [good, imu_cdr(T0 + 6, 2.5, 'body', order='>'), imu_cdr(T0 + 7, 3.5, 'b', align=4),

@@ -46,16 +46,10 @@ def imu_stamp_xyz_columns(data, starts: np.ndarray, lengths: np.ndarray):
     sec = _at(data, '<i4')[s + 4].astype(np.int64)
     stamp[rows] = sec * 1_000_000_000 + _at(data, '<u4')[s + 8].astype(np.int64)
     at = s + x_off
-    if at.size and not (at % 8).any():
-        # one strided view of the doubles: every x offset is 8-aligned in the buffer
-        f8 = _at(data, '<f8')
-        k = at // 8
-        xyz[rows] = np.stack((f8[k], f8[k + 1], f8[k + 2]), axis=1)
-    else:
-        f8 = _at(data, '<f8')
-        xyz[rows, 0] = f8[at]
-        xyz[rows, 1] = f8[at + 8]
-        xyz[rows, 2] = f8[at + 16]
+    f8 = _at(data, '<f8')            # element i = the double at byte offset i
+    xyz[rows, 0] = f8[at]
+    xyz[rows, 1] = f8[at + 8]
+    xyz[rows, 2] = f8[at + 16]
     return stamp, xyz, ok
 
 

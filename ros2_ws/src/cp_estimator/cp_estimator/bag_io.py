@@ -6,7 +6,7 @@
             m.topic, m.msgtype, m.log_time_ns, m.data      # data: CDR bytes
         bag.problems                                        # what was skipped, if anything
         for block in bag.columns(wanted):                   # the same messages, ~10x faster:
-            block.topic, block.stamp_ns, block.z, block.data  # IMU stamp/z parsed (numpy)
+            block.topic, block.stamp_ns, block.xyz, block.data  # IMU stamp/vector parsed (numpy)
 
 ``open_bag(path, required=IMU_TOPICS, strict=False)`` accepts
 
@@ -21,6 +21,12 @@ truncated last chunk up to the cut, and after damage in the middle resynchronise
 the next chunk. Every skipped part is listed in :attr:`Bag.problems` (and, with
 ``strict=True``, raised as :class:`BagCorruptError`). Chunks with a CRC that does not
 match are skipped whole (their contents cannot be trusted).
+
+Three layers, one module each (the public names are all importable from here):
+``mcap_scan`` - the damage-tolerant MCAP scanner (records, chunks, resync, the errors);
+``bag_columns`` - the columnar fast path (IMU stamp and linear_acceleration vector parsed
+vectorised, ``MessageColumns``); this module - the rosbag2 directory/metadata layer
+(``open_bag``, ``Bag``, topics, types, QoS) and the message merge over files and chunks.
 
 Errors (all :class:`BagError`, one line each): :class:`BagNotFoundError`,
 :class:`NotABagError`, :class:`BagCorruptError`, :class:`MissingTopicsError`,
