@@ -453,10 +453,11 @@ class CrossingSegmenter:
                 s.restart()
                 continue
             cut = int(jumps[0]) if jumps.size else stamps.size
-            newest = int(stamps[:cut].max()) if cut else 0
-            if s.latest_ns is not None:
-                newest = max(newest, s.latest_ns)
-            s.add_batch(stamps[:cut], vals[:cut], self._margin_for(newest))
+            margin = self._margin_ns
+            if self._hold_ns is not None:
+                newest = int(before[cut - 1]) if cut else (s.latest_ns or 0)
+                margin = self._margin_for(newest)
+            s.add_batch(stamps[:cut], vals[:cut], margin)
             stamps, vals = stamps[cut:], vals[cut:]
 
     def add_position(self, stamp_ns: int, bridge_id: str, x_m: float) -> List[CrossingSegment]:
@@ -767,6 +768,9 @@ def _xyz(value) -> Tuple[float, float, float]:
 
 def _xyz_columns(values) -> np.ndarray:
     """(n, 3) float64 copy of values: (n, 3) vectors, or (n,) z of a level mount."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 2 \
+            and values.shape[1] == 3:
+        return values.copy()
     a = np.array(values, dtype=np.float64)
     if a.ndim == 2 and a.shape[1] == 3:
         return a
