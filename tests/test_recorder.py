@@ -205,8 +205,10 @@ def test_disk_full_keeps_what_was_recorded(tmp_path):
         os.setsid()
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
+    # uncompressed chunks: 4 s of publishing is ~6 MiB, past the limit (zstd: ~0.7 MiB)
     argv, env_add = ros2_run_cmd('cp_estimator', 'recorder', '--ros-args', '-p',
-                                 f'output_dir:={tmp_path / "out"}', '-p', 'bag_name:=full')
+                                 f'output_dir:={tmp_path / "out"}', '-p', 'bag_name:=full',
+                                 '-p', 'compression:=none')
     with ProcGroup(tmp_path) as group:
         pub = start_publisher(group, duration=4.0)
         with open(tmp_path / 'rec.stderr', 'w') as err, open(tmp_path / 'rec.stdout', 'w') as out:

@@ -13,6 +13,10 @@ recorder:
     # topics: ['/vehicle/body/imu', '/vehicle/axle/imu', '/vehicle/position']
     # s between MCAP chunk closes + file flushes: a SIGKILL loses about this much
     flush_period_s: 0.5
+    # MCAP chunk compression: zstd (default), lz4 or none. Storage-level, as rosbag2's MCAP
+    # plugin does it: rosbags, the mcap library, Foxglove and replay read the chunks as they
+    # are; metadata.yaml compression_format/compression_mode stay ''.
+    compression: zstd
     # fsync after each flush (survives power loss too; costs disk latency)
     fsync: false
     # s between graph polls for non-contract topics and publishers' offered QoS

@@ -1,13 +1,14 @@
 """bag_repair: rebuild a readable rosbag2 bag from what a killed recorder left on disk.
 
-    ros2 run cp_estimator bag_repair BAG [--output OUT] [--force]
+    ros2 run cp_estimator bag_repair BAG [--output OUT] [--force] [--compression C]
 
 BAG is a bag directory (typically without metadata.yaml, its .mcap without summary or
 footer, the last chunk possibly cut) or a bare .mcap. Every complete message is
 recovered (bag_io's tolerant scan: truncated last chunk read up to the cut, damage in
 the middle skipped to the next chunk) and written in log-time order into a new MCAP
 with summary and a version-9 metadata.yaml, so rosbags, the mcap library, Foxglove and
-``ros2 bag`` open it.
+``ros2 bag`` open it. The new chunks are compressed as the original's were (zstd, lz4 or
+none, what the recorder's ``compression`` parameter chose; ``--compression`` to change it).
 
 In place (default for a directory): the new file takes the original's place; the
 original bytes are kept as ``<file>.mcap.damaged`` (and an old metadata.yaml as
@@ -53,11 +54,29 @@ def _definition(info: bag_io.TopicInfo) -> tuple[str, str]:
     return msgdef, rihs01
 
 
-def write_bag(bag: bag_io.Bag, out: Path) -> dict:
-    """All readable messages of bag into a new bag directory out; {topic: count}."""
+def original_compression(bag: bag_io.Bag) -> str:
+    """The recorder ``compression`` value of the bag's chunks (the most common one), 'none'
+    for a bag without compressed chunks."""
+    from cp_estimator.bag_writer import COMPRESSIONS
+    seen = {}
+    for scan in getattr(bag, 'scans', []):
+        for ref in getattr(scan, 'chunks', []):
+            seen[ref.compression] = seen.get(ref.compression, 0) + 1
+    by_mcap = {v: k for k, v in COMPRESSIONS.items()}
+    known = {c: n for c, n in seen.items() if c in by_mcap}
+    return by_mcap[max(known, key=known.get)] if known else 'none'
+
+
+def write_bag(bag: bag_io.Bag, out: Path, compression: str | None = None) -> dict:
+    """All readable messages of bag into a new bag directory out; {topic: count}.
+
+    compression: 'zstd', 'lz4' or 'none' for the new chunks; None = as the original's."""
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2.errors import WriterError
-    writer = bag_io.crc_writer_class()(out, version=9, storage_plugin=StoragePlugin.MCAP)
+    from cp_estimator.bag_writer import writer_class
+    if compression is None:
+        compression = original_compression(bag)
+    writer = writer_class(compression)(out, version=9, storage_plugin=StoragePlugin.MCAP)
     try:
         writer.open()
     except (WriterError, OSError) as exc:
@@ -96,7 +115,8 @@ def _abort(writer) -> None:
         pass
 
 
-def repair(path: Path, output: Path | None = None, force: bool = False) -> dict:
+def repair(path: Path, output: Path | None = None, force: bool = False,
+           compression: str | None = None) -> dict:
     """Repair path; returns {'bag', 'recovered', 'total', 'problems', 'action'}."""
     if not path.exists():
         raise RepairError(f'{path}: no such file or directory')
@@ -113,19 +133,19 @@ def repair(path: Path, output: Path | None = None, force: bool = False) -> dict:
             return dict(bag=str(path), recovered=counts, total=sum(counts.values()),
                         problems=[], action='intact, nothing to repair')
         if output is not None:
-            counts = write_bag(bag, output)
+            counts = write_bag(bag, output, compression)
             result_path = output
         else:
             bag_dir = path if path.is_dir() else path.with_name(path.stem + '_repaired')
             if path.is_file():
-                counts = write_bag(bag, bag_dir)
+                counts = write_bag(bag, bag_dir, compression)
             else:
                 tmp_root = path / f'.repair-{os.getpid()}'
                 if tmp_root.exists():
                     shutil.rmtree(tmp_root)
                 tmp_root.mkdir()
                 try:
-                    counts = write_bag(bag, tmp_root / path.name)
+                    counts = write_bag(bag, tmp_root / path.name, compression)
                     _swap_in(path, tmp_root / path.name, [s.path for s in bag.scans])
                 finally:
                     shutil.rmtree(tmp_root, ignore_errors=True)
@@ -192,6 +212,8 @@ def main(argv=None) -> int:
     ap.add_argument('--output', '-o', help='write the repaired bag to this new directory '
                                            '(default: in place, originals kept as *.damaged)')
     ap.add_argument('--force', action='store_true', help='rewrite even an intact bag')
+    ap.add_argument('--compression', choices=('zstd', 'lz4', 'none'),
+                    help="MCAP chunk compression of the repaired bag (default: the original's)")
     argv = sys.argv[1:] if argv is None else argv
     try:
         from rclpy.utilities import remove_ros_args
@@ -213,7 +235,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 1
     try:
-        result = repair(path, output, args.force)
+        result = repair(path, output, args.force, args.compression)
     except RepairError as exc:
         print(f'bag_repair: error: {exc}', file=sys.stderr)
         return 1

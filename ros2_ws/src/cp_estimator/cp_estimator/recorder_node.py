@@ -43,7 +43,7 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, HistoryPolicy
 
-from cp_estimator import bag_io
+from cp_estimator.bag_writer import COMPRESSIONS, writer_class
 from cp_msgs_py import bag as cp_bag
 from cp_msgs_py import qos as cp_qos
 from cp_msgs_py import topics
@@ -168,10 +168,11 @@ def message_class(type_name: str):
 class BagSink:
     """rosbags Writer + a queue + a writer thread that flushes every period."""
 
-    def __init__(self, path: Path, flush_period_s: float, fsync: bool, logger):
+    def __init__(self, path: Path, flush_period_s: float, fsync: bool, logger,
+                 compression: str = 'zstd'):
         from rosbags.rosbag2 import StoragePlugin
         from rosbags.rosbag2.errors import WriterError
-        Writer = bag_io.crc_writer_class()
+        Writer = writer_class(compression)
         self.path = path
         self.flush_period_s = flush_period_s
         self.fsync = fsync
@@ -307,7 +308,8 @@ class Recorder(Node):
         self._declare()
         p = self._params
         self.bag_path = check_output(p['output_dir'], p['bag_name'] or default_bag_name())
-        self.sink = BagSink(self.bag_path, p['flush_period_s'], p['fsync'], self.get_logger())
+        self.sink = BagSink(self.bag_path, p['flush_period_s'], p['fsync'], self.get_logger(),
+                            compression=p['compression'])
         self._subs: dict[str, object] = {}
         self._index: dict[str, int] = {}
         self._wanted = list(p['topics']) or [spec.name for spec in topics.CONTRACT]
@@ -321,7 +323,8 @@ class Recorder(Node):
             self.sink.discard()
             raise
         self._timer = self.create_timer(p['discovery_period_s'], self._discover)
-        self.get_logger().info(f'recording {len(self._wanted)} topics into {self.bag_path}')
+        self.get_logger().info(f'recording {len(self._wanted)} topics into {self.bag_path} '
+                               f"(chunk compression {p['compression']})")
 
     def _declare(self):
         def desc(text, kind):
@@ -336,13 +339,16 @@ class Recorder(Node):
         self.declare_parameter('flush_period_s', 0.5,
                                desc('s between chunk closes (a SIGKILL loses about this)', D))
         self.declare_parameter('fsync', False, desc('fsync after each flush (power loss)', B))
+        self.declare_parameter('compression', 'zstd',
+                               desc('MCAP chunk compression: zstd, lz4 or none', S))
         self.declare_parameter('discovery_period_s', 0.5,
                                desc('s between graph polls for topics outside the contract', D))
         self.declare_parameter('max_batch', 1000,
                                desc('messages taken per subscription per wake-up', I))
         self.declare_parameter('batch_wait_s', 0.005,
                                desc('s to sleep between executor rounds (batches messages)', D))
-        declared = {'output_dir', 'bag_name', 'topics', 'flush_period_s', 'fsync', 'discovery_period_s',
+        declared = {'output_dir', 'bag_name', 'topics', 'flush_period_s', 'fsync', 'compression',
+                    'discovery_period_s',
                     'max_batch', 'batch_wait_s', 'use_sim_time', 'start_type_description_service'}
         unknown = sorted(set(getattr(self, '_parameter_overrides', {})) - declared)
         if unknown:
@@ -358,6 +364,7 @@ class Recorder(Node):
                  topics=topic_list,
                  flush_period_s=float(self.get_parameter('flush_period_s').value),
                  fsync=bool(self.get_parameter('fsync').value),
+                 compression=str(self.get_parameter('compression').value),
                  discovery_period_s=float(self.get_parameter('discovery_period_s').value),
                  max_batch=int(self.get_parameter('max_batch').value),
                  batch_wait_s=float(self.get_parameter('batch_wait_s').value))
@@ -368,6 +375,9 @@ class Recorder(Node):
                 f"discovery_period_s {p['discovery_period_s']}: must be in [0.05, 10] s")
         if not 0.0 <= p['batch_wait_s'] <= 0.1:
             raise RecorderError(f"batch_wait_s {p['batch_wait_s']}: must be in [0, 0.1] s")
+        if p['compression'] not in COMPRESSIONS:
+            raise RecorderError(f"compression {p['compression']!r}: must be one of "
+                                f"{', '.join(COMPRESSIONS)} (MCAP chunk compression)")
         if p['max_batch'] < 1:
             raise RecorderError(f"max_batch {p['max_batch']}: must be >= 1")
         for t in topic_list:
@@ -451,7 +461,8 @@ USAGE = '''usage: ros2 run cp_estimator recorder [--ros-args -p NAME:=VALUE ... 
 
 Records the contract topics into a rosbag2 bag directory (metadata.yaml v9 + MCAP).
 Parameters: output_dir (bags), bag_name (cp_<UTC time>), topics ([] = contract topics),
-flush_period_s (0.5), fsync (false), discovery_period_s (0.5), max_batch (1000),
+flush_period_s (0.5), fsync (false), compression (zstd | lz4 | none: MCAP chunk
+compression), discovery_period_s (0.5), max_batch (1000),
 batch_wait_s (0.005).
 Stop with SIGINT or SIGTERM; a killed recording is rebuilt by `ros2 run cp_estimator
 bag_repair BAG`.'''
