@@ -25,6 +25,7 @@ setup(
             "recorder = cp_estimator.recorder_node:main",
             "replay = cp_estimator.replay:main",
             "bag_repair = cp_estimator.bag_repair:main",
+            "fleet = cp_estimator.fleet:main",
         ],
     },
 )
