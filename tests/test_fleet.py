@@ -1,0 +1,171 @@
+"""`ros2 run cp_estimator fleet` over a small archive: the records of per-bag replay.
+
+An archive of three small compressed bags (folders nested, one bare .mcap) and a damaged
+file. The fleet, as a process, on the default local Dask cluster and on a ``dask scheduler`` +
+``dask worker`` started here on 127.0.0.1, must print exactly the crossing records that
+``replay_bag`` gives for each bag (bit for bit, after the "bag" key it adds), in t_exit order,
+and skip the damaged file with one line.
+"""
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+pytest.importorskip('distributed')
+pytest.importorskip('rosbags')
+
+from ros_helpers import ProcGroup  # noqa: E402
+from test_compression import write_drive  # noqa: E402
+from test_replay_fast import recorder_bag  # noqa: E402
+
+from cp_estimator import fleet  # noqa: E402
+from cp_estimator.estimator_config import build_configs  # noqa: E402
+from cp_estimator.replay import replay_bag  # noqa: E402
+
+T_DRIVE_S = 60  # s between the drives' clocks, so t_exit orders them
+
+
+def _shift(msgs, dt_ns):
+    from cp_msgs_py import imu, position, topics
+    out = []
+    for topic, type_name, t, data in msgs:
+        if type_name == topics.IMU_TYPE:
+            stamp, z = imu.imu_stamp_z_cdr(data)
+            w = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID if 'body' in topic
+                                 else topics.AXLE_IMU_FRAME_ID)
+            data = w.pack(stamp + dt_ns, z)
+        elif type_name == topics.POSITION_TYPE:
+            p = position.parse_position(data)
+            data = position.PositionCdrWriter(p.bridge_id).pack(p.stamp_ns + dt_ns, p.x_m)
+        out.append((topic, type_name, t + dt_ns, data))
+    return out
+
+
+@pytest.fixture(scope='module')
+def archive(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('archive')
+    root = tmp / 'archive'
+    # written in the opposite order of their clocks: the fleet must sort by t_exit
+    layout = [('day2/truck_b/drive_late', 10.0, 2, 'lz4'),
+              ('day1/drive_early', 8.0, 1, 'zstd'),
+              ('day1/loose.mcap', 10.0, 1, 'none')]
+    bags = []
+    for i, (rel, speed, n, comp) in enumerate(layout):
+        msgs = recorder_bag(tmp / f'ref{i}', speed=speed, crossings=n, seed=i)
+        shutil.rmtree(tmp / f'ref{i}')
+        msgs = _shift(msgs, (len(layout) - i) * T_DRIVE_S * 1_000_000_000)
+        if rel.endswith('.mcap'):
+            d = write_drive(tmp / 'loose', msgs, comp)
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(d / 'loose.mcap'), root / rel)
+            shutil.rmtree(d)
+        else:
+            write_drive(root / rel, msgs, comp)
+        bags.append(str(root / rel))
+    broken = root / 'day2' / 'broken.mcap'
+    broken.write_bytes(b'\x89MCAP0\r\n' + os.urandom(300))
+    return root, bags, broken
+
+
+def expected_records(bags):
+    config = build_configs({})
+    rows = []
+    for bag in bags:
+        results, _ = replay_bag(bag, config)
+        rows += [{**fleet.crossing_record(r), 'bag': bag} for r, _ in results]
+    return sorted(rows, key=lambda r: r['t_exit'])
+
+
+def test_find_bags(archive, tmp_path):
+    root, bags, broken = archive
+    found, problems = fleet.find_bags([str(root), str(root / 'day1' / 'drive_early'),
+                                       str(tmp_path / 'nope')])
+    assert sorted(found) == sorted(bags + [str(broken)])     # each bag once
+    assert problems == [f'{tmp_path / "nope"}: no such file or directory']
+
+
+def _run_fleet(group, *args, name='fleet'):
+    proc = group.ros2_run('cp_estimator', 'fleet', *args, name=name)
+    assert proc.wait(timeout=120) == 0, proc.report()
+    lines = [json.loads(ln) for ln in proc.stdout().splitlines() if ln.startswith('{')]
+    return proc.stderr(), lines
+
+
+def _check(lines, stderr, bags, broken):
+    want = expected_records(bags)
+    got = [ln for ln in lines if ln['kind'] == 'crossing']
+    assert len(want) == 4
+    assert got == want                          # same values, bit for bit, in t_exit order
+    assert [r['t_exit'] for r in got] == sorted(r['t_exit'] for r in got)
+    skipped = [ln for ln in stderr.splitlines() if 'skipped' in ln and 'fleet:' in ln
+               and 'bags/s' not in ln and 'crossings' not in ln]
+    assert len(skipped) == 1 and str(broken) in skipped[0], stderr
+    assert 'Traceback' not in stderr
+
+
+def test_local_cluster_gives_the_records_of_replay(archive, tmp_path):
+    root, bags, broken = archive
+    out = tmp_path / 'out'
+    with ProcGroup(tmp_path) as group:
+        stderr, lines = _run_fleet(group, str(root), '--json', '--workers', '2', '--out', str(out))
+    _check(lines, stderr, bags, broken)
+    assert '4/4 bags, 1 skipped' in stderr           # the progress bar
+    written = [json.loads(ln) for ln in (out / 'crossings.jsonl').read_text().splitlines()]
+    assert written == [ln for ln in lines if ln['kind'] == 'crossing']
+    assert (out / 'bridge_states.jsonl').exists()
+    png = out / 'trend_sim_bridge.png'
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    summary = (out / 'summary.txt').read_text()
+    assert '4 bags (3 read, 1 skipped), 4 crossings' in summary and str(broken) in summary
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def test_existing_dask_cluster_gives_the_same_records(archive, tmp_path):
+    root, bags, broken = archive
+    dask = shutil.which('dask') or os.path.join(os.path.dirname(sys.executable), 'dask')
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    with ProcGroup(tmp_path) as group:
+        sched = group.ros2_run_plain([dask, 'scheduler', '--host', '127.0.0.1', '--port',
+                                      str(port), '--no-dashboard'], 'scheduler')
+        worker = group.ros2_run_plain([dask, 'worker', address, '--nthreads', '1',
+                                       '--nworkers', '1', '--no-dashboard', '--host',
+                                       '127.0.0.1'], 'worker')
+        deadline = time.monotonic() + 60
+        while 'Starting established connection' not in worker.stderr() \
+                and 'Registered to' not in worker.stderr():
+            assert time.monotonic() < deadline and worker.p.poll() is None, group.report()
+            time.sleep(0.2)
+        stderr, lines = _run_fleet(group, str(root), '--json', '--scheduler', address)
+        assert 'on ' + address in stderr
+        assert sched.p.poll() is None
+    _check(lines, stderr, bags, broken)
+
+
+def test_bad_arguments_and_nothing_to_do(tmp_path):
+    with ProcGroup(tmp_path) as group:
+        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), '--workers', '0', name='w0')
+        assert p.wait(timeout=60) == 2
+        err = [ln for ln in p.stderr().splitlines() if ln.strip()]
+        assert len(err) == 1 and '--workers 0' in err[0], p.report()
+        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), '-p', 'nope=1', name='param')
+        assert p.wait(timeout=60) == 2
+        assert 'fleet: error:' in p.stderr() and 'Traceback' not in p.stderr(), p.report()
+        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), name='empty')
+        assert p.wait(timeout=60) == 1
+        assert 'no bag found' in p.stderr(), p.report()
+        p = group.ros2_run('cp_estimator', 'fleet', '--help', name='help')
+        assert p.wait(timeout=60) == 0
+        assert '--scheduler' in p.stdout() and 'dask worker' in p.stdout()
