@@ -10,6 +10,13 @@ It implements the verbs this product needs, with the behaviour of ros2cli:
                                               EXE under PREFIX/lib/PKG/
   ros2 pkg prefix PKG | list | executables [PKG]
   ros2 topic list [-t] | info TOPIC | echo TOPIC [TYPE] [--once] [--timeout S]
+  ros2 bag info BAG                           what ros2bag prints: files, size, duration,
+                                              start/end, messages, per-topic type/count/format
+  ros2 bag play BAG [--rate R] [--loop] [--delay S] [--topics T ...]
+                                              republishes the raw CDR of the recorded topics
+                                              with their types and offered QoS
+                                              (metadata.yaml offered_qos_profiles), paced by
+                                              the log times (rosbags-based)
 
 `run` replaces itself with the executable (exec), so arguments, signals (SIGINT, SIGTERM…) and
 the exit code reach the node unchanged. Any other verb needs a full ROS 2 install.
@@ -23,7 +30,8 @@ import time
 
 MSG_PREFIX = "ros2:"
 FULL_INSTALL_HINT = (
-    "this workspace's ros2 launcher implements only 'run', 'pkg' and 'topic list|info|echo'; "
+    "this workspace's ros2 launcher implements only 'run', 'pkg', 'topic list|info|echo' and "
+    "'bag info|play'; "
     "for '{verb}' install ROS 2 Jazzy (ros2cli) and source /opt/ros/jazzy/setup.bash"
 )
 
@@ -308,7 +316,210 @@ def verb_topic(argv):
     return _with_node(run_echo)
 
 
-VERBS = {"run": verb_run, "pkg": verb_pkg, "topic": verb_topic}
+# ---- bag (rosbags-based) ----------------------------------------------------------------------
+
+def _human_size(n):
+    """ros2bag's size format: 1.2 KiB, 3.4 MiB..."""
+    units = ["B", "KiB", "MiB", "GiB", "TiB"]
+    value, i = float(n), 0
+    while value >= 1024 and i < len(units) - 1:
+        value, i = value / 1024, i + 1
+    return f"{value:.1f} {units[i]}" if i else f"{int(value)} B"
+
+
+def _stamp_text(ns):
+    t = ns / 1e9
+    return time.strftime("%b %e %Y %H:%M:%S", time.localtime(t)) + f".{int(ns % 10**9 // 10**6):03d} ({t:.9f})"
+
+
+class BagUsageError(Exception):
+    pass
+
+
+def _bag_summary(path):
+    """{files, size, storage, distro, start_ns, end_ns, count, topics: [(name, type, count,
+    format, qos)]} of a rosbag2 directory (metadata.yaml) or a bare .mcap."""
+    from pathlib import Path
+    p = Path(path).expanduser()
+    if not p.exists():
+        raise BagUsageError(f"'{path}': no such file or directory")
+    if p.is_dir():
+        # what ros2bag prints comes from metadata.yaml, as there
+        from ruamel.yaml import YAML
+        meta_path = p / "metadata.yaml"
+        if not meta_path.is_file():
+            raise BagUsageError(f"'{path}': no metadata.yaml (a killed recording: run "
+                                "`ros2 run cp_estimator bag_repair` on it)")
+        try:
+            meta = YAML(typ="safe").load(meta_path.read_text())["rosbag2_bagfile_information"]
+            files = [str(f) for f in meta.get("relative_file_paths") or []]
+            start = int(meta["starting_time"]["nanoseconds_since_epoch"])
+            duration = int(meta["duration"]["nanoseconds"])
+            rows = []
+            for t in meta.get("topics_with_message_count") or []:
+                tm = t["topic_metadata"]
+                rows.append((tm["name"], tm["type"], int(t["message_count"]),
+                             tm.get("serialization_format", "cdr"), tm.get("offered_qos_profiles")))
+        except Exception as exc:  # noqa: BLE001 - any YAML / shape problem: one line
+            raise BagUsageError(f"'{path}': not a rosbag2 metadata.yaml ({type(exc).__name__}: {exc})") from None
+        size = sum((p / f).stat().st_size for f in files if (p / f).is_file()) + meta_path.stat().st_size
+        return dict(files=files, size=size, storage=meta.get("storage_identifier", ""),
+                    distro=meta.get("ros_distro", ""), start_ns=start, end_ns=start + duration,
+                    count=int(meta.get("message_count", 0)), topics=rows)
+    from mcap.reader import make_reader
+    try:
+        with open(p, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception as exc:  # noqa: BLE001
+        raise BagUsageError(f"'{path}': not a readable MCAP file ({str(exc).splitlines()[0]})") from None
+    if summary is None or summary.statistics is None:
+        raise BagUsageError(f"'{path}': MCAP file without summary (run bag_repair on it)")
+    st = summary.statistics
+    rows = []
+    for cid, ch in sorted(summary.channels.items()):
+        schema = summary.schemas.get(ch.schema_id)
+        rows.append((ch.topic, schema.name if schema else "", st.channel_message_counts.get(cid, 0),
+                     ch.message_encoding, []))
+    return dict(files=[p.name], size=p.stat().st_size, storage="mcap", distro="", start_ns=st.message_start_time,
+                end_ns=st.message_end_time, count=st.message_count, topics=rows)
+
+
+def bag_info(path):
+    s = _bag_summary(path)
+    duration = max(0, s["end_ns"] - s["start_ns"]) / 1e9 if s["count"] else 0.0
+    pad = " " * 19
+    lines = ["", "Files:             " + ("\n" + pad).join(s["files"]),
+             f"Bag size:          {_human_size(s['size'])}",
+             f"Storage id:        {s['storage']}",
+             f"ROS Distro:        {s['distro']}",
+             f"Duration:          {duration:.9f}s"]
+    if s["count"]:
+        lines += [f"Start:             {_stamp_text(s['start_ns'])}",
+                  f"End:               {_stamp_text(s['end_ns'])}"]
+    lines.append(f"Messages:          {s['count']}")
+    rows = [f"Topic: {n} | Type: {t} | Count: {c} | Serialization Format: {fmt}"
+            for n, t, c, fmt, _ in s["topics"]]
+    lines.append("Topic information: " + ("\n" + pad).join(rows))
+    lines += ["Service:           0", "Service information: "]
+    return "\n".join(lines)
+
+
+def _rclpy_qos(profiles, topic):
+    """The QoS to offer for a recorded topic: the recorded offered QoS (as rosbag2 play
+    adapts it: reliable / transient_local only when every recorded publisher offered it),
+    else the contract's QoS for a contract topic, else the rclpy default (depth 10)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    if profiles:
+        rel = [p.reliability.name for p in profiles]
+        dur = [p.durability.name for p in profiles]
+        depth = max(int(p.depth) for p in profiles) or 10
+        history = profiles[0].history.name
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_ALL if history == "KEEP_ALL" else HistoryPolicy.KEEP_LAST,
+            depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE if all(r == "RELIABLE" for r in rel)
+            else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if all(d == "TRANSIENT_LOCAL" for d in dur)
+            else DurabilityPolicy.VOLATILE)
+    try:
+        from cp_msgs_py import qos as cp_qos
+        return cp_qos.profile_for(topic)
+    except (ImportError, KeyError):
+        return QoSProfile(depth=10)
+
+
+def bag_play(args):
+    import rclpy
+    from pathlib import Path
+    from rosbags.rosbag2 import Reader
+
+    p = Path(args.bag).expanduser()
+    if not (p / "metadata.yaml").is_file():
+        return fail(f"'{args.bag}': not a bag directory with metadata.yaml "
+                    "(a killed recording: run `ros2 run cp_estimator bag_repair` first)")
+    if args.rate <= 0:
+        return fail(f"--rate {args.rate}: must be > 0")
+    try:
+        reader = Reader(p)
+        reader.open()
+    except Exception as exc:  # noqa: BLE001
+        return fail(f"'{args.bag}': cannot open the bag ({str(exc).splitlines()[0]})")
+    conns = [c for c in reader.connections if not args.topics or c.topic in args.topics]
+    if not conns:
+        reader.close()
+        return fail(f"'{args.bag}': no topic to play")
+
+    def run(rclpy, node):
+        pubs, by_id = {}, {}
+        for c in conns:
+            if c.topic not in pubs:
+                try:
+                    cls = message_class(c.msgtype)
+                except (ImportError, AttributeError, ValueError):
+                    print(f"{MSG_PREFIX} {c.topic}: type {c.msgtype} not importable, not played",
+                          file=sys.stderr)
+                    continue
+                pubs[c.topic] = node.create_publisher(cls, c.topic, _rclpy_qos(
+                    list(c.ext.offered_qos_profiles), c.topic))
+            if c.topic in pubs:
+                by_id[c.id] = pubs[c.topic].publish
+        played = 0
+        while True:
+            if args.delay > 0:
+                time.sleep(args.delay)
+            t0_wall, t0_log = None, None
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                publish = by_id.get(conn.id)
+                if publish is None:
+                    continue
+                if t0_wall is None:
+                    t0_wall, t0_log = time.monotonic(), t_ns
+                due = t0_wall + (t_ns - t0_log) / 1e9 / args.rate
+                ahead = due - time.monotonic()
+                if ahead > 0.002:  # sleep in steps of >= 2 ms: batches at 4 kHz
+                    time.sleep(ahead)
+                publish(bytes(raw))
+                played += 1
+            if not args.loop or not rclpy.ok():
+                break
+        # what was published reliably reaches the subscribers before the process goes
+        from rclpy.duration import Duration
+        for pub in pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        print(f"{MSG_PREFIX} played {played} messages of {len(pubs)} topics from {args.bag}",
+              file=sys.stderr)
+        return 0
+
+    try:
+        return _with_node(run)
+    finally:
+        reader.close()
+
+
+def verb_bag(argv):
+    parser = argparse.ArgumentParser(prog="ros2 bag", description="Various rosbag related sub-commands")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    info = sub.add_parser("info", help="Print information about a bag to the screen")
+    info.add_argument("bag", help="bag directory (metadata.yaml) or a .mcap file")
+    play = sub.add_parser("play", help="Play back ROS data from a bag")
+    play.add_argument("bag", help="bag directory (metadata.yaml + .mcap)")
+    play.add_argument("-r", "--rate", type=float, default=1.0,
+                      help="rate at which to play back messages (default 1.0)")
+    play.add_argument("-l", "--loop", action="store_true", help="enables loop playback")
+    play.add_argument("-d", "--delay", type=float, default=0.0,
+                      help="sleep duration before play (each loop), in s (default 0)")
+    play.add_argument("--topics", nargs="+", help="topics to replay (default: all)")
+    args = parser.parse_args(argv)
+    if args.cmd == "info":
+        try:
+            print(bag_info(args.bag))
+        except BagUsageError as exc:
+            return fail(str(exc))
+        return 0
+    return bag_play(args)
+
+
+VERBS = {"run": verb_run, "pkg": verb_pkg, "topic": verb_topic, "bag": verb_bag}
 
 
 def main(argv=None):
