@@ -38,6 +38,11 @@ def publish(argv) -> int:
     ap.add_argument('--wait-timeout', type=float, default=20.0)
     ap.add_argument('--no-position', action='store_true')
     ap.add_argument('--no-modes', action='store_true')
+    ap.add_argument('--vehicle', default='',
+                    help="vehicle id (namespace): publish /ID/vehicle/... ('' = none)")
+    ap.add_argument('--noise', action='store_true',
+                    help='gravity + Gaussian noise on z (as a real sensor; the default ramp '
+                         'compresses unrealistically well)')
     a = ap.parse_args(argv)
 
     import rclpy
@@ -46,9 +51,11 @@ def publish(argv) -> int:
 
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
-    specs = [topics.BODY_IMU, topics.AXLE_IMU]
+    specs = [topics.vehicle_spec('body', a.vehicle), topics.vehicle_spec('axle', a.vehicle)]
     if not a.no_position:
-        specs.append(topics.POSITION)
+        specs.append(topics.vehicle_spec('position', a.vehicle))
+    body_topic, axle_topic, pos_topic = (topics.vehicle_topic(s, a.vehicle)
+                                         for s in ('body', 'axle', 'position'))
     from cp_estimator.recorder_node import message_class
     pubs = {s.name: node.create_publisher(message_class(s.type_name), s.name,
                                           qos.profile_for(s)) for s in specs}
@@ -68,9 +75,12 @@ def publish(argv) -> int:
     body = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID)
     axle = imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID)
     pos = position.PositionCdrWriter(topics.DEFAULT_BRIDGE_ID)
-    pub_b = pubs[topics.BODY_IMU_TOPIC].publish
-    pub_a = pubs[topics.AXLE_IMU_TOPIC].publish
-    pub_p = pubs[topics.POSITION_TOPIC].publish if not a.no_position else None
+    pub_b = pubs[body_topic].publish
+    pub_a = pubs[axle_topic].publish
+    pub_p = pubs[pos_topic].publish if not a.no_position else None
+    import numpy as np
+    rng = np.random.default_rng(0)
+    noise = (topics.STANDARD_GRAVITY + 0.05 * rng.standard_normal((2, 4096))).tolist()
     period_ns = int(round(1e9 / a.rate))
     n_total = int(round(a.duration * a.rate))
     t0 = time.time_ns()
@@ -83,8 +93,12 @@ def publish(argv) -> int:
         due = min(n_total, (now - t0) // period_ns + 1)
         while k < due:
             stamp = t0 + k * period_ns
-            pub_b(body.pack(stamp, 0.001 * (k % 100)))
-            pub_a(axle.pack(stamp, -0.001 * (k % 100)))
+            if a.noise:
+                pub_b(body.pack(stamp, noise[0][k % 4096]))
+                pub_a(axle.pack(stamp, noise[1][k % 4096]))
+            else:
+                pub_b(body.pack(stamp, 0.001 * (k % 100)))
+                pub_a(axle.pack(stamp, -0.001 * (k % 100)))
             if pub_p is not None and k % topics.POSITION_DECIMATION == 0:
                 pub_p(pos.pack(stamp, -10.0 + k * 1e-3))
                 n_pos += 1
@@ -96,9 +110,9 @@ def publish(argv) -> int:
     t_end = time.time_ns()
     timeline.append([t_end, k])
     acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in pubs.values())
-    counts = {topics.BODY_IMU_TOPIC: k, topics.AXLE_IMU_TOPIC: k}
+    counts = {body_topic: k, axle_topic: k}
     if pub_p is not None:
-        counts[topics.POSITION_TOPIC] = n_pos
+        counts[pos_topic] = n_pos
     if not a.no_modes:
         counts[topics.BRIDGE_MODES_TOPIC] = 1
     wall_s = (t_end - t0) / 1e9

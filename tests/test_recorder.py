@@ -299,3 +299,36 @@ def test_records_the_simulator_exactly(tmp_path):
         stamps = [imu.imu_stamp_z_cdr(m.data)[0] for m in bag.messages([topics.BODY_IMU_TOPIC])]
     # receive order = publish order: the 2 kHz sample grid without a gap
     assert stamps == [k * topics.SAMPLE_PERIOD_NS + stamps[0] for k in range(len(stamps))]
+
+
+def test_records_every_vehicle_with_the_contract_qos(tmp_path):
+    """Two vehicles as namespaces (/truck1/vehicle/..., /truck2/vehicle/...) discovered from
+    the graph: every message of each, the contract type and offered QoS in the metadata."""
+    with ProcGroup(tmp_path) as group:
+        rec = start_recorder(group, tmp_path / 'out', 'fleet')
+        pubs = []
+        for vehicle in ('truck1', 'truck2'):
+            proc = Proc([sys.executable, PUBLISHER, 'publish', '--duration', '1.5', '--vehicle',
+                         vehicle, '--no-modes', '--noise'], isolated_env(), group.workdir, vehicle)
+            group.procs.append(proc)
+            pubs.append(proc)
+        published = {}
+        for proc in pubs:
+            assert proc.wait(timeout=60) == 0, group.report()
+            published.update(proc.last_json()['published'])
+        time.sleep(0.5)
+        rec.p.send_signal(signal.SIGINT)
+        assert rec.wait(timeout=20) == 0, group.report()
+        counts = rec.last_json()['counts']
+    assert set(published) == {topics.vehicle_topic(s, v) for v in ('truck1', 'truck2')
+                              for s in ('body', 'axle', 'position')}
+    for topic, n in published.items():
+        assert counts[topic] == n, (topic, counts, published)
+    meta = _metadata(tmp_path / 'out' / 'fleet')
+    by_topic = {t['topic_metadata']['name']: t['topic_metadata']
+                for t in meta['topics_with_message_count']}
+    imu = by_topic['/truck2/vehicle/axle/imu']
+    assert imu['type'] == topics.IMU_TYPE
+    assert imu['offered_qos_profiles'][0]['reliability'] == 'reliable'
+    assert imu['offered_qos_profiles'][0]['durability'] == 'volatile'  # (DDS does not carry depth)
+    assert by_topic['/truck1/vehicle/position']['type'] == topics.POSITION_TYPE

@@ -1,5 +1,11 @@
 """Recorder node: the contract topics into a rosbag2 bag directory (metadata v9 + MCAP).
 
+Every vehicle is recorded: besides the contract table's topics, each vehicle's namespaced
+topics found in the graph (``/truck1/vehicle/body/imu`` ..., ``topics.parse_vehicle_topic``)
+are subscribed with the contract's type and QoS as they appear (unless ``topics`` names an
+explicit list). Chunks are compressed (``compression``: zstd default, lz4, none) the way
+rosbag2's MCAP storage does it, see :mod:`cp_estimator.bag_writer`.
+
 ``ros2 run cp_estimator recorder [--ros-args -p output_dir:=bags -p bag_name:=NAME ...]``
 
 How it keeps up with 2 x 2 kHz on a shared core
@@ -163,6 +169,11 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
+def _is_contract(name: str) -> bool:
+    """A contract topic: the table's, or any vehicle's (a namespace) stream."""
+    return name in topics.BY_NAME or topics.parse_vehicle_topic(name) is not None
+
+
 # --- the bag sink (writer thread) ---------------------------------------------------------
 
 class BagSink:
@@ -214,7 +225,7 @@ class BagSink:
         if t['conn'] is None:
             qos = t['qos']
             if not qos:
-                qos = cp_bag.offered_qos(t['name']) if t['name'] in topics.BY_NAME else []
+                qos = cp_bag.offered_qos(t['name']) if _is_contract(t['name']) else []
             t['conn'] = self._writer.add_connection(
                 t['name'], t['type'], msgdef=t['msgdef'], rihs01=t['rihs01'],
                 offered_qos_profiles=qos)
@@ -313,6 +324,9 @@ class Recorder(Node):
         self._subs: dict[str, object] = {}
         self._index: dict[str, int] = {}
         self._wanted = list(p['topics']) or [spec.name for spec in topics.CONTRACT]
+        # without an explicit topic list, every vehicle (namespace) found in the graph is
+        # recorded too: /truck1/vehicle/body/imu ... with the contract's type and QoS
+        self._all_vehicles = not p['topics']
         try:
             for name in self._wanted:
                 if name in topics.BY_NAME:  # contract topic: type and QoS known: subscribe now
@@ -425,8 +439,24 @@ class Recorder(Node):
 
     def _discover(self) -> None:
         missing = [t for t in self._wanted if t not in self._subs]
-        if missing:
+        graph = None
+        if self._all_vehicles:
             graph = dict(self.get_topic_names_and_types())
+            for name, types in graph.items():
+                if name in self._subs or topics.parse_vehicle_topic(name) is None:
+                    continue
+                vehicle, stream = topics.parse_vehicle_topic(name)
+                spec = topics.vehicle_spec(stream, vehicle)
+                if spec.type_name not in types:
+                    self.get_logger().warning(f'{name}: type {types} is not the contract\'s '
+                                              f'{spec.type_name}, not recorded')
+                    self._subs[name] = None
+                    continue
+                self._wanted.append(name)
+                self._subscribe(name, spec.type_name, cp_qos.profile_for(spec))
+                self.get_logger().info(f"recording vehicle '{vehicle}': {name}")
+        if missing:
+            graph = graph if graph is not None else dict(self.get_topic_names_and_types())
             for name in missing:
                 if name in graph:
                     types = graph[name]
@@ -459,7 +489,8 @@ class Recorder(Node):
 
 USAGE = '''usage: ros2 run cp_estimator recorder [--ros-args -p NAME:=VALUE ... | --params-file FILE]
 
-Records the contract topics into a rosbag2 bag directory (metadata.yaml v9 + MCAP).
+Records the contract topics, and every vehicle's (namespaced: /truck1/vehicle/...) topics
+found in the graph, into a rosbag2 bag directory (metadata.yaml v9 + MCAP).
 Parameters: output_dir (bags), bag_name (cp_<UTC time>), topics ([] = contract topics),
 flush_period_s (0.5), fsync (false), compression (zstd | lz4 | none: MCAP chunk
 compression), discovery_period_s (0.5), max_batch (1000),
