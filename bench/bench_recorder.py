@@ -3,6 +3,7 @@
 
     python bench/bench_recorder.py                 # the benchmark, one JSON document
     python bench/bench_recorder.py --quick         # shorter runs
+    python bench/bench_recorder.py --compression-only   # zstd / lz4 / none: size, CPU, replay
     python bench/bench_recorder.py publish ...     # the paced test publisher alone
 
 The ``publish`` sub-command is the test publisher used by tests/test_recorder.py and
@@ -133,7 +134,8 @@ def _cpu_ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])  # utime + stime (fields 14, 15)
 
 
-def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -> dict:
+def run_once(rate: float, duration: float, workdir: str, name: str, params=(),
+             pub_args=()) -> dict:
     """One recorder + publisher run; returns published, recorded, CPU share."""
     extra = [a for p in params for a in ('-p', p)]
     rec = subprocess.Popen(
@@ -141,7 +143,7 @@ def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -
          '-p', f'bag_name:={name}', *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True)
     pub = subprocess.Popen([sys.executable, os.path.abspath(__file__), 'publish', '--rate',
-                            str(rate), '--duration', str(duration)],
+                            str(rate), '--duration', str(duration), *pub_args],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     hz = os.sysconf('SC_CLK_TCK')
     time.sleep(1.0)
@@ -166,16 +168,58 @@ def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -
             'exit_code': rec.returncode}
 
 
+def _replay_s(bag: str, repeats: int = 3) -> float:
+    """Best wall time of replay_bag over a bag (in-process: the reading + segmentation)."""
+    from cp_estimator.estimator_config import build_configs
+    from cp_estimator.replay import replay_bag
+    config = build_configs({})
+    best = float('inf')
+    for _ in range(repeats):
+        t = time.perf_counter()
+        replay_bag(bag, config)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def compression_compare(duration: float, workdir: str) -> dict:
+    """The recorder at the contract's rates (2 x 2 kHz IMU + 200 Hz position, noisy z as a real
+    sensor) with each chunk compression: bag size, recorder CPU, loss, replay time."""
+    out = {}
+    for comp in ('none', 'zstd', 'lz4'):
+        r = run_once(2000.0, duration, workdir, f'comp_{comp}', params=[f'compression:={comp}'],
+                     pub_args=['--noise'])
+        bag = os.path.join(workdir, f'comp_{comp}')
+        size = sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag))
+        total = sum(r.get('recorded', {}).values())
+        replay_s = _replay_s(bag)
+        out[comp] = {'bag_bytes': size, 'bytes_per_msg': round(size / max(total, 1), 1),
+                     'recorder_cpu_share': r.get('recorder_cpu_share'),
+                     'lost': r.get('lost'), 'messages': total,
+                     'replay_s': round(replay_s, 4),
+                     'replay_msgs_per_s': round(total / replay_s)}
+    for comp in ('zstd', 'lz4'):
+        out[comp]['size_ratio_none_over_this'] = round(
+            out['none']['bytes_per_msg'] / out[comp]['bytes_per_msg'], 2)
+        out[comp]['replay_time_vs_none'] = round(out[comp]['replay_s'] / out['none']['replay_s'], 3)
+    return out
+
+
 def bench(argv) -> int:
     ap = argparse.ArgumentParser(prog='bench_recorder.py')
     ap.add_argument('--duration', type=float, default=15.0)
     ap.add_argument('--quick', action='store_true')
     ap.add_argument('--rates', default='2000,4000,6000,8000,10000',
                     help='per-IMU-topic rates for the max-rate search')
+    ap.add_argument('--compression-only', action='store_true',
+                    help='only the zstd / lz4 / none comparison')
     a = ap.parse_args(argv)
     duration = 5.0 if a.quick else a.duration
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
+        out['compression'] = compression_compare(min(duration, 8.0), tmp)
+        if a.compression_only:
+            print(json.dumps(out, indent=1))
+            return 0
         out['nominal'] = run_once(2000.0, duration, tmp, 'nominal')
         ladder = []
         max_ok = None
