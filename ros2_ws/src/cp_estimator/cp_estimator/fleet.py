@@ -231,6 +231,11 @@ class Progress:
             self.stream.flush()
 
 
+def _warm_up() -> bool:
+    import cp_estimator.replay  # noqa: F401
+    return True
+
+
 def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
               workers: int | None = None, progress: Progress | None = None,
               timeout_s: float = 30.0) -> dict:
@@ -253,6 +258,8 @@ def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
         client = Client(cluster)
     try:
         n_workers = len(client.scheduler_info().get('workers', {}))
+        # the imports (numpy, scipy, the pipeline) once per worker, before the clock starts
+        client.run(_warm_up)
         t_tasks = time.perf_counter()
         futures = client.map(process_bag, bags, values=values, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
