@@ -1,0 +1,521 @@
+"""Fuse the evidence of all crossings of a bridge (all vehicles) into one f1 with a CI,
+a baseline and a damage alarm. Pure numpy; the estimator node, replay and the fleet
+trials (cp_sim/fleet_trials.py) all call ``FleetFusion.add``.
+
+Per crossing (``CrossingEvidence``, built by ``evidence_from_estimates`` from the
+pipeline's per-axle ``CrossingEstimate``):
+
+* two-axle: the road cancelled within the crossing (two_axle.py), residual
+  r = c_r(t) − c_f(t − τ); its amplitude spectrum A_i(f) and the comb gain
+  G_i(f) = 2|sin(π f τ_i)| are kept.
+* single-axle: the road learned from the bridge's other single-axle crossings
+  (road_learning.py, leave one out, aligned by the road's own signature);
+  A_i(f) from the residual, G_i = 1. Recomputed for the crossings in the current
+  window after every new crossing (the learned road improves).
+
+Spectra are evaluated directly (Hann-windowed DFT) on one frequency grid over the
+search band, at frequencies f·(1 + β(v_i)) so that the speed-dependent bias β of the
+CP peak (below) is undone before pooling, and normalised by their in-band RMS so every
+crossing counts alike.
+
+Pooled spectrum (least squares of |B| over crossings given |R_i| ≈ G_i |B|):
+
+    P(f) = Σ_i G_i(f) A_i(f) / (Σ_i G_i(f)² + ε²)
+
+and f1 = its dominant in-band peak (parabola through ln P), validity by the product's
+peak rule (``spectrum.identify_peak``, peak-to-median threshold 1 + (m − 1)/√N as in
+``multi_crossing.pooled_estimate``).
+
+Uncertainty: bootstrap over crossings (B replicates of the multinomial counts, the
+same pooling, percentile interval), then a systematic term s_sys·f1 (what is left of
+the bias after its correction) added in quadrature to each side. The bootstrap seed
+is derived from (config.seed, n_crossings), so a restored state reproduces the same
+next state.
+
+Bias: one crossing's CP peak sits above f1 and the offset grows with speed. For the
+15 m bridge and the Table 2 quarter car the brief measured +0.26 % (2 m/s) … +1.00 %
+(9 m/s); ``bias_pct_per_mps`` / ``bias_pct_at_zero`` model β(v) = (a + b v)/100 per
+vehicle kind (measured values in the config defaults; see RESULTS of the fleet trials).
+
+Baseline and alarm: the first ``baseline_crossings`` used crossings give the baseline
+f_b with bootstrap σ_b (frozen). The current estimate pools the last
+``window_crossings`` used crossings (so after a change it follows the new state within
+one window). Alarm while
+
+    |f − f_b| > z_alarm · sqrt(σ² + σ_b²)   and   |f − f_b| / f_b > min_change_pct / 100.
+
+The z test alone would alarm on tiny systematic drifts (road, speed mix), the floor
+alone on noisy windows; false-alarm rate measured in the fleet trials.
+
+State: ``to_dict`` / ``from_dict`` (JSON-able: numbers, strings, lists).
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .road_learning import RoadLearner, RoadLearningConfig
+from .spectrum import Spectrum, SpectrumConfig, identify_peak
+from .two_axle import TwoAxleConfig, comb_gain, two_axle_residual
+
+KINDS = ("single_axle", "two_axle")
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Settings of the per-bridge fusion (frequencies in Hz).
+
+    band_hz: search band of f1 (a prior band per bridge is allowed: pass it here).
+    grid_step_hz: spacing of the common frequency grid.
+    store_fs_hz: the CPs are kept decimated to this rate (they are band-limited at 30 Hz).
+    baseline_crossings: used crossings that make the baseline (≤ 20 by default).
+    window_crossings: used crossings pooled for the current estimate.
+    min_used: fewer used crossings → invalid.
+    n_bootstrap, ci_level: bootstrap replicates and the CI's coverage.
+    systematic_pct: left-over bias (1σ, % of f1) added to the CI in quadrature.
+    bias_pct_at_zero / bias_pct_per_mps: β(v) in % per kind (dicts kind → value).
+    comb_floor: ε of the pooled least squares (G ∈ [0, 2]).
+    z_alarm, min_change_pct: the change test.
+    min_prominence: pooled-peak prominence needed for validity.
+    seed: bootstrap seed.
+    """
+
+    band_hz: tuple = (3.0, 12.0)
+    grid_step_hz: float = 0.01
+    store_fs_hz: float = 200.0
+    baseline_crossings: int = 20
+    window_crossings: int = 20
+    min_used: int = 4
+    n_bootstrap: int = 200
+    ci_level: float = 0.95
+    systematic_pct: float = 0.25
+    bias_pct_at_zero: tuple = (("single_axle", 0.05), ("two_axle", 0.05))
+    bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.106))
+    comb_floor: float = 0.3
+    z_alarm: float = 4.0
+    min_change_pct: float = 2.0
+    min_prominence: float = 1.5
+    min_peak_to_median: float = 8.0
+    seed: int = 12345
+    two_axle: TwoAxleConfig = field(default_factory=TwoAxleConfig)
+    road: RoadLearningConfig = field(default_factory=RoadLearningConfig)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.band_hz
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"band_hz={self.band_hz!r}: must be (low, high) with 0 < low < high Hz")
+        if not (np.isfinite(self.grid_step_hz) and 0 < self.grid_step_hz <= 0.1 * (hi - lo)):
+            raise ValueError(f"grid_step_hz={self.grid_step_hz!r}: must be in (0, band width / 10]")
+        if not (np.isfinite(self.store_fs_hz) and self.store_fs_hz > 2.5 * self.road.cutoff_hz):
+            raise ValueError(f"store_fs_hz={self.store_fs_hz!r}: must be > 2.5 x the 30 Hz band limit")
+        for name in ("baseline_crossings", "window_crossings", "min_used", "n_bootstrap"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise ValueError(f"{name}={v!r}: must be an integer >= 1")
+        if self.min_used > min(self.baseline_crossings, self.window_crossings):
+            raise ValueError(f"min_used={self.min_used!r}: must be <= baseline_crossings and window_crossings")
+        if not (0.5 < self.ci_level < 1):
+            raise ValueError(f"ci_level={self.ci_level!r}: must be in (0.5, 1)")
+        for name in ("systematic_pct", "comb_floor", "min_change_pct"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}={v!r}: must be finite and >= 0")
+        if not (np.isfinite(self.z_alarm) and self.z_alarm > 0):
+            raise ValueError(f"z_alarm={self.z_alarm!r}: must be > 0")
+        if not (np.isfinite(self.min_prominence) and self.min_prominence >= 1):
+            raise ValueError(f"min_prominence={self.min_prominence!r}: must be >= 1")
+        if not (np.isfinite(self.min_peak_to_median) and self.min_peak_to_median >= 1):
+            raise ValueError(f"min_peak_to_median={self.min_peak_to_median!r}: must be >= 1")
+        for name in ("bias_pct_at_zero", "bias_pct_per_mps"):
+            d = dict(getattr(self, name))
+            if set(d) != set(KINDS) or not all(np.isfinite(float(x)) and abs(float(x)) < 10 for x in d.values()):
+                raise ValueError(f"{name}={getattr(self, name)!r}: must give a value in (-10, 10) % for each of {KINDS}")
+        if not isinstance(self.two_axle, TwoAxleConfig):
+            raise ValueError(f"two_axle={self.two_axle!r}: must be a TwoAxleConfig")
+        if not isinstance(self.road, RoadLearningConfig):
+            raise ValueError(f"road={self.road!r}: must be a RoadLearningConfig")
+
+    def bias_frac(self, kind: str, speed_mps: float) -> float:
+        return (dict(self.bias_pct_at_zero)[kind] + dict(self.bias_pct_per_mps)[kind] * speed_mps) / 100.0
+
+    @property
+    def grid_hz(self) -> np.ndarray:
+        lo, hi = self.band_hz
+        return lo + self.grid_step_hz * np.arange(int(np.floor((hi - lo) / self.grid_step_hz + 1e-9)) + 1)
+
+
+@dataclass
+class CrossingEvidence:
+    """What one crossing contributes. Arrays on one uniform time base ``t_s``.
+
+    kind 'single_axle': cp_front and x_m (the positions the estimator saw, m past the
+    entry) over the front axle's on-bridge window; 'two_axle': cp_front and cp_rear over
+    the window from front entry to rear exit, wheelbase_m. valid / reason: the data.
+    """
+
+    bridge_id: str
+    vehicle_id: str
+    crossing_index: int
+    t_exit_s: float
+    speed_mps: float
+    kind: str
+    fs_hz: float
+    t_s: np.ndarray
+    cp_front: np.ndarray
+    cp_rear: np.ndarray | None = None
+    wheelbase_m: float | None = None
+    x_m: np.ndarray | None = None
+    valid: bool = True
+    reason: str = ""
+    length_m: float = 15.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind={self.kind!r}: must be one of {KINDS}")
+        if self.kind == "two_axle" and self.valid and (self.cp_rear is None or not self.wheelbase_m):
+            raise ValueError("two_axle evidence needs cp_rear and wheelbase_m")
+        if self.kind == "single_axle" and self.valid and self.x_m is None:
+            raise ValueError("single_axle evidence needs x_m (positions of the CP samples)")
+
+
+def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int, front, rear=None,
+                            x_m=None, wheelbase_m: float | None = None, length_m: float = 15.0
+                            ) -> CrossingEvidence:
+    """CrossingEvidence from the pipeline's per-axle ``CrossingEstimate``(s).
+
+    front (and rear) must come from ``process_crossing`` on the same samples; an
+    estimate whose arrays are empty (data rejected) gives invalid evidence.
+    """
+    kind = "two_axle" if rear is not None else "single_axle"
+    ok = front.cp_acc_mps2.size > 0 and (rear is None or rear.cp_acc_mps2.size == front.cp_acc_mps2.size)
+    reason = ""
+    if front.cp_acc_mps2.size == 0:
+        reason = f"front: {front.reason}"
+    elif rear is not None and rear.cp_acc_mps2.size != front.cp_acc_mps2.size:
+        reason = f"rear: {rear.reason or 'length differs from the front'}"
+    if ok and kind == "single_axle" and (x_m is None or np.size(x_m) != front.cp_acc_mps2.size):
+        ok, reason = False, "positions x_m missing or of another length than the CP"
+    return CrossingEvidence(
+        bridge_id=str(bridge_id), vehicle_id=str(vehicle_id), crossing_index=int(crossing_index),
+        t_exit_s=float(front.t_end_s), speed_mps=float(front.speed_mps), kind=kind,
+        fs_hz=float(front.fs_hz) if ok else float("nan"), t_s=front.t_s, cp_front=front.cp_acc_mps2,
+        cp_rear=rear.cp_acc_mps2 if rear is not None else None, wheelbase_m=wheelbase_m,
+        x_m=None if x_m is None else np.asarray(x_m, dtype=float), valid=bool(ok), reason=reason,
+        length_m=float(length_m))
+
+
+@dataclass
+class BridgeState:
+    """The contract keys of /cp/bridge_state plus extras (NaN where unknown)."""
+
+    bridge_id: str
+    n_crossings: int
+    n_used: int
+    f1_hz: float
+    f1_ci_low_hz: float
+    f1_ci_high_hz: float
+    baseline_f1_hz: float
+    change_pct: float
+    alarm: bool
+    valid: bool
+    reason: str
+    method: str
+    # extras
+    baseline_ready: bool = False
+    baseline_sigma_hz: float = float("nan")
+    sigma_hz: float = float("nan")
+    z_change: float = float("nan")
+    n_window: int = 0
+    last_crossing_index: int = -1
+    last_tau_s: float = float("nan")
+    last_f_residual_hz: float = float("nan")
+    last_residual_valid: bool = False
+    last_reason: str = ""
+
+    def to_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def _hann_dft(x: np.ndarray, fs: float, f: np.ndarray, step_hz: float = 0.0025) -> np.ndarray:
+    """2|Σ w x e^{−i2πft}|/Σw at arbitrary f (the spectrum.amplitude_spectrum scaling):
+    zero-padded FFT on a ``step_hz`` grid, interpolated linearly (error ≪ 1 % of a peak)."""
+    n = x.size
+    w = np.hanning(n)
+    nfft = max(int(2 ** np.ceil(np.log2(fs / step_hz))), n)
+    a = 2.0 * np.abs(np.fft.rfft(w * (x - x.mean()), nfft)) / w.sum()
+    return np.interp(f, np.arange(a.size) * (fs / nfft), a)
+
+
+def _decimate(t: np.ndarray, y: np.ndarray, fs: float, fs_out: float) -> tuple[np.ndarray, np.ndarray, float]:
+    k = max(1, int(round(fs / fs_out)))
+    return t[::k].copy(), y[::k].copy(), fs / k
+
+
+def pooled_peak(A: np.ndarray, G: np.ndarray, f: np.ndarray, counts: np.ndarray | None, floor: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Pooled spectra P = (cᵀ(G A)) / (cᵀ G² + ε²) for each row of counts, and their peaks."""
+    if counts is None:
+        counts = np.ones((1, A.shape[0]))
+    num = counts @ (G * A)
+    den = counts @ (G * G) + floor * floor
+    P = num / den
+    i = np.argmax(P, axis=1)
+    i = np.clip(i, 1, f.size - 2)
+    r = np.arange(P.shape[0])
+    y0, y1, y2 = (np.log(np.maximum(P[r, i + d], 1e-300)) for d in (-1, 0, 1))
+    den2 = y0 - 2 * y1 + y2
+    delta = np.where(den2 < 0, 0.5 * (y0 - y2) / np.where(den2 < 0, den2, -1.0), 0.0)
+    return P, f[i] + np.clip(delta, -1, 1) * (f[1] - f[0])
+
+
+class BridgeFusion:
+    """Fused state of one bridge; ``add(evidence)`` after every crossing."""
+
+    def __init__(self, bridge_id: str, config: FusionConfig = FusionConfig(), length_m: float = 15.0):
+        if not isinstance(config, FusionConfig):
+            raise ValueError(f"config={config!r}: must be a FusionConfig")
+        self.bridge_id = str(bridge_id)
+        self.config = config
+        self.length_m = float(length_m)
+        self.f_grid = config.grid_hz
+        self.n_crossings = 0
+        self.n_used = 0
+        self.records: OrderedDict = OrderedDict()   # key -> dict (window and baseline-in-progress)
+        self.baseline = None                        # dict(f1, sigma, lo, hi) once frozen
+        self.baseline_keys: list = []
+        self.learner = RoadLearner(self.length_m, config.road)
+        self.state: BridgeState | None = None
+
+    # --- per crossing -------------------------------------------------------------
+    def _spectrum(self, x: np.ndarray, fs: float, kind: str, speed: float) -> np.ndarray:
+        beta = self.config.bias_frac(kind, speed)
+        a = _hann_dft(x, fs, self.f_grid * (1.0 + beta))
+        rms = float(np.sqrt(np.mean(a * a)))
+        return a / rms if rms > 0 else a
+
+    def _single_axle_spectrum(self, key) -> np.ndarray | None:
+        rec = self.records[key]
+        if self.learner.n_accepted(exclude=key) < self.config.road.min_crossings or key not in self.learner.records:
+            return None
+        if not self.learner.records[key]["accepted"]:
+            return None
+        n_now = self.learner.n_accepted()
+        if rec.get("A") is not None and n_now <= 1.25 * rec.get("A_n", 0):
+            return rec["A"]     # the learned road has not grown much since: keep the spectrum
+        r = self.learner.residual(key, rec["x"], rec["cp"], rec["speed"], rec["fs"])
+        rec["A"] = self._spectrum(r, rec["fs"], "single_axle", rec["speed"])
+        rec["A_n"] = n_now
+        return rec["A"]
+
+    def add(self, ev: CrossingEvidence) -> BridgeState:
+        """Take one crossing (valid or not) and return the new fused state."""
+        cfg = self.config
+        self.n_crossings += 1
+        key = int(self.n_crossings)
+        rec = dict(index=int(ev.crossing_index), vehicle=str(ev.vehicle_id), kind=ev.kind,
+                   speed=float(ev.speed_mps), used=False, reason=ev.reason, tau=float("nan"),
+                   f_res=float("nan"), res_valid=False)
+        if ev.valid:
+            t = np.asarray(ev.t_s, dtype=float)
+            fs = float(ev.fs_hz)
+            if ev.kind == "two_axle":
+                res = two_axle_residual(t, ev.cp_front, ev.cp_rear, ev.speed_mps, float(ev.wheelbase_m), fs,
+                                        cfg.two_axle)
+                rec.update(tau=res.tau_s, f_res=res.f_residual_hz, res_valid=res.residual_valid,
+                           reason=res.reason)
+                if res.residual_mps2.size >= 16:
+                    _, rd, fsd = _decimate(res.t_residual_s, res.residual_mps2, fs, cfg.store_fs_hz)
+                    rec["A"] = self._spectrum(rd, fsd, "two_axle", ev.speed_mps)
+                    rec["G"] = comb_gain(self.f_grid * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s)
+                    rec["used"] = True
+                else:
+                    rec["reason"] = res.reason or "residual too short"
+            else:
+                td, cd, fsd = _decimate(t, np.asarray(ev.cp_front, dtype=float), fs, cfg.store_fs_hz)
+                _, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
+                rec.update(cp=cd, x=xd, fs=fsd)
+                shift, corr, acc = self.learner.add(key, xd, cd, ev.speed_mps)
+                rec.update(shift=shift, corr=corr)
+                rec["used"] = bool(acc)
+                if not acc:
+                    rec["reason"] = f"road alignment failed: correlation {corr:.2f} < {cfg.road.min_correlation:g}"
+        self.records[key] = rec
+        if rec["used"]:
+            self.n_used += 1
+            if self.baseline is None:
+                self.baseline_keys.append(key)
+        self._prune()
+        self.state = self._evaluate(rec)
+        return self.state
+
+    # --- evaluation -------------------------------------------------------------
+    def _used_keys(self):
+        return [k for k, r in self.records.items() if r["used"]]
+
+    def _prune(self) -> None:
+        """Keep the window (and the baseline until it is frozen); forget the rest."""
+        keep = set(self._used_keys()[-self.config.window_crossings:])
+        if self.baseline is None:
+            keep |= set(self.baseline_keys)
+        for k in list(self.records):
+            if k not in keep:
+                del self.records[k]
+                self.learner.forget(k)
+
+    def _stack(self, keys):
+        A, G = [], []
+        for k in keys:
+            r = self.records[k]
+            if r["kind"] == "two_axle":
+                a, g = r["A"], r["G"]
+            else:
+                a = self._single_axle_spectrum(k)
+                if a is None:
+                    continue
+                g = np.ones_like(a)
+            A.append(a)
+            G.append(g)
+        if not A:
+            return None, None
+        return np.array(A), np.array(G)
+
+    def _pool(self, keys, salt: int):
+        """(f1, lo, hi, sigma, valid, reason, n) of the pooled spectrum of these crossings."""
+        cfg = self.config
+        nan = float("nan")
+        A, G = self._stack(keys)
+        n = 0 if A is None else A.shape[0]
+        if n < cfg.min_used:
+            return nan, nan, nan, nan, False, f"{n} crossings with a residual, need {cfg.min_used}", n
+        P, fpk = pooled_peak(A, G, self.f_grid, None, cfg.comb_floor)
+        f1 = float(fpk[0])
+        m = cfg.min_peak_to_median
+        scfg = SpectrumConfig(band_low_hz=cfg.band_hz[0], band_high_hz=cfg.band_hz[1],
+                              min_prominence_ratio=cfg.min_prominence,
+                              min_peak_to_median=max(1.0, 1.0 + (m - 1.0) / np.sqrt(n)))
+        res_hz = max(r["speed"] for k, r in self.records.items() if k in keys) / self.length_m
+        est = identify_peak(Spectrum(self.f_grid, P[0], res_hz, 16), scfg)
+        rng = np.random.default_rng([cfg.seed, salt, n])
+        counts = rng.multinomial(n, np.full(n, 1.0 / n), size=cfg.n_bootstrap).astype(float)
+        _, fb = pooled_peak(A, G, self.f_grid, counts, cfg.comb_floor)
+        a = 100 * (1 - cfg.ci_level) / 2
+        qlo, qhi = np.percentile(fb, [a, 100 - a])
+        zq = _norm_ppf(1 - (1 - cfg.ci_level) / 2)
+        sys_hz = zq * cfg.systematic_pct / 100.0 * f1
+        lo = f1 - math.hypot(max(f1 - qlo, 0.0), sys_hz)
+        hi = f1 + math.hypot(max(qhi - f1, 0.0), sys_hz)
+        sigma = float(np.std(fb))
+        valid = bool(est.valid)
+        reason = "" if valid else f"pooled spectrum: {est.reason}"
+        return f1, lo, hi, sigma, valid, reason, n
+
+    def _evaluate(self, last) -> BridgeState:
+        cfg = self.config
+        nan = float("nan")
+        used = self._used_keys()
+        if self.baseline is None and len(self.baseline_keys) >= cfg.baseline_crossings:
+            f, lo, hi, s, v, why, n = self._pool(self.baseline_keys, 0)
+            if v:
+                self.baseline = dict(f1=f, lo=lo, hi=hi, sigma=s, n=n)
+                self.baseline_keys = []
+                self._prune()
+            else:   # slide the baseline until it is valid
+                self.baseline_keys = self.baseline_keys[1:]
+        window = used[-cfg.window_crossings:]
+        f, lo, hi, s, valid, reason, n = self._pool(window, self.n_crossings)
+        base_f = self.baseline["f1"] if self.baseline else nan
+        base_s = self.baseline["sigma"] if self.baseline else nan
+        change = 100.0 * (f - base_f) / base_f if self.baseline and valid else nan
+        z = abs(f - base_f) / math.hypot(s, base_s) if self.baseline and valid and math.hypot(s, base_s) > 0 else nan
+        alarm = bool(self.baseline is not None and valid and z > cfg.z_alarm and abs(change) > cfg.min_change_pct)
+        if not self.baseline and valid:
+            reason = f"baseline in progress: {len(self.baseline_keys)}/{cfg.baseline_crossings} crossings"
+        kinds = sorted({self.records[k]["kind"] for k in window})
+        method = "pooled residual spectra (" + ", ".join(
+            {"two_axle": "two-axle road cancellation", "single_axle": "learned road, leave-one-out"}[k]
+            for k in kinds) + "), bootstrap CI" if kinds else "none"
+        return BridgeState(
+            bridge_id=self.bridge_id, n_crossings=self.n_crossings, n_used=self.n_used,
+            f1_hz=f if valid else nan, f1_ci_low_hz=lo if valid else nan, f1_ci_high_hz=hi if valid else nan,
+            baseline_f1_hz=base_f, change_pct=change, alarm=alarm, valid=valid, reason=reason, method=method,
+            baseline_ready=self.baseline is not None, baseline_sigma_hz=base_s, sigma_hz=s, z_change=z,
+            n_window=n, last_crossing_index=last["index"], last_tau_s=last["tau"],
+            last_f_residual_hz=last["f_res"], last_residual_valid=bool(last["res_valid"]),
+            last_reason=last["reason"])
+
+    # --- persistence ---------------------------------------------------------------
+    def to_dict(self) -> dict:
+        def enc(v):
+            if isinstance(v, np.ndarray):
+                return v.tolist()
+            if isinstance(v, (np.floating, float)):
+                return None if not math.isfinite(float(v)) else float(v)
+            if isinstance(v, (np.integer,)):
+                return int(v)
+            if isinstance(v, np.bool_):
+                return bool(v)
+            return v
+        return dict(
+            bridge_id=self.bridge_id, length_m=self.length_m, n_crossings=self.n_crossings,
+            n_used=self.n_used, baseline=self.baseline, baseline_keys=list(self.baseline_keys),
+            records=[[k, {kk: enc(vv) for kk, vv in r.items()}] for k, r in self.records.items()],
+            learner=self.learner.to_dict(), state=self.state.to_dict() if self.state else None)
+
+    @classmethod
+    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "BridgeFusion":
+        obj = cls(d["bridge_id"], config, float(d["length_m"]))
+        obj.n_crossings = int(d["n_crossings"])
+        obj.n_used = int(d["n_used"])
+        obj.baseline = d["baseline"]
+        obj.baseline_keys = [int(k) for k in d["baseline_keys"]]
+        for k, r in d["records"]:
+            rr = dict(r)
+            for a in ("A", "G", "cp", "x"):
+                if a in rr and rr[a] is not None:
+                    rr[a] = np.asarray(rr[a], dtype=float)
+            for a in ("tau", "f_res", "shift", "corr", "speed", "fs"):
+                if a in rr and rr[a] is None:
+                    rr[a] = float("nan")
+            obj.records[int(k)] = rr
+        obj.learner = RoadLearner.from_dict(d["learner"], config.road)
+        if d.get("state"):
+            s = {k: (float("nan") if v is None else v) for k, v in d["state"].items()}
+            obj.state = BridgeState(**s)
+        return obj
+
+
+class FleetFusion:
+    """One BridgeFusion per bridge id; ``add`` routes evidence to its bridge."""
+
+    def __init__(self, config: FusionConfig = FusionConfig(), lengths_m: dict | None = None):
+        self.config = config
+        self.lengths_m = dict(lengths_m or {})
+        self.bridges: dict = {}
+
+    def add(self, ev: CrossingEvidence) -> BridgeState:
+        b = self.bridges.get(ev.bridge_id)
+        if b is None:
+            b = BridgeFusion(ev.bridge_id, self.config, self.lengths_m.get(ev.bridge_id, ev.length_m))
+            self.bridges[ev.bridge_id] = b
+        return b.add(ev)
+
+    def states(self) -> dict:
+        return {k: b.state for k, b in self.bridges.items()}
+
+    def to_dict(self) -> dict:
+        return dict(version=1, lengths_m=self.lengths_m,
+                    bridges={k: b.to_dict() for k, b in self.bridges.items()})
+
+    @classmethod
+    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "FleetFusion":
+        obj = cls(config, d.get("lengths_m"))
+        obj.bridges = {k: BridgeFusion.from_dict(v, config) for k, v in d["bridges"].items()}
+        return obj
+
+
+def _norm_ppf(p: float) -> float:
+    from scipy.stats import norm
+    return float(norm.ppf(p))
