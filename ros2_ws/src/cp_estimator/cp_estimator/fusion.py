@@ -58,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .road_learning import RoadLearner, RoadLearningConfig
-from .spectrum import Spectrum, SpectrumConfig, identify_peak
+from .spectrum import Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
 from .two_axle import TwoAxleConfig, comb_gain, two_axle_residual
 
 KINDS = ("single_axle", "two_axle")
@@ -340,6 +340,11 @@ class BridgeFusion:
                 shift, corr, acc = self.learner.add(key, xd, cd, ev.speed_mps)
                 rec.update(shift=shift, corr=corr)
                 rec["used"] = bool(acc)
+                if acc and self.learner.n_accepted(exclude=key) >= cfg.road.min_crossings:
+                    r = self.learner.residual(key, xd, cd, ev.speed_mps, fsd)
+                    sp = amplitude_spectrum(r, fsd, cfg.two_axle.spectrum)
+                    est = identify_peak(sp, cfg.two_axle.spectrum)
+                    rec.update(f_res=est.frequency_hz, res_valid=bool(est.valid), reason=est.reason)
                 if not acc:
                     rec["reason"] = f"road alignment failed: correlation {corr:.2f} < {cfg.road.min_correlation:g}"
         self.records[key] = rec
