@@ -125,11 +125,13 @@ def delay(t_s: np.ndarray, y: np.ndarray, tau_s: float, t_eval: np.ndarray) -> n
 
 
 def _band_pass(x: np.ndarray, fs: float, band: tuple) -> np.ndarray:
+    """Zero-phase 4th-order Butterworth band-pass (no circular wrap of the record's ends)."""
+    from scipy import signal
     lo, hi = band
-    X = np.fft.rfft(x - x.mean())
-    f = np.fft.rfftfreq(x.size, 1.0 / fs)
-    X[(f < lo) | (f > hi)] = 0.0
-    return np.fft.irfft(X, x.size)
+    hi = min(hi, 0.45 * fs)
+    sos = signal.butter(4, [lo, hi], btype="band", fs=fs, output="sos") if lo > 0 else \
+        signal.butter(4, hi, btype="low", fs=fs, output="sos")
+    return signal.sosfiltfilt(sos, x - x.mean())
 
 
 def estimate_delay(t_s, cp_front, cp_rear, tau0_s: float, fs_hz: float,
@@ -155,10 +157,11 @@ def estimate_delay(t_s, cp_front, cp_rear, tau0_s: float, fs_hz: float,
     ov_r, ov_f = r[k:], f[:n - k]
     peak = float(xc[k] / max(np.sqrt(np.sum(ov_r**2) * np.sum(ov_f**2)), 1e-300))
 
-    # golden-section refinement of the residual energy on a fixed overlap
-    cs = CubicSpline(t, f, extrapolate=False)
+    # golden-section refinement of the residual energy on a fixed overlap, on the CPs as
+    # given (a filter would add edge transients that differ between the two records)
+    cs = CubicSpline(t, np.asarray(cp_front, dtype=float), extrapolate=False)
     m = t >= t[0] + tau_p + 2.0 / fs_hz
-    te, re = t[m], r[m]
+    te, re = t[m], np.asarray(cp_rear, dtype=float)[m]
 
     def energy(tau):
         d = re - cs(te - tau)
