@@ -27,7 +27,11 @@ peak rule (``spectrum.identify_peak``, peak-to-median threshold 1 + (m − 1)/�
 ``multi_crossing.pooled_estimate``).
 
 Uncertainty: bootstrap over crossings (B replicates of the multinomial counts, the
-same pooling, percentile interval), then a systematic term s_sys·f1 (what is left of
+same pooling; percentile interval, each side widened by sqrt(n/(n−1)) and at least
+z·σ* with σ* the robust (MAD) bootstrap spread × sqrt(n/(n−1)). Measured coverage of the
+95 % CI over 40 synthetic fleets of 10 crossings (tests/test_fusion.py): pure percentile
+85 %, plain ±z·std 100 % (lobe jumps inflate the std, width 3.9 %), this rule 92.5 %
+(median width 3.2 % of f1)), then a systematic term s_sys·f1 (what is left of
 the bias after its correction) added in quadrature to each side. The bootstrap seed
 is derived from (config.seed, n_crossings), so a restored state reproduces the same
 next state.
@@ -410,9 +414,12 @@ class BridgeFusion:
         qlo, qhi = np.percentile(fb, [a, 100 - a])
         zq = _norm_ppf(1 - (1 - cfg.ci_level) / 2)
         sys_hz = zq * cfg.systematic_pct / 100.0 * f1
-        lo = f1 - math.hypot(max(f1 - qlo, 0.0), sys_hz)
-        hi = f1 + math.hypot(max(qhi - f1, 0.0), sys_hz)
-        sigma = float(np.std(fb))
+        # small-sample guard: the bootstrap spread underestimates by (n-1)/n, and a percentile
+        # interval of a peak can be lopsided (module docstring: measured coverage)
+        infl = math.sqrt(n / max(n - 1, 1))
+        sigma = 1.4826 * float(np.median(np.abs(fb - np.median(fb)))) * infl   # robust: lobes jump
+        lo = f1 - math.hypot(max((f1 - qlo) * infl, zq * sigma), sys_hz)
+        hi = f1 + math.hypot(max((qhi - f1) * infl, zq * sigma), sys_hz)
         valid = bool(est.valid)
         reason = "" if valid else f"pooled spectrum: {est.reason}"
         return f1, lo, hi, sigma, valid, reason, n
