@@ -39,7 +39,14 @@ next state.
 Bias: one crossing's CP peak sits above f1 and the offset grows with speed. For the
 15 m bridge and the Table 2 quarter car the brief measured +0.26 % (2 m/s) … +1.00 %
 (9 m/s); ``bias_pct_per_mps`` / ``bias_pct_at_zero`` model β(v) = (a + b v)/100 per
-vehicle kind (measured values in the config defaults; see RESULTS of the fleet trials).
+vehicle kind. Measured here on a smooth road (30 crossings, 2–10 m/s, no correction):
+quarter car, learned-road residual pooled +0.88 % (the noise-free bridge acceleration
+under the tyre peaks +0.23 % at every speed; the rest comes from what the learned road
+leaks between speeds) → default a = 0.05 %, b = 0.106 %/(m/s) (the brief's CP trend);
+two-axle (HalfCar) residual pooled −0.12 % → default 0. The bias of the bridge signal
+itself comes from the moving, massive vehicle on a short record: the contact's
+modulation φ(x(t)) (f1 ± v/2L side lobes under a Hann window that is not centred on the
+bridge's ring-up) and the vehicle–bridge coupling. systematic_pct covers what is left.
 
 Baseline and alarm: the first ``baseline_crossings`` used crossings give the baseline
 f_b with bootstrap σ_b (frozen). The current estimate pools the last
@@ -96,8 +103,8 @@ class FusionConfig:
     n_bootstrap: int = 200
     ci_level: float = 0.95
     systematic_pct: float = 0.25
-    bias_pct_at_zero: tuple = (("single_axle", 0.05), ("two_axle", 0.05))
-    bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.106))
+    bias_pct_at_zero: tuple = (("single_axle", 0.05), ("two_axle", 0.0))
+    bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.0))
     comb_floor: float = 0.3
     z_alarm: float = 4.0
     min_change_pct: float = 2.0
