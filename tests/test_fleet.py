@@ -83,6 +83,14 @@ def expected_records(bags):
     return sorted(rows, key=lambda r: r['t_exit'])
 
 
+def expected_states(bags):
+    """The fused states of the archive in-process: tasks run here, same fusion order."""
+    results = [fleet.process_bag(b, {}) for b in bags]
+    records, evidence = fleet.time_ordered(results, with_evidence=True)
+    states, _ = fleet.fuse(records, evidence, {'sim_bridge': 15.0})
+    return json.loads(json.dumps(states))
+
+
 def test_find_bags(archive, tmp_path):
     root, bags, broken = archive
     found, problems = fleet.find_bags([str(root), str(root / 'day1' / 'drive_early'),
@@ -104,6 +112,17 @@ def _check(lines, stderr, bags, broken):
     assert len(want) == 4
     assert got == want                          # same values, bit for bit, in t_exit order
     assert [r['t_exit'] for r in got] == sorted(r['t_exit'] for r in got)
+    # a bridge_state line follows each crossing line: the fused state after that crossing
+    kinds = [ln['kind'] for ln in lines]
+    assert kinds == ['crossing', 'bridge_state'] * len(want)
+    states = [ln for ln in lines if ln['kind'] == 'bridge_state']
+    assert [s['n_crossings'] for s in states] == [1, 2, 3, 4]
+    assert states == expected_states(bags)
+    for s in states:
+        for key in ('bridge_id', 'n_crossings', 'n_used', 'f1_hz', 'f1_ci_low_hz',
+                    'f1_ci_high_hz', 'baseline_f1_hz', 'change_pct', 'alarm', 'valid',
+                    'reason', 'method'):
+            assert key in s
     skipped = [ln for ln in stderr.splitlines() if 'skipped' in ln and 'fleet:' in ln
                and 'bags/s' not in ln and 'crossings' not in ln]
     assert len(skipped) == 1 and str(broken) in skipped[0], stderr
@@ -119,7 +138,8 @@ def test_local_cluster_gives_the_records_of_replay(archive, tmp_path):
     assert '4/4 bags, 1 skipped' in stderr           # the progress bar
     written = [json.loads(ln) for ln in (out / 'crossings.jsonl').read_text().splitlines()]
     assert written == [ln for ln in lines if ln['kind'] == 'crossing']
-    assert (out / 'bridge_states.jsonl').exists()
+    assert [json.loads(ln) for ln in (out / 'bridge_states.jsonl').read_text().splitlines()] \
+        == [ln for ln in lines if ln['kind'] == 'bridge_state']
     png = out / 'trend_sim_bridge.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     summary = (out / 'summary.txt').read_text()

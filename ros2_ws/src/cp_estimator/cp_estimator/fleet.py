@@ -9,8 +9,10 @@ each .mcap file is a bag). Each bag is one Dask task that runs ``replay.replay_b
 estimator's segmentation and pipeline, replay's estimator options (``--params-file``, ``-p``) -
 and returns replay's crossing records as JSON-able dicts (the same values, bit for bit, as
 ``replay BAG --json``; no arrays travel back). The records of all bags and vehicles are then
-put in time order (by ``t_exit``) and, where the fusion (``cp_estimator.fusion.FleetFusion``)
-is installed, fused into per-bridge states.
+put in time order (by ``t_exit``) and fused (``cp_estimator.fusion.FleetFusion``) into
+per-bridge states: f1 with its 95 % CI, the baseline, the change and the alarm, after each
+crossing. For the fusion each task also returns the crossing's evidence (the front CP on
+the bridge, its times, positions as speed x time since entry: tens of kB per crossing).
 
 Where it runs:
 
@@ -100,17 +102,53 @@ def crossing_record(report) -> dict:
     return record if 'kind' in record else {'kind': 'crossing', **record}
 
 
-def process_bag(path: str, values: dict) -> dict:
-    """Replay one bag: {'bag', 'records', 'problems', 'counts', 'elapsed_s'} or {'bag', 'error'}.
+def crossing_evidence(report, estimate, lengths_m: dict) -> dict:
+    """What the fusion needs of one crossing, as plain values and numpy arrays (the CP of the
+    front axle on the bridge, its times, the positions): the fields of
+    ``fusion.CrossingEvidence``, single-axle.
 
-    Only plain data travels back to the client: the records are the crossing records of
-    ``replay --json`` (JSON-able), never the estimates' arrays."""
+    The positions are taken as ``speed * (t - t_enter)``: replay_bag hands out the estimate,
+    not the segment's position samples (the fusion aligns the road learned from crossings by
+    its own signature, so a constant-speed position track is what it needs)."""
+    import numpy as np
+    length = float(lengths_m.get(report.bridge_id, 15.0))
+    ev = dict(bridge_id=str(report.bridge_id), vehicle_id=str(report.vehicle_id or ''),
+              crossing_index=int(report.crossing_index), t_exit_s=float(report.t_exit),
+              speed_mps=float(report.speed_mps), kind='single_axle', length_m=length)
+    ok = (estimate is not None and estimate.cp_acc_mps2.size >= 16
+          and math.isfinite(report.speed_mps) and report.speed_mps > 0)
+    if not ok:
+        reason = (estimate.reason if estimate is not None and estimate.reason
+                  else report.reason or 'no CP response')
+        return dict(ev, fs_hz=float('nan'), t_s=np.zeros(0), cp_front=np.zeros(0),
+                    x_m=None, valid=False, reason=str(reason))
+    t = np.asarray(estimate.t_s, dtype=float)
+    t0 = report.t_enter if math.isfinite(report.t_enter) else float(t[0])
+    return dict(ev, fs_hz=float(estimate.fs_hz), t_s=t,
+                cp_front=np.asarray(estimate.cp_acc_mps2, dtype=float),
+                x_m=float(report.speed_mps) * (t - t0), valid=True, reason='')
+
+
+def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
+    """Replay one bag: {'bag', 'records', 'evidence', 'problems', 'counts', 'elapsed_s'} or
+    {'bag', 'error'}.
+
+    The records are the crossing records of ``replay --json`` (JSON-able), never the
+    estimates; ``evidence`` (per crossing, for the fusion) is the one array-bearing part:
+    the front CP on the bridge with its times and positions (tens of kB per crossing)."""
     from cp_estimator.bag_io import BagError
     from cp_estimator.estimator_config import build_configs
     from cp_estimator.replay import replay_bag
     start = time.perf_counter()
+    config = build_configs(values)
+    lengths = dict(config.segmenter.bridge_lengths_m)
+    evidences = []
+
+    def on_result(report, estimate):
+        if evidence:
+            evidences.append(crossing_evidence(report, estimate, lengths))
     try:
-        results, info = replay_bag(path, build_configs(values))
+        results, info = replay_bag(path, config, on_result)
     except BagError as exc:
         text = str(exc).splitlines()[0]
         return {'bag': path, 'error': text[len(path) + 2:] if text.startswith(path + ': ')
@@ -118,65 +156,54 @@ def process_bag(path: str, values: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - one bad bag must not end the archive run
         return {'bag': path, 'error': f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'}
     return {'bag': path, 'records': [crossing_record(r) for r, _ in results],
+            'evidence': evidences if evidence else None,
             'problems': list(info.get('problems', [])), 'counts': dict(info.get('counts', {})),
             'elapsed_s': time.perf_counter() - start}
 
 
 # --- the fusion over the whole archive -----------------------------------------------------
 
-def time_ordered(results: list[dict]) -> list[dict]:
-    """Every crossing record of every bag, by t_exit (then bag, then crossing order),
-    each with the bag it came from."""
+def time_ordered(results: list[dict], with_evidence: bool = False):
+    """Every crossing record of every bag, by t_exit (then bag, then crossing order), each
+    with the bag it came from; with_evidence: (records, the evidence of each record)."""
     rows = []
     for bag_index, res in enumerate(results):
-        for k, rec in enumerate(res.get('records', [])):
+        evidence = res.get('evidence') or [None] * len(res.get('records', []))
+        for k, (rec, ev) in enumerate(zip(res.get('records', []), evidence)):
             t = rec.get('t_exit')
             key = (t if isinstance(t, (int, float)) and math.isfinite(t) else math.inf,
                    bag_index, k)
-            rows.append((key, {**rec, 'bag': res['bag']}))
+            rows.append((key, {**rec, 'bag': res['bag']}, ev))
     rows.sort(key=lambda r: r[0])
-    return [r for _, r in rows]
+    records = [r for _, r, _ in rows]
+    return (records, [e for _, _, e in rows]) if with_evidence else records
 
 
-def fuse(records: list[dict]):
-    """(bridge_state records after each crossing, or None where not fused; final states).
+def fuse(records: list[dict], evidence: list, lengths_m: dict | None = None):
+    """(the bridge_state record after each crossing, or None; the last state per bridge).
 
-    Uses ``cp_estimator.fusion.FleetFusion`` when it is installed and the records carry what
-    it needs; otherwise no states (the crossings are still reported)."""
-    fuser = _fusion_factory()
-    if fuser is None:
-        return [None] * len(records), {}
-    states, last = [], {}
-    for rec in records:
-        state = fuser(rec)
-        states.append(state)
-        if state is not None:
-            last[state.get('bridge_id', rec.get('bridge_id'))] = state
-    return states, last
-
-
-def _fusion_factory():
-    """A callable record -> bridge_state dict, or None (no fusion installed).
-
-    The fusion takes per-crossing evidence with the CP arrays, which this archive path does
-    not ship back from the workers (records only); until a records-level fusion entry point
-    exists (``FleetFusion.add_record``), no states are built."""
+    ``cp_estimator.fusion.FleetFusion`` over the crossings in the order given (time order:
+    all bags and vehicles together)."""
     try:
-        from cp_estimator.fusion import FleetFusion
+        from cp_estimator.fusion import CrossingEvidence, FleetFusion
     except ImportError:
-        return None
-    fusion = FleetFusion()
-    add_record = getattr(fusion, 'add_record', None)
-    if add_record is None:
-        return None
-
-    def feed(rec):
-        state = add_record(rec)
-        if state is None:
-            return None
-        d = state.to_dict() if hasattr(state, 'to_dict') else dict(state)
-        return {'kind': 'bridge_state', **{k: v for k, v in d.items() if k != 'kind'}}
-    return feed
+        return [None] * len(records), {}
+    import warnings
+    fusion = FleetFusion(lengths_m=lengths_m)
+    states, last = [], {}
+    for rec, ev in zip(records, evidence):
+        if ev is None:
+            states.append(None)
+            continue
+        with warnings.catch_warnings():   # empty windows give NaN (reported as invalid)
+            warnings.simplefilter('ignore', RuntimeWarning)
+            state = fusion.add(CrossingEvidence(**ev)).to_dict()
+        state = {'kind': 'bridge_state', **state, 'bag': rec['bag'],
+                 't_exit': rec.get('t_exit'), 'crossing_index': rec.get('crossing_index'),
+                 'vehicle_id': rec.get('vehicle_id', '')}
+        states.append(state)
+        last[state['bridge_id']] = state
+    return states, last
 
 
 # --- running on Dask -----------------------------------------------------------------------
@@ -390,7 +417,7 @@ def summary_text(bags, results, records, final_states, run, find_problems) -> st
                          f"{s.get('f1_ci_high_hz')}], change {s.get('change_pct')} %, "
                          f"alarm {s.get('alarm')}")
     if not final_states:
-        lines.append('  no fused bridge states (cp_estimator.fusion not available)')
+        lines.append('  no fused bridge states')
     return '\n'.join(lines)
 
 
@@ -489,8 +516,10 @@ def main(argv=None) -> int:
     results = run['results']
     for res, shown in zip(results, bags):   # report the paths as the user gave them
         res['bag'] = shown
-    records = time_ordered(results)
-    states, final_states = fuse(records)
+    records, evidence = time_ordered(results, with_evidence=True)
+    from cp_estimator.estimator_config import build_configs
+    states, final_states = fuse(records, evidence,
+                                dict(build_configs(values).segmenter.bridge_lengths_m))
     from cp_estimator.crossing_analysis import report_line
     from cp_msgs_py.report import CrossingReport
     for rec, state in zip(records, states):
