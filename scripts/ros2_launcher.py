@@ -497,6 +497,11 @@ def bag_play(args):
 
 
 def verb_bag(argv):
+    if argv and argv[0] not in ("info", "play", "-h", "--help"):
+        hint = FULL_INSTALL_HINT.format(verb=f"bag {argv[0]}")
+        if argv[0] == "record":
+            hint += " (to record the product's topics: ros2 run cp_estimator recorder)"
+        return fail(hint, code=2)
     parser = argparse.ArgumentParser(prog="ros2 bag", description="Various rosbag related sub-commands")
     sub = parser.add_subparsers(dest="cmd", required=True)
     info = sub.add_parser("info", help="Print information about a bag to the screen")

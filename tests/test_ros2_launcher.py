@@ -83,6 +83,19 @@ def test_other_verbs_say_a_full_install_is_needed(tmp_path):
     result = launch(["bag", "record"], [])
     assert result.returncode == 2
     assert "install ROS 2 Jazzy" in result.stderr
+    assert "ros2 run cp_estimator recorder" in result.stderr   # what to use instead
+    result = launch(["service", "list"], [])
+    assert result.returncode == 2 and "install ROS 2 Jazzy" in result.stderr
+
+
+def test_bag_verbs_are_listed_and_explain_themselves(tmp_path):
+    result = launch(["bag", "play", "--help"], [])
+    assert result.returncode == 0
+    for option in ("--rate", "--loop", "--delay", "--topics"):
+        assert option in result.stdout
+    assert "ros2 bag info BAG" in launch(["--help"], []).stdout
+    result = launch(["bag", "play", str(tmp_path)], [])
+    assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
 
 
 def test_pkg_prefix_and_executables(tmp_path):
