@@ -37,18 +37,63 @@ def make_archive(root: Path, n_bags: int, crossings: int) -> list[str]:
     return bags
 
 
+def make_sim_archive(root: Path, n_bags: int, seed: int = 7, crack_after: int | None = None,
+                     compression: str = 'zstd') -> tuple[list[str], list[float]]:
+    """An archive of simulated drives (cp_sim.vbi, the fleet trials' scenarios: class-A road,
+    quarter car, 2-10 m/s, 2 % noise), one crossing per bag, alternating vehicles truck0 /
+    truck1 (namespaces), stamps 60 s apart; with crack_after=k the bridge is cracked (40 %
+    at midspan) from the k-th drive on. Returns (bags, FE f1 of each drive)."""
+    import numpy as np
+    from cp_estimator.bag_writer import writer_class  # noqa: F401 - via write_drive
+    from cp_msgs_py import imu, position, topics
+    from cp_sim.fleet_trials import FleetTrialConfig, _scenarios
+    from cp_sim.vbi import simulate_batch
+    from test_compression import write_drive
+    n_after = 0 if crack_after is None else n_bags - crack_after
+    cfg = FleetTrialConfig(n_baseline=n_bags - n_after, n_after=n_after,
+                           crack_depth_frac=0.4 if n_after else 0.0)
+    crossings = simulate_batch(_scenarios(cfg, seed)[0])
+    bags, f1 = [], []
+    g = topics.STANDARD_GRAVITY
+    for i, c in enumerate(crossings):
+        vehicle = f'truck{i % 2}'
+        t0 = (1_765_000_000 + 60 * i) * 1_000_000_000
+        stamps = t0 + np.round(np.asarray(c.t_s) * 1e9).astype(np.int64)
+        body = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID)
+        axle = imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID)
+        pos = position.PositionCdrWriter(topics.DEFAULT_BRIDGE_ID)
+        tb, ta, tp = (topics.vehicle_topic(s, vehicle) for s in ('body', 'axle', 'position'))
+        msgs = []
+        for k, s in enumerate(stamps.tolist()):
+            msgs.append((tb, topics.IMU_TYPE, s + 50_000, body.pack(s, g + float(c.body_acc_meas_mps2[k]))))
+            msgs.append((ta, topics.IMU_TYPE, s + 60_000, axle.pack(s, g + float(c.axle_acc_meas_mps2[k]))))
+            if k % topics.POSITION_DECIMATION == 0:
+                msgs.append((tp, topics.POSITION_TYPE, s + 70_000, pos.pack(s, float(c.x_m[k]))))
+        bags.append(str(write_drive(root / 'archive' / vehicle / f'drive{i:03d}', msgs, compression)))
+        f1.append(float(c.frequencies_hz[0]))
+    return bags, f1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench_fleet_archive.py')
     ap.add_argument('--bags', type=int, default=8)
     ap.add_argument('--crossings', type=int, default=2)
     ap.add_argument('--workers', default='1,2')
+    ap.add_argument('--sim', action='store_true',
+                    help='simulated drives (cp_sim, class-A road, one crossing per bag) '
+                         'instead of the synthetic sine drives')
     a = ap.parse_args(argv)
     from cp_estimator import fleet
     out = {'bags': a.bags, 'crossings_per_bag': a.crossings, 'cores': os.cpu_count(),
            'load_avg_start': os.getloadavg()[0], 'runs': {}}
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
-        bags = make_archive(Path(tmp), a.bags, a.crossings)
+        if a.sim:
+            bags, f1 = make_sim_archive(Path(tmp), a.bags)
+            out['fe_f1_hz'] = f1[0]
+            out['crossings_per_bag'] = 1
+        else:
+            bags = make_archive(Path(tmp), a.bags, a.crossings)
         out['archive_build_s'] = round(time.perf_counter() - t, 2)
         out['archive_bytes'] = sum(f.stat().st_size for f in Path(tmp, 'archive').rglob('*')
                                    if f.is_file())
@@ -57,7 +102,10 @@ def main(argv=None) -> int:
             t = time.perf_counter()
             run = fleet.run_fleet(bags, {}, workers=n)
             total = time.perf_counter() - t
-            records = fleet.time_ordered(run['results'])
+            records, evidence = fleet.time_ordered(run['results'], with_evidence=True)
+            t = time.perf_counter()
+            states, last = fleet.fuse(records, evidence, {'sim_bridge': 15.0})
+            fuse_s = time.perf_counter() - t
             if reference is None:
                 reference = records
             per_bag = [r['elapsed_s'] for r in run['results'] if 'elapsed_s' in r]
@@ -67,7 +115,12 @@ def main(argv=None) -> int:
                 'bags_per_s_tasks': round(a.bags / run['tasks_s'], 3),
                 'bags_per_s_total': round(a.bags / total, 3),
                 'replay_s_per_bag_median': round(sorted(per_bag)[len(per_bag) // 2], 3),
-                'crossings': len(records), 'same_records_as_first_run': records == reference}
+                'crossings': len(records), 'same_records_as_first_run': records == reference,
+                'fusion_s': round(fuse_s, 3),
+                'final_states': {b: {k: st.get(k) for k in ('n_crossings', 'n_used', 'f1_hz',
+                                                             'f1_ci_low_hz', 'f1_ci_high_hz',
+                                                             'valid', 'reason', 'alarm')}
+                                 for b, st in last.items()}}
         runs = out['runs']
         if '1' in runs:
             for n, r in runs.items():

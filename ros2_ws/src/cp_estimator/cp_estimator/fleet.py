@@ -12,7 +12,7 @@ and returns replay's crossing records as JSON-able dicts (the same values, bit f
 put in time order (by ``t_exit``) and fused (``cp_estimator.fusion.FleetFusion``) into
 per-bridge states: f1 with its 95 % CI, the baseline, the change and the alarm, after each
 crossing. For the fusion each task also returns the crossing's evidence (the front CP on
-the bridge, its times, positions as speed x time since entry: tens of kB per crossing).
+the bridge, its times, positions as speed x time since the entry: tens of kB per crossing).
 
 Where it runs:
 
@@ -107,7 +107,7 @@ def crossing_evidence(report, estimate, lengths_m: dict) -> dict:
     front axle on the bridge, its times, the positions): the fields of
     ``fusion.CrossingEvidence``, single-axle.
 
-    The positions are taken as ``speed * (t - t_enter)``: replay_bag hands out the estimate,
+    The positions are taken as ``speed * t`` (t: s since the entry): replay_bag hands out the estimate,
     not the segment's position samples (the fusion aligns the road learned from crossings by
     its own signature, so a constant-speed position track is what it needs)."""
     import numpy as np
@@ -122,11 +122,10 @@ def crossing_evidence(report, estimate, lengths_m: dict) -> dict:
                   else report.reason or 'no CP response')
         return dict(ev, fs_hz=float('nan'), t_s=np.zeros(0), cp_front=np.zeros(0),
                     x_m=None, valid=False, reason=str(reason))
-    t = np.asarray(estimate.t_s, dtype=float)
-    t0 = report.t_enter if math.isfinite(report.t_enter) else float(t[0])
+    t = np.asarray(estimate.t_s, dtype=float)     # s since the bridge entry
     return dict(ev, fs_hz=float(estimate.fs_hz), t_s=t,
                 cp_front=np.asarray(estimate.cp_acc_mps2, dtype=float),
-                x_m=float(report.speed_mps) * (t - t0), valid=True, reason='')
+                x_m=float(report.speed_mps) * t, valid=True, reason='')
 
 
 def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
