@@ -189,3 +189,26 @@ def test_bad_arguments_and_nothing_to_do(tmp_path):
         p = group.ros2_run('cp_estimator', 'fleet', '--help', name='help')
         assert p.wait(timeout=60) == 0
         assert '--scheduler' in p.stdout() and 'dask worker' in p.stdout()
+
+
+def test_simulated_fleet_fuses_to_the_fe_frequency(tmp_path):
+    """Eight simulated drives (cp_sim, class-A road: every single crossing is invalid) of two
+    vehicles as namespaces: the fused state finds the FE f1 inside its 95 % CI; --out writes
+    the trend plot."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                    'bench'))
+    from bench_fleet_archive import make_sim_archive
+    bags, f1 = make_sim_archive(tmp_path, 8)
+    out = tmp_path / 'out'
+    with ProcGroup(tmp_path) as group:
+        stderr, lines = _run_fleet(group, str(tmp_path / 'archive'), '--json', '--workers', '2',
+                                   '--out', str(out))
+    crossings = [ln for ln in lines if ln['kind'] == 'crossing']
+    states = [ln for ln in lines if ln['kind'] == 'bridge_state']
+    assert len(crossings) == len(states) == 8, stderr
+    assert {c['vehicle_id'] for c in crossings} == {'truck0', 'truck1'}
+    final = states[-1]
+    assert final['n_crossings'] == 8 and final['valid'], final
+    assert final['f1_ci_low_hz'] < f1[0] < final['f1_ci_high_hz'], (final, f1[0])
+    assert abs(final['f1_hz'] - f1[0]) / f1[0] < 0.05
+    assert (out / 'trend_sim_bridge.png').stat().st_size > 10_000
