@@ -174,7 +174,7 @@ def test_existing_dask_cluster_gives_the_same_records(archive, tmp_path):
     _check(lines, stderr, bags, broken)
 
 
-def test_bad_arguments_and_nothing_to_do(tmp_path):
+def test_bad_arguments_and_nothing_to_do(archive, tmp_path):
     with ProcGroup(tmp_path) as group:
         p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), '--workers', '0', name='w0')
         assert p.wait(timeout=60) == 2
@@ -186,6 +186,11 @@ def test_bad_arguments_and_nothing_to_do(tmp_path):
         p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), name='empty')
         assert p.wait(timeout=60) == 1
         assert 'no bag found' in p.stderr(), p.report()
+        p = group.ros2_run('cp_estimator', 'fleet', str(archive[0]), '--scheduler',
+                           f'tcp://127.0.0.1:{_free_port()}', name='nosched')
+        assert p.wait(timeout=60) == 2
+        err = [ln for ln in p.stderr().splitlines() if ln.strip()]
+        assert len(err) == 1 and 'cannot connect' in err[0], p.report()
         p = group.ros2_run('cp_estimator', 'fleet', '--help', name='help')
         assert p.wait(timeout=60) == 0
         assert '--scheduler' in p.stdout() and 'dask worker' in p.stdout()

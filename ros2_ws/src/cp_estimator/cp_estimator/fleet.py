@@ -264,7 +264,7 @@ def _warm_up() -> bool:
 
 def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
               workers: int | None = None, progress: Progress | None = None,
-              timeout_s: float = 30.0) -> dict:
+              timeout_s: float = 10.0) -> dict:
     """Every bag as a Dask task; {'results': per bag in the given order, 'workers': n,
     'elapsed_s', 'cluster': 'local' | address}."""
     import logging
