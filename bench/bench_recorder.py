@@ -216,7 +216,7 @@ def bench(argv) -> int:
     duration = 5.0 if a.quick else a.duration
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        out['compression'] = compression_compare(min(duration, 8.0), tmp)
+        out['compression'] = compression_compare(3.0 if a.quick else min(duration, 8.0), tmp)
         if a.compression_only:
             print(json.dumps(out, indent=1))
             return 0
