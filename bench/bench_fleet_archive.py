@@ -74,16 +74,46 @@ def make_sim_archive(root: Path, n_bags: int, seed: int = 7, crack_after: int | 
     return bags, f1
 
 
+def replay_compression(root: Path, repeats: int = 5) -> dict:
+    """replay_bag of one simulated drive written with zstd / lz4 / none chunks (the same
+    messages): best-of wall time and bag size."""
+    from cp_estimator.estimator_config import build_configs
+    from cp_estimator.replay import replay_bag
+    config = build_configs({})
+    out = {}
+    for comp in ('none', 'zstd', 'lz4'):
+        (bag,), _ = make_sim_archive(root / comp, 1, compression=comp)
+        best = min(_timed(replay_bag, bag, config) for _ in range(repeats))
+        size = sum(f.stat().st_size for f in Path(bag).iterdir())
+        out[comp] = {'replay_s': round(best, 4), 'bag_bytes': size}
+    for comp in ('zstd', 'lz4'):
+        out[comp]['size_ratio_none_over_this'] = round(out['none']['bag_bytes'] / out[comp]['bag_bytes'], 2)
+        out[comp]['replay_time_vs_none'] = round(out[comp]['replay_s'] / out['none']['replay_s'], 3)
+    return out
+
+
+def _timed(fn, *args):
+    t = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - t
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench_fleet_archive.py')
     ap.add_argument('--bags', type=int, default=8)
     ap.add_argument('--crossings', type=int, default=2)
     ap.add_argument('--workers', default='1,2')
+    ap.add_argument('--replay-compression', action='store_true',
+                    help='only: replay of one simulated drive with zstd / lz4 / none chunks')
     ap.add_argument('--sim', action='store_true',
                     help='simulated drives (cp_sim, class-A road, one crossing per bag) '
                          'instead of the synthetic sine drives')
     a = ap.parse_args(argv)
     from cp_estimator import fleet
+    if a.replay_compression:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps({'replay_compression': replay_compression(Path(tmp))}, indent=1))
+        return 0
     out = {'bags': a.bags, 'crossings_per_bag': a.crossings, 'cores': os.cpu_count(),
            'load_avg_start': os.getloadavg()[0], 'runs': {}}
     with tempfile.TemporaryDirectory() as tmp:

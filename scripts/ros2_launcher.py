@@ -463,30 +463,43 @@ def bag_play(args):
                     list(c.ext.offered_qos_profiles), c.topic))
             if c.topic in pubs:
                 by_id[c.id] = pubs[c.topic].publish
-        played = 0
-        while True:
-            if args.delay > 0:
-                time.sleep(args.delay)
-            t0_wall, t0_log = None, None
-            for conn, t_ns, raw in reader.messages(connections=conns):
-                publish = by_id.get(conn.id)
-                if publish is None:
-                    continue
-                if t0_wall is None:
-                    t0_wall, t0_log = time.monotonic(), t_ns
-                due = t0_wall + (t_ns - t0_log) / 1e9 / args.rate
-                ahead = due - time.monotonic()
-                if ahead > 0.002:  # sleep in steps of >= 2 ms: batches at 4 kHz
-                    time.sleep(ahead)
-                publish(bytes(raw))
-                played += 1
-            if not args.loop or not rclpy.ok():
-                break
-        # what was published reliably reaches the subscribers before the process goes
-        from rclpy.duration import Duration
-        for pub in pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=5.0))
-        print(f"{MSG_PREFIX} played {played} messages of {len(pubs)} topics from {args.bag}",
+        played = [0]   # counted as published, so Ctrl-C anywhere still reports it
+
+        def play_all():
+            while True:
+                if args.delay > 0:
+                    time.sleep(args.delay)
+                t0_wall, t0_log = None, None
+                for conn, t_ns, raw in reader.messages(connections=conns):
+                    publish = by_id.get(conn.id)
+                    if publish is None:
+                        continue
+                    if t0_wall is None:
+                        t0_wall, t0_log = time.monotonic(), t_ns
+                    due = t0_wall + (t_ns - t0_log) / 1e9 / args.rate
+                    ahead = due - time.monotonic()
+                    if ahead > 0.002:  # sleep in steps of >= 2 ms: batches at 4 kHz
+                        time.sleep(ahead)
+                    try:
+                        publish(bytes(raw))
+                    except Exception:  # noqa: BLE001 - Ctrl-C shut the context down: stop
+                        if rclpy.ok():
+                            raise
+                        return
+                    played[0] += 1
+                if not args.loop or not rclpy.ok():
+                    return
+
+        try:
+            play_all()
+        except KeyboardInterrupt:   # Ctrl-C while sleeping between messages
+            pass
+        if rclpy.ok():
+            # what was published reliably reaches the subscribers before the process goes
+            from rclpy.duration import Duration
+            for pub in pubs.values():
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+        print(f"{MSG_PREFIX} played {played[0]} messages of {len(pubs)} topics from {args.bag}",
               file=sys.stderr)
         return 0
 

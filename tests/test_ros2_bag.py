@@ -100,3 +100,22 @@ def test_play_into_the_live_estimator_gives_the_replay_reports(drive_bag, tmp_pa
     for key in ('crossing_index', 'f_cp_hz', 'f_axle_hz', 'f_body_hz', 'n_samples', 't_enter',
                 't_exit', 'valid', 'speed_mps', 'bridge_id'):
         assert live[0][key] == want[0][key], (key, live[0][key], want[0][key])
+
+
+def test_play_loop_until_ctrl_c(drive_bag, tmp_path):
+    """--loop replays the bag again and again (at --rate 20 a pass of the position topic
+    takes 0.2 s); SIGINT ends it cleanly with the count of what was played."""
+    import signal
+    bag, msgs = drive_bag
+    n_pos = sum(1 for m in msgs if m[0] == topics.POSITION_TOPIC)
+    with ProcGroup(tmp_path) as group:
+        play = Proc([sys.executable, LAUNCHER, 'bag', 'play', str(bag), '--rate', '20', '--loop',
+                     '--topics', topics.POSITION_TOPIC], isolated_env(), group.workdir, 'loop')
+        group.procs.append(play)
+        time.sleep(4.0)
+        play.p.send_signal(signal.SIGINT)
+        assert play.wait(timeout=20) == 0, play.report()
+        err = play.stderr()
+    played = int(err.split('played ')[1].split()[0])
+    assert played > 2 * n_pos, err
+    assert 'Traceback' not in err
