@@ -106,8 +106,8 @@ class FusionConfig:
     bias_pct_at_zero: tuple = (("single_axle", 0.05), ("two_axle", 0.0))
     bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.0))
     comb_floor: float = 0.3
-    z_alarm: float = 4.0
-    min_change_pct: float = 2.0
+    z_alarm: float = 3.0
+    min_change_pct: float = 2.5
     min_prominence: float = 1.5
     min_peak_to_median: float = 8.0
     seed: int = 12345
