@@ -42,8 +42,15 @@ Bias: one crossing's CP peak sits above f1 and the offset grows with speed. For 
 vehicle kind. Measured here on a smooth road (30 crossings, 2–10 m/s, no correction):
 quarter car, learned-road residual pooled +0.88 % (the noise-free bridge acceleration
 under the tyre peaks +0.23 % at every speed; the rest comes from what the learned road
-leaks between speeds) → default a = 0.05 %, b = 0.106 %/(m/s) (the brief's CP trend);
-two-axle (HalfCar) residual pooled −0.12 % → default 0. The bias of the bridge signal
+leaks between speeds); two-axle (HalfCar) residual pooled −0.12 %. On the class-A road
+(12 roads × 24 crossings, 2–10 m/s, no correction) the pooled peak sits at
++0.96 % ± 1.09 % (quarter car, learned road) and +1.28 % ± 1.47 % (two-axle residual);
+the noise-free bridge acceleration under the tyre pooled the same way gives
++1.10 % ± 1.18 % and +1.46 % ± 1.98 %: the offset (and the spread) is the bridge signal's,
+not the road removal's; on the rough road the vehicle's road-driven bounce adds forced
+response. Defaults: quarter car a = 0.35 %, b = 0.106 %/(m/s) (the brief's CP speed
+trend, shifted to the measured class-A mean); two-axle a = 1.2 %, b = 0 (no speed trend
+resolved within the ±2–3 % per-crossing scatter of the comb-compensated residual). The bias of the bridge signal
 itself comes from the moving, massive vehicle on a short record: the contact's
 modulation φ(x(t)) (f1 ± v/2L side lobes under a Hann window that is not centred on the
 bridge's ring-up) and the vehicle–bridge coupling. systematic_pct covers what is left.
@@ -102,8 +109,8 @@ class FusionConfig:
     min_used: int = 4
     n_bootstrap: int = 200
     ci_level: float = 0.95
-    systematic_pct: float = 0.25
-    bias_pct_at_zero: tuple = (("single_axle", 0.05), ("two_axle", 0.0))
+    systematic_pct: float = 0.4
+    bias_pct_at_zero: tuple = (("single_axle", 0.35), ("two_axle", 1.2))
     bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.0))
     comb_floor: float = 0.3
     z_alarm: float = 3.0
