@@ -131,9 +131,13 @@ def test_repair_of_a_file_cut_inside_a_chunk(killed_bag, tmp_path, cut_fraction)
         times = [m.log_time_ns for m in bag.messages()]
     assert len(times) == result['total']
     assert set(times) <= set(full_times)
-    # a message per ~350 bytes: the cut loses at most the record it splits, plus order
+    # the cut loses the record it splits, plus order; in a compressed chunk (the recorder's
+    # default is zstd) also the rest of the compression block it splits: zstd blocks hold at
+    # most 128 KiB of records, ~400 messages of ~330 bytes
     expected = sum(full_counts.values()) * cut / size
-    assert result['total'] >= expected - 50
+    chunk_compression = {c.compression for s in full.scans for c in s.chunks}
+    block_msgs = 0 if chunk_compression <= {''} else 128 * 1024 // 320
+    assert result['total'] >= expected - 50 - block_msgs
     _check_opens_everywhere(tmp_path / 'fixed', result['recovered'])
 
 
