@@ -3,6 +3,7 @@
 
     python bench/bench_recorder.py                 # the benchmark, one JSON document
     python bench/bench_recorder.py --quick         # shorter runs
+    python bench/bench_recorder.py --compression-only   # zstd / lz4 / none: size, CPU, replay
     python bench/bench_recorder.py publish ...     # the paced test publisher alone
 
 The ``publish`` sub-command is the test publisher used by tests/test_recorder.py and
@@ -38,6 +39,11 @@ def publish(argv) -> int:
     ap.add_argument('--wait-timeout', type=float, default=20.0)
     ap.add_argument('--no-position', action='store_true')
     ap.add_argument('--no-modes', action='store_true')
+    ap.add_argument('--vehicle', default='',
+                    help="vehicle id (namespace): publish /ID/vehicle/... ('' = none)")
+    ap.add_argument('--noise', action='store_true',
+                    help='gravity + Gaussian noise on z (as a real sensor; the default ramp '
+                         'compresses unrealistically well)')
     a = ap.parse_args(argv)
 
     import rclpy
@@ -46,9 +52,11 @@ def publish(argv) -> int:
 
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
-    specs = [topics.BODY_IMU, topics.AXLE_IMU]
+    specs = [topics.vehicle_spec('body', a.vehicle), topics.vehicle_spec('axle', a.vehicle)]
     if not a.no_position:
-        specs.append(topics.POSITION)
+        specs.append(topics.vehicle_spec('position', a.vehicle))
+    body_topic, axle_topic, pos_topic = (topics.vehicle_topic(s, a.vehicle)
+                                         for s in ('body', 'axle', 'position'))
     from cp_estimator.recorder_node import message_class
     pubs = {s.name: node.create_publisher(message_class(s.type_name), s.name,
                                           qos.profile_for(s)) for s in specs}
@@ -68,9 +76,12 @@ def publish(argv) -> int:
     body = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID)
     axle = imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID)
     pos = position.PositionCdrWriter(topics.DEFAULT_BRIDGE_ID)
-    pub_b = pubs[topics.BODY_IMU_TOPIC].publish
-    pub_a = pubs[topics.AXLE_IMU_TOPIC].publish
-    pub_p = pubs[topics.POSITION_TOPIC].publish if not a.no_position else None
+    pub_b = pubs[body_topic].publish
+    pub_a = pubs[axle_topic].publish
+    pub_p = pubs[pos_topic].publish if not a.no_position else None
+    import numpy as np
+    rng = np.random.default_rng(0)
+    noise = (topics.STANDARD_GRAVITY + 0.05 * rng.standard_normal((2, 4096))).tolist()
     period_ns = int(round(1e9 / a.rate))
     n_total = int(round(a.duration * a.rate))
     t0 = time.time_ns()
@@ -83,8 +94,12 @@ def publish(argv) -> int:
         due = min(n_total, (now - t0) // period_ns + 1)
         while k < due:
             stamp = t0 + k * period_ns
-            pub_b(body.pack(stamp, 0.001 * (k % 100)))
-            pub_a(axle.pack(stamp, -0.001 * (k % 100)))
+            if a.noise:
+                pub_b(body.pack(stamp, noise[0][k % 4096]))
+                pub_a(axle.pack(stamp, noise[1][k % 4096]))
+            else:
+                pub_b(body.pack(stamp, 0.001 * (k % 100)))
+                pub_a(axle.pack(stamp, -0.001 * (k % 100)))
             if pub_p is not None and k % topics.POSITION_DECIMATION == 0:
                 pub_p(pos.pack(stamp, -10.0 + k * 1e-3))
                 n_pos += 1
@@ -96,9 +111,9 @@ def publish(argv) -> int:
     t_end = time.time_ns()
     timeline.append([t_end, k])
     acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in pubs.values())
-    counts = {topics.BODY_IMU_TOPIC: k, topics.AXLE_IMU_TOPIC: k}
+    counts = {body_topic: k, axle_topic: k}
     if pub_p is not None:
-        counts[topics.POSITION_TOPIC] = n_pos
+        counts[pos_topic] = n_pos
     if not a.no_modes:
         counts[topics.BRIDGE_MODES_TOPIC] = 1
     wall_s = (t_end - t0) / 1e9
@@ -119,7 +134,8 @@ def _cpu_ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])  # utime + stime (fields 14, 15)
 
 
-def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -> dict:
+def run_once(rate: float, duration: float, workdir: str, name: str, params=(),
+             pub_args=()) -> dict:
     """One recorder + publisher run; returns published, recorded, CPU share."""
     extra = [a for p in params for a in ('-p', p)]
     rec = subprocess.Popen(
@@ -127,7 +143,7 @@ def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -
          '-p', f'bag_name:={name}', *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True)
     pub = subprocess.Popen([sys.executable, os.path.abspath(__file__), 'publish', '--rate',
-                            str(rate), '--duration', str(duration)],
+                            str(rate), '--duration', str(duration), *pub_args],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     hz = os.sysconf('SC_CLK_TCK')
     time.sleep(1.0)
@@ -152,16 +168,58 @@ def run_once(rate: float, duration: float, workdir: str, name: str, params=()) -
             'exit_code': rec.returncode}
 
 
+def _replay_s(bag: str, repeats: int = 3) -> float:
+    """Best wall time of replay_bag over a bag (in-process: the reading + segmentation)."""
+    from cp_estimator.estimator_config import build_configs
+    from cp_estimator.replay import replay_bag
+    config = build_configs({})
+    best = float('inf')
+    for _ in range(repeats):
+        t = time.perf_counter()
+        replay_bag(bag, config)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def compression_compare(duration: float, workdir: str) -> dict:
+    """The recorder at the contract's rates (2 x 2 kHz IMU + 200 Hz position, noisy z as a real
+    sensor) with each chunk compression: bag size, recorder CPU, loss, replay time."""
+    out = {}
+    for comp in ('none', 'zstd', 'lz4'):
+        r = run_once(2000.0, duration, workdir, f'comp_{comp}', params=[f'compression:={comp}'],
+                     pub_args=['--noise'])
+        bag = os.path.join(workdir, f'comp_{comp}')
+        size = sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag))
+        total = sum(r.get('recorded', {}).values())
+        replay_s = _replay_s(bag)
+        out[comp] = {'bag_bytes': size, 'bytes_per_msg': round(size / max(total, 1), 1),
+                     'recorder_cpu_share': r.get('recorder_cpu_share'),
+                     'lost': r.get('lost'), 'messages': total,
+                     'replay_s': round(replay_s, 4),
+                     'replay_msgs_per_s': round(total / replay_s)}
+    for comp in ('zstd', 'lz4'):
+        out[comp]['size_ratio_none_over_this'] = round(
+            out['none']['bytes_per_msg'] / out[comp]['bytes_per_msg'], 2)
+        out[comp]['replay_time_vs_none'] = round(out[comp]['replay_s'] / out['none']['replay_s'], 3)
+    return out
+
+
 def bench(argv) -> int:
     ap = argparse.ArgumentParser(prog='bench_recorder.py')
     ap.add_argument('--duration', type=float, default=15.0)
     ap.add_argument('--quick', action='store_true')
     ap.add_argument('--rates', default='2000,4000,6000,8000,10000',
                     help='per-IMU-topic rates for the max-rate search')
+    ap.add_argument('--compression-only', action='store_true',
+                    help='only the zstd / lz4 / none comparison')
     a = ap.parse_args(argv)
     duration = 5.0 if a.quick else a.duration
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
+        out['compression'] = compression_compare(3.0 if a.quick else min(duration, 8.0), tmp)
+        if a.compression_only:
+            print(json.dumps(out, indent=1))
+            return 0
         out['nominal'] = run_once(2000.0, duration, tmp, 'nominal')
         ladder = []
         max_ok = None
