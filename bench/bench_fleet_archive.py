@@ -134,7 +134,7 @@ def main(argv=None) -> int:
             total = time.perf_counter() - t
             records, evidence = fleet.time_ordered(run['results'], with_evidence=True)
             t = time.perf_counter()
-            states, last = fleet.fuse(records, evidence, {'sim_bridge': 15.0})
+            states, last = fleet.fuse(records, evidence, build_configs({}))
             fuse_s = time.perf_counter() - t
             if reference is None:
                 reference = records

@@ -87,7 +87,7 @@ def expected_states(bags):
     """The fused states of the archive in-process: tasks run here, same fusion order."""
     results = [fleet.process_bag(b, {}) for b in bags]
     records, evidence = fleet.time_ordered(results, with_evidence=True)
-    states, _ = fleet.fuse(records, evidence, {'sim_bridge': 15.0})
+    states, _ = fleet.fuse(records, evidence, build_configs({}))
     return json.loads(json.dumps(states))
 
 

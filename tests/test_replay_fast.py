@@ -27,7 +27,7 @@ from test_segmentation import feed as feed_single  # noqa: E402
 
 from cp_estimator import bag_io  # noqa: E402
 from cp_estimator.bag_io import BagCorruptError, imu_stamp_z_columns, open_bag  # noqa: E402
-from cp_estimator.crossing_analysis import BaselineTracker, analyse_segment  # noqa: E402
+from cp_estimator.monitor import BridgeMonitor  # noqa: E402
 from cp_estimator.estimator_config import build_configs  # noqa: E402
 from cp_estimator.replay import replay_bag  # noqa: E402
 from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig  # noqa: E402
@@ -133,17 +133,17 @@ def reference_replay(path, config):
     """The per-message replay loop (replay_bag before the columnar path; the live node's
     callbacks do the same with the messages in the same order)."""
     segmenter = CrossingSegmenter(config.segmenter)
-    baseline = BaselineTracker(config.baseline_crossings)
-    results, modes = [], []
+    monitor = BridgeMonitor.from_config(config)
+    results, modes, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes_per_crossing = []
     stream_of = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
 
     def handle(segments):
         for segment in segments:
-            report, estimate = analyse_segment(segment, config.pipeline)
-            baseline.update(report)
-            results.append((report, estimate))
+            outcome, state = monitor.process(segment)
+            results.append((outcome.report, outcome.estimate))
+            states.append(state)
             modes_per_crossing.append(modes)
 
     with open_bag(path) as bag:
@@ -165,7 +165,7 @@ def reference_replay(path, config):
         handle(segmenter.flush())
         problems = list(bag.problems)
     return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-                     "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""]}
+                     "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""], "states": states}
 
 
 def same_value(a, b):
@@ -176,7 +176,16 @@ def same_value(a, b):
 
 def assert_same_replay(got, want):
     (res_a, info_a), (res_b, info_b) = got, want
+    info_a, info_b = dict(info_a), dict(info_b)
+    info_a.pop("evidence", None)     # arrays: the states fused from them are compared instead
+    states_a, states_b = info_a.pop("states"), info_b.pop("states")
     assert info_a == info_b
+    assert len(states_a) == len(states_b)
+    for sa, sb in zip(states_a, states_b):
+        da, db = sa.to_dict(), sb.to_dict()
+        assert da.keys() == db.keys()
+        for k in da:
+            assert same_value(da[k], db[k]), (k, da[k], db[k])
     assert len(res_a) == len(res_b)
     for (ra, ea), (rb, eb) in zip(res_a, res_b):
         da, db = ra.to_dict(), rb.to_dict()

@@ -100,3 +100,16 @@ def report_line(report: CrossingReport) -> str:
     return (f"{report.bridge_id} #{report.crossing_index:<3d} v={report.speed_mps:5.2f} m/s  "
             f"f_cp={hz(report.f_cp_hz)} Hz  f_axle={hz(report.f_axle_hz)} Hz  "
             f"f_body={hz(report.f_body_hz)} Hz  n={report.n_samples:<6d} {status}{drift_txt}")
+
+
+def state_report_line(state) -> str:
+    """One readable line of a fused bridge state (cp_msgs_py.report.BridgeState)."""
+    if not state.valid:
+        return (f"{state.bridge_id} fused: no estimate yet ({state.n_used}/{state.n_crossings} crossings used; "
+                f"{state.reason})")
+    alarm = "  ALARM" if state.alarm else ""
+    base = (f", baseline {state.baseline_f1_hz:.3f} Hz, change {state.change_pct:+.2f} %"
+            if math.isfinite(state.baseline_f1_hz) else ", baseline not ready")
+    return (f"{state.bridge_id} fused: f1 = {state.f1_hz:.3f} Hz, 95 % CI [{state.f1_ci_low_hz:.3f}, "
+            f"{state.f1_ci_high_hz:.3f}] from {state.n_used}/{state.n_crossings} crossings ({state.method})"
+            f"{base}{alarm}")

@@ -3,8 +3,11 @@
 Parameter names mirror the configuration dataclasses, so there is one source of truth:
 ``vehicle.*`` are the `QuarterCar` fields, ``derivative.*`` the `DerivativeConfig` fields,
 ``spectrum.*`` the `SpectrumConfig` fields, ``pipeline.*`` the scalar `PipelineConfig` fields,
-``segmentation.*`` the `SegmenterConfig` fields, plus ``bridges.ids`` / ``bridges.lengths_m``
-(or ``bridges.file``, a YAML mapping id -> length in m) and ``baseline_crossings``.
+``segmentation.*`` the `SegmenterConfig` fields, ``fusion.*`` the scalar `FusionConfig` fields
+(the fused per-bridge estimate over crossings, its CI and the damage alarm; ``fusion.band_low_hz``
+/ ``fusion.band_high_hz`` = its ``band_hz``, the prior band of f1), plus ``bridges.ids`` /
+``bridges.lengths_m`` (or ``bridges.file``, a YAML mapping id -> length in m) and
+``baseline_crossings`` (the per-crossing f_cp drift of the report).
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
 (``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
@@ -23,6 +26,7 @@ from cp_msgs_py.cli import read_yaml
 
 from .cp_response import QuarterCar
 from .derivatives import DerivativeConfig
+from .fusion import FusionConfig
 from .pipeline import PipelineConfig
 from .segmentation import SegmenterConfig
 from .spectrum import SpectrumConfig
@@ -39,12 +43,19 @@ _PIPELINE_SCALARS = [f.name for f in dataclasses.fields(PipelineConfig) if f.nam
 _SEGMENTATION_SCALARS = [f.name for f in dataclasses.fields(SegmenterConfig)
                          if f.name not in ("bridge_lengths_m", "clock_offsets_s", "wheelbase_m")]
 
+# the scalar FusionConfig fields are parameters; band_hz is two (fusion.band_low_hz/high_hz)
+_FUSION_SCALARS = [f.name for f in dataclasses.fields(FusionConfig)
+                   if isinstance(getattr(FusionConfig(), f.name), (bool, int, float, str))]
+
 DEFAULT_BRIDGES = {"sim_bridge": 15.0}
 
 # Parameters of the live node only (replay ignores them when it reads the same YAML).
 NODE_PARAMS = {
     "idle_timeout_s": (2.0, "wall seconds without any message after which an open crossing is closed"),
-    "report_jsonl": ("", "if set, append every report as one JSON line to this file"),
+    "report_jsonl": ("", "if set, append every crossing report and the bridge state after it as "
+                         "JSON lines (\"kind\": \"crossing\" / \"bridge_state\") to this file"),
+    "state_file": ("", "if set, the fused per-bridge state is written here after every crossing and "
+                       "read back at start (a restarted estimator continues)"),
     "vehicles": ([""], "vehicle ids (namespaces without '/', '' = none) subscribed at start"),
     "discover_vehicles": (True, "also take every other vehicle namespace found in the graph"),
 }
@@ -71,6 +82,17 @@ _DESCRIPTIONS = {
     "segmentation.gravity_window_s": "time before the entry over which each IMU's gravity direction is estimated, s",
     "clock.streams": "IMUs with a clock offset: stream name (axle) or vehicle_id/stream",
     "clock.offsets_s": "per entry of clock.streams: how far that IMU's clock is behind the position clock, s",
+    "fusion.band_low_hz": "prior band of the bridge's f1, low edge, Hz (the fused estimate is searched there)",
+    "fusion.band_high_hz": "prior band of the bridge's f1, high edge, Hz",
+    "fusion.baseline_crossings": "used crossings that make each bridge's baseline f1 (the reference state)",
+    "fusion.window_crossings": "used crossings pooled for the current fused f1 (it follows a change within this)",
+    "fusion.min_used": "fewer used crossings than this: no fused estimate yet",
+    "fusion.n_bootstrap": "bootstrap replicates over crossings for the CI",
+    "fusion.ci_level": "coverage of the fused f1's interval",
+    "fusion.systematic_pct": "left-over bias (1 sigma, % of f1) added to the CI",
+    "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
+    "fusion.min_change_pct": "... and this many % of the baseline",
+    "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
     "gnss.registry_file": "bridge registry YAML for vehicle/fix (id: entry [lat, lon], exit [lat, lon], span_m)",
 }
 
@@ -96,6 +118,11 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     for name in _SEGMENTATION_SCALARS:
         specs.append(_spec(f"segmentation.{name}", getattr(segmentation, name)))
     specs.append(_spec("vehicle.wheelbase_m", segmentation.wheelbase_m))
+    fusion = FusionConfig()
+    specs.append(_spec("fusion.band_low_hz", float(fusion.band_hz[0])))
+    specs.append(_spec("fusion.band_high_hz", float(fusion.band_hz[1])))
+    for name in _FUSION_SCALARS:
+        specs.append(_spec(f"fusion.{name}", getattr(fusion, name)))
     specs.append(_spec("clock.streams", [""]))
     specs.append(_spec("clock.offsets_s", [0.0]))
     specs.append(_spec("gnss.registry_file", ""))
@@ -118,6 +145,7 @@ class EstimatorConfig:
     gnss_registry_file: str = ""
     # bridge id -> gnss.BridgeSite (vehicle/fix is used only with a registry)
     registry: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    fusion: FusionConfig = dataclasses.field(default_factory=FusionConfig)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -154,7 +182,10 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     baseline = merged["baseline_crossings"]
     if not (isinstance(baseline, int) and baseline >= 1):
         raise ValueError(f"baseline_crossings={baseline!r}: must be an integer >= 1")
-    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry)
+    fusion = _build("fusion", FusionConfig,
+                    {n: _cast(merged[f"fusion.{n}"], getattr(FusionConfig(), n)) for n in _FUSION_SCALARS},
+                    band_hz=(float(merged["fusion.band_low_hz"]), float(merged["fusion.band_high_hz"])))
+    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -275,7 +306,7 @@ YAML_HEADER = """\
 # (--params-file); every value here is the default. Names mirror the configuration
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
-# segmentation = SegmenterConfig. Units are in the names.
+# segmentation = SegmenterConfig, fusion = FusionConfig. Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \\
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml

@@ -4,9 +4,13 @@ Vehicles are namespaces (contract v2): per vehicle it subscribes to the body and
 streams (rear_body / rear_axle of a two-axle vehicle), vehicle/position and vehicle/fix (used
 with a bridge registry, gnss.registry_file), cuts crossings with one shared-code
 `CrossingSegmenter` per vehicle (vehicles.Fleet, what replay uses), runs the shared
-`analyse_segment` on each, and publishes per crossing a Float64 on /cp/bridge_frequency (valid
-crossings only) and a DiagnosticArray on /cp/crossing_report (with vehicle_id) with the change
-of f_cp against the bridge's baseline.
+`monitor.BridgeMonitor` on each (what replay runs: the crossing's analysis, then the fusion of
+all crossings of all vehicles per bridge), and publishes per crossing a Float64 on
+/cp/bridge_frequency (valid crossings only), a DiagnosticArray on /cp/crossing_report (with
+vehicle_id; a two-axle vehicle's f_residual_hz, residual_valid, tau_s) and then the fused state
+of every bridge on /cp/bridge_state (transient local: a late subscriber gets the latest).
+The crossing report goes out before the fusion runs, so its latency does not include it.
+With `state_file` the fused state is written after every crossing and read back at start.
 
 Which vehicles: `vehicles` (default [''], the vehicle without a namespace) are subscribed at
 start; with `discover_vehicles` (default true) every other namespace whose topics match
@@ -36,14 +40,15 @@ from cp_msgs_py import qos, topics
 from cp_msgs_py.imu import imu_stamp_xyz_cdr
 from cp_msgs_py.navsat import parse_fix_cdr
 from cp_msgs_py.position import parse_position_cdr
-from cp_msgs_py.report import build_bridge_frequency, build_crossing_report
+from cp_msgs_py.report import build_bridge_frequency, build_bridge_state, build_crossing_report
 from cp_msgs_py.cli import check_ros_args, usage_from_table
 from cp_msgs_py.rx import make_executor
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64
 
-from .crossing_analysis import BaselineTracker, analyse_segment, report_line
+from .crossing_analysis import report_line, state_report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
+from .monitor import BridgeMonitor, state_json
 from .vehicles import Fleet
 
 class ParameterError(Exception):
@@ -78,7 +83,11 @@ class Estimator(Node):
             raise ParameterError(f"idle_timeout_s={self.idle_timeout_s}: must be > 0 s")
         self.report_path = self.get_parameter("report_jsonl").value
         self.fleet = Fleet(self.config.segmenter, self.config.registry)
-        self.baseline = BaselineTracker(self.config.baseline_crossings)
+        state_path = self.get_parameter("state_file").value
+        try:
+            self.monitor = BridgeMonitor.from_config(self.config, state_path)
+        except ValueError as exc:
+            raise ParameterError(f"state_file: {exc}") from None
         self.counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0,
                        "reports": 0}
         self.last_message = time.monotonic()
@@ -87,6 +96,13 @@ class Estimator(Node):
 
         self.freq_pub = self.create_publisher(Float64, topics.BRIDGE_FREQUENCY_TOPIC, qos.results_qos())
         self.report_pub = self.create_publisher(DiagnosticArray, topics.CROSSING_REPORT_TOPIC, qos.results_qos())
+        self.state_pub = self.create_publisher(DiagnosticArray, topics.BRIDGE_STATE_TOPIC, qos.state_qos())
+        if self.monitor.restored:
+            states = self.monitor.states()
+            self.get_logger().info(f"continuing from {state_path}: " + "; ".join(
+                state_report_line(s) for s in states))
+            if states:
+                self.state_pub.publish(build_bridge_state(states))
         vehicles = [str(v).strip("/") for v in self.get_parameter("vehicles").value]
         self.discover = bool(self.get_parameter("discover_vehicles").value)
         for vehicle_id in vehicles:
@@ -170,26 +186,38 @@ class Estimator(Node):
 
     def _publish(self, segments):
         """Analyse, then record before publishing: at shutdown (SIGINT) the rclpy context is
-        gone, and the crossing cut short by it must still reach report_jsonl and the log."""
+        gone, and the crossing cut short by it must still reach report_jsonl and the log.
+        The crossing report goes out first, the fused bridge state (slower: a bootstrap) after."""
         for segment in segments:
-            report, _ = analyse_segment(segment, self.config.pipeline)
-            self.baseline.update(report)
+            outcome = self.monitor.analyse(segment)
+            report = outcome.report
             self.counts["reports"] += 1
-            if self.report_path:
-                with open(self.report_path, "a", encoding="utf-8") as fh:
-                    fh.write(json.dumps(_jsonable(report.to_dict())) + "\n")
-            if not rclpy.ok():
+            self._record({"kind": "crossing", **_jsonable(report.to_dict())})
+            alive = rclpy.ok()
+            if not alive:
                 print(f"[estimator] {report_line(report)} (not published: shutting down)", flush=True)
-                continue
-            # two call sites: rclpy's logger refuses a second severity at one call site
-            if report.valid:
-                self.get_logger().info(report_line(report))
             else:
-                self.get_logger().warning(report_line(report))
-            stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
-            self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
-            if report.valid:
-                self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
+                # two call sites: rclpy's logger refuses a second severity at one call site
+                if report.valid:
+                    self.get_logger().info(report_line(report))
+                else:
+                    self.get_logger().warning(report_line(report))
+                stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
+                self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
+                if report.valid:
+                    self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
+            state = self.monitor.fuse(outcome.evidence)
+            self._record(state_json(state))
+            if not alive:
+                print(f"[estimator] {state_report_line(state)}", flush=True)
+                continue
+            self.get_logger().info(state_report_line(state))
+            self.state_pub.publish(build_bridge_state(self.monitor.states(), stamp_ns=stamp_ns))
+
+    def _record(self, line: dict):
+        if self.report_path:
+            with open(self.report_path, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps(line) + "\n")
 
     def finish(self):
         """Close what is open (reported as cut short) and print the message counts as one JSON

@@ -102,52 +102,22 @@ def crossing_record(report) -> dict:
     return record if 'kind' in record else {'kind': 'crossing', **record}
 
 
-def crossing_evidence(report, estimate, lengths_m: dict) -> dict:
-    """What the fusion needs of one crossing, as plain values and numpy arrays (the CP of the
-    front axle on the bridge, its times, the positions): the fields of
-    ``fusion.CrossingEvidence``, single-axle.
-
-    The positions are taken as ``speed * t`` (t: s since the entry): replay_bag hands out the estimate,
-    not the segment's position samples (the fusion aligns the road learned from crossings by
-    its own signature, so a constant-speed position track is what it needs)."""
-    import numpy as np
-    length = float(lengths_m.get(report.bridge_id, 15.0))
-    ev = dict(bridge_id=str(report.bridge_id), vehicle_id=str(report.vehicle_id or ''),
-              crossing_index=int(report.crossing_index), t_exit_s=float(report.t_exit),
-              speed_mps=float(report.speed_mps), kind='single_axle', length_m=length)
-    ok = (estimate is not None and estimate.cp_acc_mps2.size >= 16
-          and math.isfinite(report.speed_mps) and report.speed_mps > 0)
-    if not ok:
-        reason = (estimate.reason if estimate is not None and estimate.reason
-                  else report.reason or 'no CP response')
-        return dict(ev, fs_hz=float('nan'), t_s=np.zeros(0), cp_front=np.zeros(0),
-                    x_m=None, valid=False, reason=str(reason))
-    t = np.asarray(estimate.t_s, dtype=float)     # s since the bridge entry
-    return dict(ev, fs_hz=float(estimate.fs_hz), t_s=t,
-                cp_front=np.asarray(estimate.cp_acc_mps2, dtype=float),
-                x_m=float(report.speed_mps) * t, valid=True, reason='')
-
-
 def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
     """Replay one bag: {'bag', 'records', 'evidence', 'problems', 'counts', 'elapsed_s'} or
     {'bag', 'error'}.
 
     The records are the crossing records of ``replay --json`` (JSON-able), never the
-    estimates; ``evidence`` (per crossing, for the fusion) is the one array-bearing part:
-    the front CP on the bridge with its times and positions (tens of kB per crossing)."""
+    estimates; ``evidence`` (per crossing, for the fusion: ``monitor.analyse_crossing``'s, the
+    same the live node and replay fuse) is the one array-bearing part: the CPs with their
+    times and positions (tens of kB per crossing). The bag is not fused on the worker: the
+    archive is fused once, in time order, on the client."""
     from cp_estimator.bag_io import BagError
     from cp_estimator.estimator_config import build_configs
     from cp_estimator.replay import replay_bag
     start = time.perf_counter()
     config = build_configs(values)
-    lengths = dict(config.segmenter.bridge_lengths_m)
-    evidences = []
-
-    def on_result(report, estimate):
-        if evidence:
-            evidences.append(crossing_evidence(report, estimate, lengths))
     try:
-        results, info = replay_bag(path, config, on_result)
+        results, info = replay_bag(path, config, fuse=False)
     except BagError as exc:
         text = str(exc).splitlines()[0]
         return {'bag': path, 'error': text[len(path) + 2:] if text.startswith(path + ': ')
@@ -155,7 +125,7 @@ def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
     except Exception as exc:  # noqa: BLE001 - one bad bag must not end the archive run
         return {'bag': path, 'error': f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'}
     return {'bag': path, 'records': [crossing_record(r) for r, _ in results],
-            'evidence': evidences if evidence else None,
+            'evidence': info['evidence'] if evidence else None,
             'problems': list(info.get('problems', [])), 'counts': dict(info.get('counts', {})),
             'elapsed_s': time.perf_counter() - start}
 
@@ -178,28 +148,21 @@ def time_ordered(results: list[dict], with_evidence: bool = False):
     return (records, [e for _, _, e in rows]) if with_evidence else records
 
 
-def fuse(records: list[dict], evidence: list, lengths_m: dict | None = None):
+def fuse(records: list[dict], evidence: list, config):
     """(the bridge_state record after each crossing, or None; the last state per bridge).
 
-    ``cp_estimator.fusion.FleetFusion`` over the crossings in the order given (time order:
-    all bags and vehicles together)."""
-    try:
-        from cp_estimator.fusion import CrossingEvidence, FleetFusion
-    except ImportError:
-        return [None] * len(records), {}
-    import warnings
-    fusion = FleetFusion(lengths_m=lengths_m)
+    The live node's fusion (``monitor.BridgeMonitor.fuse``, with the estimator options of
+    ``config``) over the crossings in the order given (time order: all bags and vehicles
+    together)."""
+    from cp_estimator.monitor import BridgeMonitor, state_json
+    monitor = BridgeMonitor.from_config(config)
     states, last = [], {}
     for rec, ev in zip(records, evidence):
         if ev is None:
             states.append(None)
             continue
-        with warnings.catch_warnings():   # empty windows give NaN (reported as invalid)
-            warnings.simplefilter('ignore', RuntimeWarning)
-            state = fusion.add(CrossingEvidence(**ev)).to_dict()
-        state = {'kind': 'bridge_state', **state, 'bag': rec['bag'],
-                 't_exit': rec.get('t_exit'), 'crossing_index': rec.get('crossing_index'),
-                 'vehicle_id': rec.get('vehicle_id', '')}
+        state = {**state_json(monitor.fuse(ev)), 'bag': rec['bag'], 't_exit': rec.get('t_exit'),
+                 'crossing_index': rec.get('crossing_index'), 'vehicle_id': rec.get('vehicle_id', '')}
         states.append(state)
         last[state['bridge_id']] = state
     return states, last
@@ -526,8 +489,7 @@ def main(argv=None) -> int:
         res['bag'] = shown
     records, evidence = time_ordered(results, with_evidence=True)
     from cp_estimator.estimator_config import build_configs
-    states, final_states = fuse(records, evidence,
-                                dict(build_configs(values).segmenter.bridge_lengths_m))
+    states, final_states = fuse(records, evidence, build_configs(values))
     from cp_estimator.crossing_analysis import report_line
     from cp_msgs_py.report import CrossingReport
     for rec, state in zip(records, states):

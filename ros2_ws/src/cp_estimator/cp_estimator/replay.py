@@ -35,7 +35,8 @@ from cp_msgs_py.navsat import parse_fix
 from cp_msgs_py.position import parse_position
 
 from .bag_io import IMU_TOPICS, BagError, open_bag
-from .crossing_analysis import BaselineTracker, analyse_segment, report_line
+from .crossing_analysis import report_line, state_report_line
+from .monitor import BridgeMonitor, state_json
 from .estimator_config import NODE_PARAMS, build_configs, load_params_file
 from .vehicles import Fleet
 
@@ -50,29 +51,35 @@ def _is_wanted(name: str) -> bool:
     return name == topics.BRIDGE_MODES_TOPIC or topics.parse_vehicle_topic(name) is not None
 
 
-def replay_bag(path, config, on_result=None):
+def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     """Run the live node's segmentation and analysis over a bag, every vehicle in it.
 
     Returns (results, info): results is a list of (CrossingReport, CrossingEstimate | None) in
     crossing order; info holds message counts (all vehicles), the vehicles, the true bridge
-    modes if recorded, and the problems met while reading (damage is skipped, not fatal, and
-    named here; a GNSS zone that could not be placed is named too).
+    modes if recorded, the problems met while reading (damage is skipped, not fatal, and
+    named here; a GNSS zone that could not be placed is named too), ``evidence`` (what each
+    crossing gives the fusion, in the same order) and ``states`` (the fused bridge state after
+    each crossing; None when ``fuse`` is False, as the fleet command fuses a whole archive in
+    time order itself). ``on_result(report, estimate, state)`` is called per crossing.
+    ``state_path``: continue from (and update) a state file of the live node.
     """
     fleet = Fleet(config.segmenter, config.registry)
-    baseline = BaselineTracker(config.baseline_crossings)
-    results = []
+    monitor = BridgeMonitor.from_config(config, state_path)
+    results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes = []
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
 
     def handle(segments):
         for segment in segments:
-            report, estimate = analyse_segment(segment, config.pipeline)
-            baseline.update(report)
-            results.append((report, estimate))
+            outcome = monitor.analyse(segment)
+            state = monitor.fuse(outcome.evidence) if fuse else None
+            results.append((outcome.report, outcome.estimate))
+            evidence.append(outcome.evidence)
+            states.append(state)
             modes_per_crossing.append(modes)
             if on_result is not None:
-                on_result(report, estimate)
+                on_result(outcome.report, outcome.estimate, state)
 
     with open_bag(path, required=()) as bag:
         wanted = [t for t in bag.topics if _is_wanted(t)]
@@ -132,7 +139,8 @@ def replay_bag(path, config, on_result=None):
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
                          if v.tracker is not None for p in v.tracker.problems]
     info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-            "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(fleet.vehicles)}
+            "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(fleet.vehicles),
+            "evidence": evidence, "states": states}
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
@@ -147,7 +155,13 @@ def _jsonable(value):
 
 
 def report_json(report) -> str:
-    return json.dumps({k: _jsonable(v) for k, v in report.to_dict().items()})
+    """The JSON line of a crossing report ("kind": "crossing", NaN as null)."""
+    return json.dumps({"kind": "crossing", **{k: _jsonable(v) for k, v in report.to_dict().items()}})
+
+
+def state_line(state) -> str:
+    """The JSON line of a fused bridge state ("kind": "bridge_state")."""
+    return json.dumps(state_json(state))
 
 
 def _safe_name(text: str) -> str:
@@ -222,7 +236,9 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog="ros2 run cp_estimator replay",
         description="Reprocess a rosbag2 MCAP bag offline with exactly the live estimator's "
-                    "segmentation and pipeline; one line (or JSON object) per crossing.")
+                    "segmentation, pipeline and fusion: one line (or JSON object, \"kind\": "
+                    "\"crossing\") per crossing, each followed by the fused state of its bridge "
+                    "(\"kind\": \"bridge_state\": f1 with its 95 %% CI, baseline, change, alarm).")
     parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or a bare .mcap file")
     parser.add_argument("--json", action="store_true", help="print one JSON object per crossing")
     parser.add_argument("--export", metavar="DIR",
@@ -232,6 +248,9 @@ def build_parser():
                         help="the estimator's params YAML (config/estimator.yaml format)")
     parser.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
                         help="override one estimator parameter, e.g. -p bridges.lengths_m=[15.0]")
+    parser.add_argument("--state-file", metavar="JSON",
+                        help="continue the fused bridge states from this file (the live node's "
+                             "state_file) and update it; default: start from nothing")
     return parser
 
 
@@ -251,14 +270,17 @@ def main(argv=None) -> int:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
 
-    def on_result(report, estimate):
+    def on_result(report, estimate, state):
+        # a bridge_state line follows each crossing line (contract v2)
         print(report_json(report) if args.json else report_line(report), flush=True)
+        if state is not None:
+            print(state_line(state) if args.json else "  " + state_report_line(state), flush=True)
         if args.export and estimate is not None:
             export_csv(args.export, report, estimate)
 
     start = time.perf_counter()
     try:
-        results, info = replay_bag(args.bag, config, on_result)
+        results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "")
     except BagError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
