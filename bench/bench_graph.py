@@ -484,7 +484,7 @@ def main(argv=None) -> int:
                 live = os.path.join(os.path.dirname(bags[0]), 'reports.jsonl')
                 if os.path.exists(live):
                     with open(live) as f:
-                        lines = [json.loads(x) for x in f if x.strip()]
+                        lines = [r for r in map(json.loads, filter(str.strip, f)) if r.get('kind') != 'bridge_state']
                     out['replay']['live_f_cp_hz'] = lines[0].get('f_cp_hz') if lines else None
         if a.ablations or a.only_ablations:
             out['ablations'] = ablations(workdir, a.runs)

@@ -1,17 +1,23 @@
 #!/usr/bin/env python3
-"""`make demo`: the whole node graph on an isolated DDS domain, then the same bag offline.
+"""`make demo`: a fleet on the paper's class-A road, live, then the same bag offline.
 
-1. starts `ros2 run cp_estimator recorder` and `ros2 run cp_estimator estimator` in the background;
-2. runs `ros2 run cp_sim bridge_pass` for the cases below (the intact bridge at several speeds,
-   then a damaged one), each with the paper's vehicle, road, wheel and noise unless overridden;
-3. prints per crossing f_cp, f_axle and the FE truth with the error, as the live node reported;
-4. stops the recorder and the estimator (SIGINT), replays the bag it just recorded with
-   `ros2 run cp_estimator replay --json` and prints the same table from the bag, with a check that
-   replay and the live node agree;
-5. writes a PNG of CP vs axle spectra with the truth marked (replay --plot) and says where.
+1. starts `ros2 run cp_estimator recorder` and `ros2 run cp_estimator estimator` (with a state
+   file and report_jsonl) in the background, on an isolated DDS domain;
+2. drives a two-axle truck (`bridge_pass -r __ns:=/truck1 -p vehicle_model:=half_car`) over the
+   bridge at random speeds 2-10 m/s on the paper's class-A road (800 mm rigid disk, 2 % noise),
+   on a wandering track (0.2 m) with a biased position (0.5 m), with 1 kHz IMUs: first over the
+   intact bridge, then over the bridge with a 20 % crack at midspan (FE f1 -5.1 %);
+3. prints per crossing what the live node reported: the paper's CP on its own (invalid on this
+   road, with the reason), the road-cancelling two-axle residual, and the fused per-bridge
+   state after it (f1 with its 95 % CI, the baseline, the change, the alarm), against the FE
+   truth;
+4. stops the recorder and the estimator (SIGINT), replays the bag with
+   `ros2 run cp_estimator replay --json` and checks that replay gives the same crossings and
+   the same fused states;
+5. writes demo_out/<UTC>/fleet.png (fused f1 and CI per crossing, FE truth, alarm) and says where.
 
 Exits non-zero if any stage fails; leaves no process behind (each child runs in its own process
-group, killed on the way out).
+group, killed on the way out). Takes about 2 minutes on a 2-core machine.
 """
 import argparse
 import json
@@ -25,16 +31,9 @@ import time
 from datetime import datetime, timezone
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-# (label, speeds in m/s, crack depth as a fraction of the section depth at midspan, road class).
-# The smooth road shows the method working and the damage as a drift of f_cp; the paper's
-# class-A road shows, honestly, that one crossing's CP is dominated by the road there
-# (RESULTS.md), so its report is invalid with the reason rather than a wrong number.
-CASES = [
-    ("intact, smooth road", [1.0, 2.0, 5.0], 0.0, "smooth"),
-    ("40% crack, smooth road", [2.0], 0.4, "smooth"),
-    ("intact, class-A road", [2.0], 0.0, "A"),
-]
+BRIDGE_ID = "sim_bridge"
+VEHICLE = "truck1"
+CRACK = (0.5, 0.2)          # location (fraction of span), depth (fraction of section depth)
 
 
 class StageError(Exception):
@@ -83,50 +82,107 @@ def read_jsonl(path):
         return [json.loads(line) for line in fh if line.strip()]
 
 
-def fmt_hz(v):
-    return f"{v:7.3f}" if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else "    n/a"
+def pairs(lines):
+    """[(crossing record, the bridge_state record after it)] from JSON lines."""
+    out, pending = [], None
+    for rec in lines:
+        if rec.get("kind") == "crossing":
+            pending = rec
+        elif rec.get("kind") == "bridge_state" and pending is not None:
+            out.append((pending, rec))
+            pending = None
+    return out
 
 
-def table(title, rows):
+def fe_f1(crack_depth, env):
+    args = ["ros2", "run", "cp_sim", "modes"]
+    if crack_depth > 0:
+        args += ["--crack-location", str(CRACK[0]), "--crack-depth", str(crack_depth)]
+    res = subprocess.run(args, capture_output=True, text=True, env=env, timeout=60)
+    if res.returncode != 0:
+        raise StageError(f"modes failed: {res.stderr.strip()}")
+    return float(json.loads(res.stdout)["frequencies_hz"][0])
+
+
+def num(v):
+    return float(v) if isinstance(v, (int, float)) and v is not None else float("nan")
+
+
+def hz(v):
+    return f"{v:6.3f}" if math.isfinite(v) else "   n/a"
+
+
+def table(title, rows, truths):
     print(f"\n{title}")
-    print(f"{'#':>2} {'case':<24} {'v m/s':>5} {'f_cp Hz':>8} {'f_axle Hz':>9} {'FE f1 Hz':>8} "
-          f"{'f_cp err':>8} {'f_axle err':>10} {'drift':>8}  status")
-    for r in rows:
-        def err(f):
-            if f is None or not math.isfinite(f):
-                return "     n/a"
-            return f"{100 * (f - r['truth']) / r['truth']:+7.2f}%"
-        status = "valid" if r["valid"] else f"invalid: {r['reason']}"
-        print(f"{r['index']:>2} {r['case']:<24} {r['speed']:>5.1f} {fmt_hz(r['f_cp'])} {fmt_hz(r['f_axle']):>9} "
-              f"{r['truth']:8.3f} {err(r['f_cp']):>8} {err(r['f_axle']):>10} {drift(r['drift']):>8}  {status}")
-    print("drift = change of f_cp against the bridge's baseline (mean of its first 3 valid crossings)")
+    print(f"{'#':>3} {'v m/s':>5} {'FE f1':>6} {'f_cp (one crossing)':<30} {'f_res':>6} {'tau s':>5}   "
+          f"{'fused f1 [95 % CI]':<24} {'change':>7}  alarm")
+    for (rec, st), truth in zip(rows, truths):
+        cp = f"{hz(num(rec.get('f_cp_hz')))} valid" if rec.get("valid") else \
+            "invalid: " + (rec.get("reason") or "")[:21]
+        res = hz(num(rec.get("f_residual_hz"))) if rec.get("residual_valid") else "   n/a"
+        tau = num(rec.get("tau_s"))
+        if st.get("valid"):
+            fused = f"{num(st['f1_hz']):.3f} [{num(st['f1_ci_low_hz']):.3f}, {num(st['f1_ci_high_hz']):.3f}]"
+        else:
+            fused = f"- ({st.get('n_used', 0)}/{st.get('n_crossings', 0)} used)"
+        change = num(st.get("change_pct"))
+        print(f"{rec['crossing_index']:>3} {num(rec.get('speed_mps')):5.2f} {truth:6.3f} {cp:<30} {res:>6} "
+              f"{tau:5.2f}   {fused:<24} {(f'{change:+6.2f}%' if math.isfinite(change) else '    n/a'):>7}  "
+              f"{'ALARM' if st.get('alarm') else ''}")
 
 
-def drift(v):
-    return f"{v:+7.2f}%" if v is not None and math.isfinite(v) else "     n/a"
+def plot(path, rows, truths, n_intact):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-
-def rows_from_reports(reports, passes):
-    rows = []
-    for rep, (case, truth) in zip(sorted(reports, key=lambda r: r["crossing_index"]), passes):
-        def num(key):
-            v = rep.get(key)
-            return float(v) if v is not None else float("nan")
-        rows.append(dict(index=rep["crossing_index"], case=case, speed=num("speed_mps"), f_cp=num("f_cp_hz"),
-                         f_axle=num("f_axle_hz"), truth=truth, valid=bool(rep["valid"]),
-                         drift=num("f_cp_change_pct"), reason=rep.get("reason") or ""))
-    return rows
+    k = list(range(1, len(rows) + 1))
+    fig, ax = plt.subplots(figsize=(10, 4.8))
+    ax.step(k, truths, where="mid", color="k", lw=1.2, label="FE f1 (truth)")
+    res = [(i, num(r.get("f_residual_hz"))) for i, (r, _) in zip(k, rows) if r.get("residual_valid")]
+    if res:
+        ax.plot(*zip(*res), "o", ms=4, color="0.55", label="two-axle residual, one crossing")
+    fused = [(i, s) for i, (_, s) in zip(k, rows) if s.get("valid")]
+    if fused:
+        x = [i for i, _ in fused]
+        ax.plot(x, [num(s["f1_hz"]) for _, s in fused], "-", color="C1", lw=2, label="fused f1")
+        ax.fill_between(x, [num(s["f1_ci_low_hz"]) for _, s in fused],
+                        [num(s["f1_ci_high_hz"]) for _, s in fused], color="C1", alpha=0.25, step=None,
+                        label="95 % CI")
+        base = [num(s["baseline_f1_hz"]) for _, s in fused if math.isfinite(num(s.get("baseline_f1_hz")))]
+        if base:
+            ax.axhline(base[-1], color="C0", ls="--", lw=1, label=f"baseline {base[-1]:.3f} Hz")
+        alarms = [(i, num(s["f1_hz"])) for i, s in fused if s.get("alarm")]
+        if alarms:
+            ax.plot(*zip(*alarms), "rv", ms=9, label="alarm")
+    ax.axvline(n_intact + 0.5, color="r", ls=":", lw=1)
+    ax.text(n_intact + 0.7, ax.get_ylim()[1], f" {int(CRACK[1] * 100)} % crack at midspan",
+            va="top", color="r", fontsize=9)
+    ax.set_xlabel("crossing (two-axle truck, random speed 2-10 m/s, class-A road, 2 % noise)")
+    ax.set_ylabel("first bridge frequency (Hz)")
+    ax.set_title("Live fused estimate per bridge: no single crossing's CP is valid on this road")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=os.path.join(ROOT, "demo_out"), help="output folder (default demo_out/)")
     parser.add_argument("--real-time-factor", type=float, default=3.0, help="simulator speed-up (default 3)")
+    parser.add_argument("--intact", type=int, default=12, help="crossings over the intact bridge (default 12)")
+    parser.add_argument("--cracked", type=int, default=10, help="crossings after the crack (default 10)")
+    parser.add_argument("--seed", type=int, default=3, help="speeds, wander, position bias and road noise seed")
     parser.add_argument("--bridge-pass-arg", action="append", default=[], metavar="NAME:=VALUE",
-                        help="extra bridge_pass parameter for every case, e.g. roughness_class:=smooth")
+                        help="extra bridge_pass parameter, e.g. imu_rate_hz:=[2000.0]")
     args = parser.parse_args(argv)
     if not args.real_time_factor > 0:
         print(f"demo: --real-time-factor {args.real_time_factor}: must be > 0", file=sys.stderr)
+        return 2
+    if args.intact < 6 or args.cracked < 1:
+        print("demo: --intact must be >= 6 and --cracked >= 1", file=sys.stderr)
         return 2
 
     run_dir = os.path.join(args.out, datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ"))
@@ -135,68 +191,98 @@ def main(argv=None):
     log(f"output in {run_dir} (DDS domain {env['ROS_DOMAIN_ID']}, localhost only)")
     started = time.monotonic()
     procs = []
+    # The fused estimate: a baseline of the first `intact` - 2 used crossings and a window of 8
+    # (the estimator's defaults are 20 and 20: a 3-minute demo shortens both, and says so).
+    baseline_n = args.intact - 2
+    fusion = ["-p", f"fusion.baseline_crossings:={baseline_n}", "-p", "fusion.window_crossings:=8"]
     try:
         reports_path = os.path.join(run_dir, "live_reports.jsonl")
+        state_path = os.path.join(run_dir, "bridge_state.json")
         recorder, _ = start(["cp_estimator", "recorder", "--ros-args", "-p", f"output_dir:={run_dir}",
                              "-p", "bag_name:=bag"], os.path.join(run_dir, "recorder.log"), env)
         procs.append(recorder)
-        estimator, _ = start(["cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports_path}"],
+        estimator, _ = start(["cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports_path}",
+                              "-p", f"state_file:={state_path}", *fusion],
                              os.path.join(run_dir, "estimator.log"), env)
         procs.append(estimator)
 
-        passes = []  # (case label, FE f1 of that bridge) per crossing, in order
-        for k, (label, speeds, depth, road) in enumerate(CASES):
-            speeds_txt = "[" + ", ".join(f"{s:.1f}" for s in speeds) + "]"
-            log(f"bridge_pass: {label}, speeds {speeds_txt} m/s, real-time factor {args.real_time_factor:g}")
-            cmd = ["cp_sim", "bridge_pass", "--ros-args", "-p", f"speeds_mps:={speeds_txt}",
-                   "-p", f"crack_depth:={depth}", "-p", "crack_location:=0.5", "-p", f"roughness_class:={road}",
-                   "-p", f"real_time_factor:={args.real_time_factor}", "-p", "approach_m:=5.0",
-                   "-p", "runout_m:=2.0", "-p", "min_subscribers:=2", "-p", "wait_for_subscribers_s:=30.0",
-                   "-p", "stamp_origin:=wall"]
-            for extra in args.bridge_pass_arg:
-                cmd += ["-p", extra]
-            sim_log = os.path.join(run_dir, f"bridge_pass_{k}.log")
-            sim, _ = start(cmd, sim_log, env)
-            procs.append(sim)
-            if sim.wait(timeout=150) != 0:
-                raise StageError(f"bridge_pass ({label}) exited with {sim.returncode}; see {sim_log}")
-            summary = last_json_line(sim_log) or {}
-            modes = summary.get("bridge_modes_hz") or []
-            if not modes:
-                raise StageError(f"bridge_pass ({label}) printed no bridge modes; see {sim_log}")
-            passes += [(label, modes[0])] * len(speeds)
-            log(f"  published {summary.get('published')}; FE f1 = {modes[0]:.3f} Hz")
+        n = args.intact + args.cracked
+        depths = [0.0] * args.intact + [CRACK[1]] * args.cracked
+        truth_of = {d: fe_f1(d, env) for d in set(depths)}
+        log(f"FE f1: intact {truth_of[0.0]:.3f} Hz, {int(CRACK[1] * 100)} % crack at midspan "
+            f"{truth_of[CRACK[1]]:.3f} Hz ({100 * (truth_of[CRACK[1]] / truth_of[0.0] - 1):+.1f} %)")
+        log(f"bridge_pass /{VEHICLE}: two-axle truck, {args.intact} crossings intact then {args.cracked} "
+            f"cracked, random speeds 2-10 m/s, class-A road, real-time factor {args.real_time_factor:g}")
+        cmd = ["cp_sim", "bridge_pass", "--ros-args", "-r", f"__ns:=/{VEHICLE}",
+               "-p", "vehicle_model:=half_car", "-p", "speed_range_mps:=[2.0, 10.0]", "-p", f"n_passes:={n}",
+               "-p", "crack_depths:=[" + ", ".join(f"{d:.2f}" for d in depths) + "]",
+               "-p", f"crack_location:={CRACK[0]}", "-p", f"realism_seed:={args.seed}",
+               "-p", f"noise_seed:={args.seed}", "-p", "wheel_path_wander_m:=0.2", "-p", "position_error_m:=0.5",
+               "-p", "imu_rate_hz:=[1000.0]", "-p", f"real_time_factor:={args.real_time_factor}",
+               "-p", "approach_m:=5.0", "-p", "runout_m:=2.0", "-p", "pass_gap_s:=0.5",
+               "-p", "min_subscribers:=2", "-p", "wait_for_subscribers_s:=30.0", "-p", "stamp_origin:=wall"]
+        for extra in args.bridge_pass_arg:
+            cmd += ["-p", extra]
+        sim_log = os.path.join(run_dir, "bridge_pass.log")
+        sim, _ = start(cmd, sim_log, env)
+        procs.append(sim)
+        if sim.wait(timeout=240) != 0:
+            raise StageError(f"bridge_pass exited with {sim.returncode}; see {sim_log}")
+        summary = last_json_line(sim_log) or {}
+        passes = summary.get("passes") or []
+        if len(passes) != n:
+            raise StageError(f"bridge_pass reported {len(passes)} of {n} passes; see {sim_log}")
+        truths = [truth_of[float(p["crack_depth"])] for p in passes]
 
-        deadline = time.monotonic() + 30
-        while len(read_jsonl(reports_path)) < len(passes) and time.monotonic() < deadline:
+        deadline = time.monotonic() + 60
+        while len(pairs(read_jsonl(reports_path))) < n and time.monotonic() < deadline:
             if estimator.poll() is not None:
                 raise StageError(f"the estimator exited early ({estimator.returncode}); see estimator.log")
             time.sleep(0.2)
-        live = read_jsonl(reports_path)
-        if len(live) < len(passes):
-            raise StageError(f"the estimator reported {len(live)} of {len(passes)} crossings in time")
+        live = pairs(read_jsonl(reports_path))
+        if len(live) < n:
+            raise StageError(f"the estimator reported {len(live)} of {n} crossings in time")
         for proc in (recorder, estimator):
             if stop(proc) not in (0, None):
                 raise StageError(f"{'recorder' if proc is recorder else 'estimator'} exited with {proc.returncode}")
         counts = last_json_line(os.path.join(run_dir, "recorder.log")) or {}
-        log(f"recorder: {counts.get('counts')} in {counts.get('bag')}")
-        table("Live (estimator node, /cp/crossing_report):", rows_from_reports(live, passes))
+        log(f"recorder: {sum((counts.get('counts') or {}).values())} messages in {counts.get('bag')}")
+        table("Live (estimator node: /cp/crossing_report, then /cp/bridge_state):", live, truths)
+
+        final = live[-1][1]
+        intact_states = [s for (_, s), d in zip(live, depths) if d == 0.0 and s.get("valid")]
+        first_alarm = next((i for i, (_, s) in enumerate(live) if s.get("alarm")), None)
+        if intact_states:
+            s = intact_states[-1]
+            err = 100 * (num(s["f1_hz"]) / truth_of[0.0] - 1)
+            print(f"\nintact bridge, after {args.intact} crossings: fused f1 {num(s['f1_hz']):.3f} Hz "
+                  f"[{num(s['f1_ci_low_hz']):.3f}, {num(s['f1_ci_high_hz']):.3f}] vs FE {truth_of[0.0]:.3f} Hz "
+                  f"({err:+.2f} %); single-crossing CP valid in "
+                  f"{sum(1 for r, _ in live if r.get('valid'))} of {n} crossings")
+        if first_alarm is not None:
+            print(f"alarm: raised at crossing {first_alarm + 1}, "
+                  f"{first_alarm + 1 - args.intact} crossing(s) after the crack; "
+                  f"final change {num(final.get('change_pct')):+.2f} % (FE {100 * (truth_of[CRACK[1]] / truth_of[0.0] - 1):+.2f} %)")
+        else:
+            print("alarm: not raised within the demo's crossings")
+        png = os.path.join(run_dir, "fleet.png")
+        plot(png, live, truths, args.intact)
 
         bag = os.path.join(run_dir, "bag")
-        png = os.path.join(run_dir, "spectra.png")
-        replay = subprocess.run(["ros2", "run", "cp_estimator", "replay", bag, "--json", "--plot", png],
-                                capture_output=True, text=True, env=env, timeout=120)
+        replay_params = [a.replace(":=", "=") for a in fusion]      # replay's -p NAME=VALUE
+        replay = subprocess.run(["ros2", "run", "cp_estimator", "replay", bag, "--json", *replay_params],
+                                capture_output=True, text=True, env=env, timeout=180)
         if replay.returncode != 0:
             raise StageError(f"replay failed ({replay.returncode}): {replay.stderr.strip()}")
-        offline = [json.loads(line) for line in replay.stdout.splitlines() if line.startswith("{")]
-        table("Offline (replay of the bag just recorded):", rows_from_reports(offline, passes))
+        offline = pairs([json.loads(line) for line in replay.stdout.splitlines() if line.startswith("{")])
+        keys_c = ("crossing_index", "f_cp_hz", "valid", "f_residual_hz", "tau_s")
+        keys_s = ("n_crossings", "n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "alarm")
         same = len(offline) == len(live) and all(
-            (a.get("f_cp_hz") == b.get("f_cp_hz") and a.get("valid") == b.get("valid"))
-            for a, b in zip(sorted(live, key=lambda r: r["crossing_index"]),
-                            sorted(offline, key=lambda r: r["crossing_index"])))
-        print(f"\nreplay reproduces the live reports: {'yes' if same else 'NO'}")
-        print(f"spectra (CP vs axle, FE f1 marked): {png}")
-        print(f"bag: {bag}\nwall time: {time.monotonic() - started:.0f} s")
+            all(a[0].get(k) == b[0].get(k) for k in keys_c) and all(a[1].get(k) == b[1].get(k) for k in keys_s)
+            for a, b in zip(live, offline))
+        print(f"\nreplay reproduces the live reports and fused states: {'yes' if same else 'NO'}")
+        print(f"fused f1 per crossing (CI, FE truth, alarm): {png}")
+        print(f"bag: {bag}\nstate file: {state_path}\nwall time: {time.monotonic() - started:.0f} s")
         if not same:
             raise StageError("replay and the live node disagree")
         return 0

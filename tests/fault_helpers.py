@@ -236,9 +236,11 @@ def json_lines(text):
         line = line.strip()
         if line.startswith('{'):
             try:
-                out.append(json.loads(line))
+                record = json.loads(line)
             except ValueError:
-                pass
+                continue
+            if record.get('kind') != 'bridge_state':   # crossing lines (and node summaries) only
+                out.append(record)
     return out
 
 

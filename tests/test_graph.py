@@ -29,6 +29,7 @@ def graph_run(tmp_path_factory):
         assert wait_for_line(estimator, "estimating CP response", 30), group.report()
         # What a user watching live types (the real ros2cli where installed, else our launcher).
         echo = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_frequency", "--once"], "echo")
+        echo_state = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_state", "--once"], "echo_state")
         # Discovery on a loaded machine can take seconds: list again as a user would.
         for _ in range(5):
             listing = subprocess.run(["ros2", "topic", "list"], capture_output=True, text=True,
@@ -47,13 +48,18 @@ def graph_run(tmp_path_factory):
             time.sleep(0.1)
         echo.wait(timeout=30)
         echoed = echo.stdout()
+        echo_state.wait(timeout=30)
+        echoed_state = echo_state.stdout()
         recorder.stop(grace=20)
         estimator.stop(grace=20)
-        live = [json.loads(line) for line in reports.read_text().splitlines() if line.strip()]
+        lines = [json.loads(line) for line in reports.read_text().splitlines() if line.strip()]
+        live = [r for r in lines if r.get("kind") == "crossing"]
+        states = [r for r in lines if r.get("kind") == "bridge_state"]
         with open(recorder.out_path) as fh:
             recorded = [json.loads(line) for line in fh if line.startswith("{")][-1]
         return dict(published=published, recorded=recorded, live=live, bag=work / "bag",
-                    topics=listing.stdout.split(), echoed=echoed)
+                    topics=listing.stdout.split(), echoed=echoed, lines=lines, states=states,
+                    echoed_state=echoed_state)
 
 
 def test_live_f_cp_within_1_percent_of_fe_f1(graph_run):
@@ -71,6 +77,18 @@ def test_topics_can_be_listed_and_echoed(graph_run):
     assert echoed == pytest.approx(report["f_cp_hz"], rel=1e-12)
 
 
+def test_bridge_state_follows_the_crossing_live(graph_run):
+    """The fused per-bridge state is published on /cp/bridge_state (what a user echoes) and
+    written as the JSON line after the crossing's (contract v2)."""
+    assert [r["kind"] for r in graph_run["lines"]] == ["crossing", "bridge_state"]
+    (state,) = graph_run["states"]
+    assert state["bridge_id"] == "sim_bridge" and state["n_crossings"] == 1
+    # one crossing is not enough for a fused estimate: said so, not a number
+    assert state["valid"] is False and state["f1_hz"] is None and state["reason"]
+    assert "name: sim_bridge" in graph_run["echoed_state"], graph_run["echoed_state"]
+    assert "key: n_crossings" in graph_run["echoed_state"], graph_run["echoed_state"]
+
+
 def test_bag_holds_exactly_the_messages_published(graph_run):
     published = graph_run["published"]["published"]
     recorded = graph_run["recorded"]["counts"]
@@ -83,7 +101,8 @@ def test_replay_reproduces_the_live_report(graph_run):
     result = subprocess.run(["ros2", "run", "cp_estimator", "replay", str(graph_run["bag"]), "--json"],
                             capture_output=True, text=True, env=isolated_env(), timeout=120)
     assert result.returncode == 0, result.stderr
-    offline = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    offline = [r for r in (json.loads(line) for line in result.stdout.splitlines() if line.startswith("{"))
+               if r.get("kind") == "crossing"]
     (live,) = graph_run["live"]
     (again,) = offline
     for key in ("crossing_index", "f_cp_hz", "f_axle_hz", "f_body_hz", "n_samples", "t_enter", "t_exit", "valid"):

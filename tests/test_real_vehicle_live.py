@@ -24,7 +24,7 @@ def _reports(path):
     if not os.path.exists(path):
         return []
     with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+        return [r for r in map(json.loads, filter(str.strip, f)) if r.get('kind') != 'bridge_state']
 
 
 def _run(tmp_path, second_publisher):

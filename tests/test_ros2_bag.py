@@ -79,7 +79,8 @@ def test_play_into_the_live_estimator_gives_the_replay_reports(drive_bag, tmp_pa
     offline = subprocess.run(['ros2', 'run', 'cp_estimator', 'replay', str(bag), '--json'],
                              capture_output=True, text=True, env=isolated_env(), timeout=120)
     assert offline.returncode == 0, offline.stderr
-    want = [json.loads(ln) for ln in offline.stdout.splitlines() if ln.startswith('{')]
+    want = [r for r in (json.loads(ln) for ln in offline.stdout.splitlines() if ln.startswith('{'))
+            if r.get('kind') == 'crossing']
     assert len(want) == 1
     reports = tmp_path / 'live.jsonl'
     with ProcGroup(tmp_path) as group:
@@ -94,8 +95,8 @@ def test_play_into_the_live_estimator_gives_the_replay_reports(drive_bag, tmp_pa
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not (reports.exists() and reports.read_text().strip()):
             time.sleep(0.1)
-        live = [json.loads(ln) for ln in reports.read_text().splitlines() if ln.strip()] \
-            if reports.exists() else []
+        live = [r for r in (json.loads(ln) for ln in reports.read_text().splitlines() if ln.strip())
+                if r.get('kind') == 'crossing'] if reports.exists() else []
         assert len(live) == 1, group.report()
     for key in ('crossing_index', 'f_cp_hz', 'f_axle_hz', 'f_body_hz', 'n_samples', 't_enter',
                 't_exit', 'valid', 'speed_mps', 'bridge_id'):
