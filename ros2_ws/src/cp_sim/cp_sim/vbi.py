@@ -332,15 +332,15 @@ def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.nd
     rng = np.random.default_rng(sc.noise_seed)
     per = []
     for j in range(ax.n):
-        w_c = np.einsum("ki,ki->k", gb[j], Z[:, :nb])
-        acc_c = np.einsum("ki,ki->k", gb[j], A[:, :nb])
+        w_c = _row_dots(gb[j], Z, nb)       # Σ_i gb[k, i] Z[k, i] (einsum "ki,ki->k", compiled)
+        acc_c = _row_dots(gb[j], A, nb)
         cp_disp = w_c + kin.h_m[j]
         td, bd = ax.tyre_dofs[j], ax.body_dofs[j]
         if td >= 0:
             yW = Z[:, nb + td]
             P = ax.W[j] + ax.kT[j] * (cp_disp - yW)
             if ax.cT[j] != 0.0 and V is not None:
-                P = P + ax.cT[j] * (np.einsum("ki,ki->k", gb[j], V[:, :nb]) + kin.hdot_mps[j]
+                P = P + ax.cT[j] * (_row_dots(gb[j], V, nb) + kin.hdot_mps[j]
                                     - V[:, nb + td])
             axle = A[:, nb + td].copy()
         else:
@@ -438,8 +438,11 @@ class _Prepared:
         self.P = np.hstack([Ainv @ (self.c0 * M + self.c2 * C0), Ainv @ (self.c1 * M + C0), Ainv @ M])
         kin = kinematics(sc)
         self.kin = kin
-        gb = np.stack([bridge_fe.modal_rows(sc.bridge, mm.shapes_full, xc) for xc in kin.contact_x_m])
-        gb[~kin.contact_on_bridge] = 0.0
+        # φ(x_c) per step: Hermite cubics of the contact's element × the mode shapes at its
+        # four DOFs (bridge_fe.modal_rows, compiled: no (n, 4, nb) gather), 0 off the bridge
+        gb = np.empty((kin.contact_x_m.shape[0], kin.t_s.size, nb))
+        _contact_modal_rows(kin.contact_x_m, kin.contact_on_bridge, float(sc.bridge.length_m),
+                            int(sc.bridge.n_elements), np.ascontiguousarray(mm.shapes_full), gb)
         self.gb = gb                                         # (c, n, nb)
         self.mid_row = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, [0.5 * sc.bridge.length_m])[0]
         self.n = kin.t_s.size
@@ -573,3 +576,44 @@ def _solve_small(A, b):  # pragma: no cover
         for j in range(c + 1, n):
             acc -= A[c, j] * b[j]
         b[c] = acc / A[c, c]
+
+
+@numba.njit(cache=True)
+def _contact_modal_rows(xc, onb, length_m, n_el, shapes_full, out):  # pragma: no cover
+    """out[j, k, :] = φ(xc[j, k]) (0 where not onb[j, k]): bridge_fe.element_shape +
+    hermite_local + modal_rows, fused; xc, onb (c, n), shapes_full (n_dof, nb), out (c, n, nb)."""
+    nc, n = xc.shape
+    nb = out.shape[2]
+    le = length_m / n_el
+    for j in range(nc):
+        for k in range(n):
+            if not onb[j, k]:
+                for i in range(nb):
+                    out[j, k, i] = 0.0
+                continue
+            x = min(max(xc[j, k], 0.0), length_m)
+            e = min(int(x // le), n_el - 1)
+            s = (x - e * le) / le
+            s2 = s * s
+            s3 = s2 * s
+            n0 = 1 - 3 * s2 + 2 * s3
+            n1 = le * (s - 2 * s2 + s3)
+            n2 = 3 * s2 - 2 * s3
+            n3 = le * (-s2 + s3)
+            d = 2 * e
+            for i in range(nb):
+                out[j, k, i] = (n0 * shapes_full[d, i] + n1 * shapes_full[d + 1, i]
+                                + n2 * shapes_full[d + 2, i] + n3 * shapes_full[d + 3, i])
+
+
+@numba.njit(cache=True)
+def _row_dots(g, X, nb):  # pragma: no cover
+    """out[k] = Σ_{i < nb} g[k, i] X[k, i] for g (n, nb), X (n, ≥ nb) (any strides)."""
+    n = g.shape[0]
+    out = np.empty(n)
+    for k in range(n):
+        acc = 0.0
+        for i in range(nb):
+            acc += g[k, i] * X[k, i]
+        out[k] = acc
+    return out
