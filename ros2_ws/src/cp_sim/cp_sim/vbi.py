@@ -467,7 +467,7 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
         p = _Prepared(sc)
         m = p.m
         X = np.empty((p.n, 3 * m))
-        _integrate(p.P, p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
+        _integrate(_csr(p.P), _csr(p.Ainv[:, :p.nb]), p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
                    p.ax.cT, np.array(p.ax.tyre_dofs, dtype=np.int64), p.c0, p.c1, p.c2,
                    np.concatenate([p.z0, p.v0, p.a0]), X)
         Z, V, A = X[:, :m], X[:, m:2 * m], X[:, 2 * m:]
@@ -475,8 +475,19 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
     return out
 
 
+def _csr(A: np.ndarray):
+    """(indptr, indices, values) of the exact non-zeros of A, row by row in column order.
+    M, C0, K0 are block diagonal (diagonal modal block, vehicle block), so K̂0⁻¹ and P are
+    mostly zeros; the kernel walks only these entries, in the dense loop's order, so the sums
+    are the same bit for bit (a skipped term is an exact 0·x)."""
+    rows, cols = np.nonzero(A)
+    ptr = np.zeros(A.shape[0] + 1, dtype=np.int64)
+    np.add.at(ptr, rows + 1, 1)
+    return np.cumsum(ptr), cols.astype(np.int64), np.ascontiguousarray(A[rows, cols])
+
+
 @numba.njit(cache=True)
-def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
+def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
     """Newmark (γ = ½, β = ¼) with the rank-c Woodbury solve, one crossing, in place in X.
 
     Per step k (x = [z; v; a] of the previous step, g_j, u_j = K̂0⁻¹ g_j of this step):
@@ -484,8 +495,11 @@ def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pra
         z⁺ = y − U s,   (I + A GᵀU) s = A Gᵀ y,   A = diag(kT_j + 2cT_j/Δt)   (Woodbury)
         v⁺ = 2Δz/Δt − v,   a⁺ = 4Δz/Δt² − 4v/Δt − a
     with K̂0⁻¹ F_k = −Σ_j (W_j K̂0⁻¹[gb_j; 0] + u_j (kT_j h_j + cT_j ḣ_j)). For c = 1 this is
-    Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m).
+    Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m);
+    P and K̂0⁻¹[:, :nb] come as their non-zeros (``_csr``), K̂0⁻¹ dense for the tyre columns.
     """
+    p_ptr, p_idx, p_val = Pcsr
+    a_ptr, a_idx, a_val = Abcsr
     nc, n, nb = gb.shape
     m = Ainv.shape[0]
     m3 = 3 * m
@@ -510,15 +524,15 @@ def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pra
                 g[j, nb + td] = -1.0
             for i in range(m):
                 acc = 0.0
-                for l in range(nb):
-                    acc += Ainv[i, l] * gb[j, k, l]
+                for q in range(a_ptr[i], a_ptr[i + 1]):
+                    acc += a_val[q] * gb[j, k, a_idx[q]]
                 ub[j, i] = acc
                 u[j, i] = acc - Ainv[i, nb + td] if td >= 0 else acc
         # y = P x + K̂0⁻¹ F
         for i in range(m):
             acc = 0.0
-            for l in range(m3):
-                acc += P[i, l] * xo[l]
+            for q in range(p_ptr[i], p_ptr[i + 1]):
+                acc += p_val[q] * xo[p_idx[q]]
             for j in range(nc):
                 acc -= W[j] * ub[j, i] + u[j, i] * (kT[j] * h[j, k] + cT[j] * hdot[j, k])
             y[i] = acc
