@@ -19,13 +19,14 @@ import math
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 from cp_sim.study_config import YAML_KEYS, StudyConfig
-from cp_sim.study_scenarios import RUNOUT_M, noise_seed_for, scenario, simulate_figure_crossings
+from cp_sim.study_scenarios import RUNOUT_M, noise_seed_for, scenario
 
 PROG = "study"
 REFERENCE_WINDOW_M = 3.0      # survey pass processed over [−3, L + 3] m: filter ends off the bridge
@@ -393,14 +394,20 @@ class _Progress:
             sys.stderr.flush()
 
 
-def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
-    """Simulate and estimate the whole grid; returns {'records', 'summary', ...}."""
+def run_study(cfg: StudyConfig, progress: bool = True, while_pool_runs=None) -> dict:
+    """Simulate and estimate the whole grid; returns {'records', 'summary', ...}.
+
+    With worker processes the main process would only wait, so it runs
+    ``while_pool_runs()`` meanwhile (the study passes the paper figures, which need no grid
+    result); its return value is ``result['while_pool_runs']``. Each survey pass is its own
+    task, queued first; a batch is queued as soon as the survey passes of its road seeds are
+    in (from the pool's result thread), so no worker waits for the slowest survey pass."""
     refs_jobs = [(cfg, s) for s in cfg.seeds]
     batches = plan_batches(cfg)
     n_jobs = cfg.n_jobs
     pb = _Progress(len(refs_jobs) + len(batches), progress, "study")
     records: List[dict] = []
-    fig_crossings = None
+    side = None
     if n_jobs == 1:
         refs = {}
         for a in refs_jobs:
@@ -410,19 +417,51 @@ def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
         for v, items in batches:
             records.extend(_batch_job((cfg, v, items, refs)))
             pb.step()
+        side = while_pool_runs() if while_pool_runs is not None else None
     else:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+        refs: Dict[int, object] = {}
+        waiting = list(batches)
+        n_left = [len(batches)]
+        done = threading.Event()
+        failure: List[BaseException] = []
+
+        def fail(exc):
+            failure.append(exc)
+            done.set()
+
+        def on_batch(recs):  # pool result thread: one callback at a time
+            records.extend(recs)
+            pb.step()
+            n_left[0] -= 1
+            if n_left[0] == 0:
+                done.set()
+
+        def on_ref(res):
+            s, r = res
+            refs[s] = r
+            pb.step()
+            still = []
+            for v, items in waiting:
+                seeds = {it[3] for it in items}
+                if seeds <= refs.keys():
+                    pool.apply_async(_batch_job, ((cfg, v, items, {k: refs[k] for k in seeds}),),
+                                     callback=on_batch, error_callback=fail)
+                else:
+                    still.append((v, items))
+            waiting[:] = still
+
         with ctx.Pool(min(n_jobs, len(refs_jobs) + len(batches))) as pool:
-            fig_job = pool.apply_async(_figure_sims_job, (cfg,)) if cfg.figures else None
-            refs = {}
-            for s, r in pool.imap_unordered(_reference_job, refs_jobs):
-                refs[s] = r
-                pb.step()
-            args = [(cfg, v, items, {s: refs[s] for s in {it[3] for it in items}}) for v, items in batches]
-            for recs in pool.imap_unordered(_batch_job, args):
-                records.extend(recs)
-                pb.step()
-            fig_crossings = fig_job.get() if fig_job is not None else None
+            for a in refs_jobs:
+                pool.apply_async(_reference_job, (a,), callback=on_ref, error_callback=fail)
+            if not batches:
+                done.set()
+            try:
+                side = while_pool_runs() if while_pool_runs is not None else None
+            finally:
+                done.wait()
+        if failure:
+            raise failure[0]
     pb.close()
     records.sort(key=lambda r: (r["speed_mps"], -1 if r["damage_location"] is None else r["damage_location"],
                                 r["damage_depth"], r["seed"] if r["seed"] is not None else -1))
@@ -435,11 +474,7 @@ def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
     summary["method_pooled"] = pooled_summary(pooled)
     summary["cp_pooled_control"] = pooled_summary(pooled_cp)
     return {"records": records, "summary": summary, "references": refs, "pooled": pooled,
-            "figure_crossings": fig_crossings}
-
-
-def _figure_sims_job(cfg):
-    return simulate_figure_crossings(cfg)
+            "while_pool_runs": side}
 
 
 def _case_key(r):
@@ -544,12 +579,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sys.stderr.write(f"{PROG}: error: --out {out_dir}: cannot write there ({exc.strerror})\n")
         return 2
     show = not args.quiet
-    res = run_study(cfg, progress=show)
+
+    def paper_figures():
+        # the dedicated crossings and Figs 4-13 need no grid result: drawn while the
+        # workers run the grid (the main process would only wait)
+        from cp_sim import study_figures
+        return study_figures.paper_part(cfg, out_dir)
+
+    res = run_study(cfg, progress=show, while_pool_runs=paper_figures if cfg.figures else None)
     figures: List[str] = []
     if cfg.figures:
         from cp_sim import study_figures
         figures = study_figures.make_all(cfg, res["records"], res["summary"], res["references"], out_dir,
-                                         progress=show, crossings=res["figure_crossings"], pooled=res["pooled"])
+                                         progress=show, pooled=res["pooled"], paper=res["while_pool_runs"])
     wall = time.monotonic() - t_start
     doc = {
         "description": "CP drive-by parametric study (seed paper Figs 14-16) + road-reference method",

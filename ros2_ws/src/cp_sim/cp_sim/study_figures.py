@@ -416,13 +416,23 @@ def method_example(cfg, reference, c, out_dir, written) -> Dict[str, float]:
             "example_rms_cp": float(np.std(est.cp_acc_mps2)), "example_rms_residual": float(np.std(resid))}
 
 
-def make_all(cfg, records, summary, references, out_dir, progress=True, crossings=None, pooled=None) -> List[str]:
+def paper_part(cfg, out_dir, crossings=None):
+    """The dedicated crossings and the paper figures (no grid result needed):
+    (crossings, written, numbers), for ``make_all(paper=...)``."""
     written: List[str] = []
-    if progress:
-        sys.stderr.write("study: figures ...\n")
     if crossings is None:
         crossings = simulate_figure_crossings(cfg)
     nums = paper_figures(cfg, crossings, out_dir, written)
+    return crossings, written, nums
+
+
+def make_all(cfg, records, summary, references, out_dir, progress=True, crossings=None, pooled=None,
+             paper=None) -> List[str]:
+    """Every figure; ``paper`` = a ``paper_part`` result already drawn (else drawn here)."""
+    if progress:
+        sys.stderr.write("study: figures ...\n")
+    crossings, written, nums = paper if paper is not None else paper_part(cfg, out_dir, crossings)
+    written, nums = list(written), dict(nums)
     grid_figures(cfg, records, summary, (pooled or {}).get("all_speeds", []), out_dir, written)
     ref = references.get(cfg.seeds[0]) if references else None
     if ref is not None:
