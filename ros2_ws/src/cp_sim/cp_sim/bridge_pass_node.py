@@ -82,6 +82,85 @@ _STREAM_TOPICS = {
 }
 
 
+#: messages pre-packed at a time per stream (bounded memory: ~1.4 MB of Imu CDR)
+PACK_CHUNK = 4096
+
+#: bytes from the END of each kind's CDR message to its float64 fields (fixed layouts of
+#: cp_msgs_py's writers: Imu z / x,y,z before the 9 acceleration covariances; PointStamped
+#: x before y, z; NavSatFix lat, lon before alt, 9 covariances and the covariance type)
+_FIELDS_FROM_END = {'z': (80,), 'xyz': (96, 88, 80), 'position': (24,), 'fix': (97, 89)}
+
+
+class PrePacked:
+    """The CDR bytes of one stream's messages, made ``PACK_CHUNK`` at a time with numpy:
+    message 0 from the writer as the template, the stamp (sec, nanosec) and the values
+    written into their fixed offsets, then cut into one bytes object per message. The hot
+    loop then only publishes. Each chunk's first and last message are compared with the
+    writer's own bytes (``packer(j)``); a difference (another layout) falls back to packing
+    one message at a time, so the bytes on the wire are the writer's either way."""
+
+    def __init__(self, kind: str, packer, stamps_ns, columns):
+        self.packer, self.n = packer, len(stamps_ns)
+        self.base, self.chunk = -1, []
+        self.cols = None
+        if self.n == 0 or kind not in _FIELDS_FROM_END:
+            return
+        first = packer(0)
+        size = len(first)
+        names = [f'v{i}' for i in range(len(columns))]
+        self.dtype = np.dtype({'names': ['sec', 'nsec'] + names,
+                               'formats': ['<i4', '<u4'] + ['<f8'] * len(columns),
+                               'offsets': [4, 8] + [size - o for o in _FIELDS_FROM_END[kind]],
+                               'itemsize': size})
+        self.template = np.frombuffer(first, dtype=np.uint8)
+        self.stamps = np.asarray(stamps_ns, dtype=np.int64)
+        self.cols = [np.asarray(c, dtype=np.float64) for c in columns]
+        self.names = names
+
+    def chunk_at(self, i: int):
+        """(index of the chunk's first message, list of CDR bytes) of the chunk holding i."""
+        b = (i // PACK_CHUNK) * PACK_CHUNK
+        if b != self.base:
+            self.base, self.chunk = b, self._make(b, min(self.n, b + PACK_CHUNK))
+        return b, self.chunk
+
+    def _make(self, lo: int, hi: int) -> list:
+        if self.cols is not None:
+            # raw bytes tiled (a structured copy would not keep the bytes between the
+            # fields), the fields written through a structured view of them
+            buf = np.tile(self.template, hi - lo)
+            rec = buf.view(self.dtype)
+            rec['sec'], rec['nsec'] = np.divmod(self.stamps[lo:hi], stamps.NS_PER_S)
+            for name, col in zip(self.names, self.cols):
+                rec[name] = col[lo:hi]
+            raw, size = buf.tobytes(), self.dtype.itemsize
+            out = [raw[q:q + size] for q in range(0, len(raw), size)]
+            if out[0] == self.packer(lo) and out[-1] == self.packer(hi - 1):
+                return out
+            self.cols = None
+        return [self.packer(j) for j in range(lo, hi)]
+
+
+def _raw_publisher(pub):
+    """fn(list of bytes) publishing each as raw CDR. rclpy's ``Publisher.publish`` enters
+    the handle's context and type-checks once per message (half its ~3 us); here that is
+    done once per batch through the C publisher's ``publish_raw`` (rclpy Jazzy's private
+    attribute; without it, plain ``publish``)."""
+    c_pub = getattr(pub, '_Publisher__publisher', None)
+    raw = getattr(c_pub, 'publish_raw', None)
+    if raw is None:
+        def publish_all(msgs):
+            for b in msgs:
+                pub.publish(b)
+        return publish_all
+
+    def publish_all(msgs):
+        with pub.handle:
+            for b in msgs:
+                raw(b)
+    return publish_all
+
+
 class BridgePass(Node):
     """Declares the table's parameters, then publishes passes from :meth:`run`."""
 
@@ -225,7 +304,7 @@ class BridgePass(Node):
         return True
 
     def _packer(self, st: sim.Stream):
-        """fn(j) -> CDR bytes of message j of a stream (plain Python in the hot loop)."""
+        """fn(j) -> CDR bytes of message j of a stream (the writers of cp_msgs_py)."""
         if st.kind in ('z', 'xyz'):
             w = imu.ImuCdrWriter(_STREAM_TOPICS[st.key][2], st.noise_var)
             s = st.stamps_ns
@@ -240,12 +319,18 @@ class BridgePass(Node):
         pack, s, (lat, lon) = self.fix_writer.pack, st.stamps_ns, st.values
         return lambda j: pack(s[j], lat[j], lon[j])
 
+    def _prepacked(self, st: sim.Stream) -> PrePacked:
+        cols = list(st.values)
+        if st.kind == 'z':   # the writer sends z + g (REP-145 specific force)
+            cols = [np.asarray(cols[0], dtype=np.float64) + topics.STANDARD_GRAVITY]
+        return PrePacked(st.kind, self._packer(st), st.stamps_ns, cols)
+
     def _publish_pass(self, k: int, sc, data: sim.PassData, start_ns: int) -> None:
         cfg, log = self.cfg, self.get_logger()
         n = len(data.t_s)
         plan = sim.plan_streams(cfg, data, k, start_ns, self.biases_m[k], self.offsets_m[k])
-        # (publish fn, packer, instants, count); the hot loop is CDR packing + publish
-        work = [(self.pubs[st.key].publish, self._packer(st), st.t_s, len(st.t_s))
+        # (publish fn, pre-packed CDR bytes, instants, count); the hot loop only publishes
+        work = [(_raw_publisher(self.pubs[st.key]), self._prepacked(st), st.t_s, len(st.t_s))
                 for st in plan]
         cursor = [0] * len(work)
         factor = self.rate_factor
@@ -258,7 +343,7 @@ class BridgePass(Node):
             now = time.monotonic()
             sim_due = (now - t0) * factor
             pending = False
-            for w, (pub, pack, t_s, m) in enumerate(work):
+            for w, (publish_all, packed, t_s, m) in enumerate(work):
                 i = cursor[w]
                 if i >= m:
                     continue
@@ -266,8 +351,12 @@ class BridgePass(Node):
                 if lag > self.late_s_max:
                     self.late_s_max = lag
                 due = min(m, int(np.searchsorted(t_s, sim_due, side='right')), i + max_batch)
-                for j in range(i, due):
-                    pub(pack(j))
+                j = i
+                while j < due:
+                    base, chunk = packed.chunk_at(j)
+                    stop = min(due, base + len(chunk))
+                    publish_all(chunk[j - base:stop - base])
+                    j = stop
                 cursor[w] = due
                 pending |= due < m
             if now >= next_log:
