@@ -118,3 +118,18 @@ def test_shipped_config_is_the_default_grid():
 def test_help_exits_0(capsys):
     assert study.main(["--help"]) == 0
     assert "results.json" in capsys.readouterr().out
+
+
+def test_worker_pool_gives_the_serial_results(tiny, tmp_path):
+    """--jobs 2 (survey passes as tasks, batches queued by the pool's result thread, the
+    paper figures drawn by the main process meanwhile) writes what --jobs 1 writes."""
+    _, out1 = tiny
+    rc = study.main(["--out", str(tmp_path), "--speeds", "2,8", "--depths", "0,0.4", "--locations", "0.5",
+                     "--seeds", "0", "--jobs", "2", "--quiet"])
+    assert rc == 0
+    a = json.loads((out1 / "results.json").read_text())
+    b = json.loads((tmp_path / "results.json").read_text())
+    assert a["records"] == b["records"]
+    assert a["summary"] == b["summary"]
+    assert a["figures"] == b["figures"]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted(a["figures"])
