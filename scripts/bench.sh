@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # `make bench`: every benchmark, one JSON document on stdout ({"headline": ..., "benches": ...}).
 # Runs inside the sourced environment (.venv + ros2_ws/install/setup.bash); progress and the
-# benches' own logs go to stderr. Total ~4-5 min on the 2-core dev machine.
+# benches' own logs go to stderr. Total ~7-9 min on the 2-core dev machine.
+# headline.issue = the performance issue's table: per figure target, before (as filed) and
+# measured (medians of the benches below; the dense solver is timed in the same bench_sim run).
 #   BENCH_QUICK=1 make bench     shorter graph runs (1 RTF-1 run + quick passes)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -26,7 +28,9 @@ GRAPH_ARGS=(--runs 2)
 TRANSPORT_ARGS=(--quick --subscriber listener)  # the textbook subscriber: bench_graph --ablations
 if [ "${BENCH_QUICK:-0}" = 1 ]; then GRAPH_ARGS=(--runs 1 --quick); TRANSPORT_ARGS=(--quick --subscriber listener); fi
 
-run sim        60  python bench/bench_sim.py --quick
+run sim       180  python bench/bench_sim.py --quick
+run study     240  python bench/bench_study.py
+run publish   180  python bench/bench_publish.py --quick --reps 2
 run pipeline   60  python bench/bench_pipeline.py
 run transport 150  python bench/bench_transport.py "${TRANSPORT_ARGS[@]}"
 run recorder  120  python bench/bench_recorder.py --quick
@@ -37,7 +41,7 @@ python - "$OUT" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 benches, meta = {}, {}
-for name in ('sim', 'pipeline', 'transport', 'recorder', 'replay', 'graph'):
+for name in ('sim', 'study', 'publish', 'pipeline', 'transport', 'recorder', 'replay', 'graph'):
     if not os.path.exists(os.path.join(out, name + '.rc')):
         continue
     rc, wall = open(os.path.join(out, name + '.rc')).read().split()
@@ -64,11 +68,56 @@ def get(d, *path):
         d = d[p]
     return d
 
-h = {}
 s = benches.get('sim', {})
+st = benches.get('study', {})
+pb = benches.get('publish', {})
+gh = get(benches.get('graph'), 'headline') or {}
+single_s = get(s, 'single', 'warm_s')
+dense_s = get(s, 'dense_yardstick', 'default_crossing_s_scaled')
+issue = {
+    'single_crossing_simulate_s': {
+        'what': 'one default 2 m/s crossing (30 k steps), simulate(), median (bench_sim)',
+        'target': 0.05, 'target_ratio_vs_dense': 30, 'before': 0.24, 'before_ratio_vs_dense': 6,
+        'measured': single_s,
+        'measured_ratio_vs_dense': get(s, 'dense_yardstick', 'ratio_dense_over_simulate_warm'),
+        'dense_yardstick': {'steps_per_s': get(s, 'dense_yardstick', 'steps_per_s'),
+                            'default_crossing_s': dense_s},
+        'cold_caches_s': get(s, 'single', 'cold_s'),
+        'cold_ratio_vs_dense': get(s, 'dense_yardstick', 'ratio_dense_over_simulate_cold'),
+        'first_call_fresh_process_s': get(s, 'first_call'),
+        'stages_cold_s': get(s, 'single', 'stages_cold_s')},
+    'default_study_s': {
+        'what': 'study --out DIR, default grid, figures included, fresh process (bench_study)',
+        'target': 10, 'before': '23-27', 'measured': get(st, 'this', 'wall_s_median'),
+        'cpu_s': get(st, 'this', 'cpu_s_median')},
+    'batch_100_steps_per_s': {
+        'what': '100 crossings through simulate_batch, all in, caches cleared (bench_sim)',
+        'target': 1000000, 'before': 256000, 'measured': get(s, 'batch', 'steps_per_s'),
+        'loop_only': get(s, 'batch', 'loop_only_steps_per_s'), 'stages_s': get(s, 'batch', 'stages_s')},
+    'replay_demo_bag_x_real_time': {
+        'what': 'replay of a recorded crossing bag as a fresh process (bench_graph); '
+                'in-process replay_bag (bench_replay)',
+        'target': 100, 'before': 24, 'measured': gh.get('replay_x_realtime_process'),
+        'in_process_median': get(benches.get('replay'), 'x_real_time_median')},
+    'exit_to_report_latency_ms': {
+        'what': 'exit position published -> crossing report received, live graph at RTF 1 (bench_graph)',
+        'target': '<= 30 quiet, <= 100 under load', 'before': '90-99 quiet',
+        'measured': gh.get('exit_to_report_latency_ms')},
+    'highest_lossless_rtf': {
+        'what': 'highest lossless real-time factor, bridge_pass -> recommended raw subscriber '
+                '(bench_transport sweep 1,2,3,5,8,13,...)',
+        'target': 10, 'before': 6, 'before_simulator_ceiling': 6.8,
+        'measured': get(t, 'subscribers', 'listener', 'highest_lossless_rtf')
+                    if (t := benches.get('transport', {})) else None,
+        'graph_sweep': gh.get('highest_lossless_rtf'),
+        'simulator_ceiling': {'no_subscriber': get(pb, 'headline', 'highest_rtf_no_subscriber'),
+                              'one_raw_subscriber': get(pb, 'headline', 'highest_rtf_raw_subscriber'),
+                              'one_raw_subscriber_lossless': get(pb, 'headline', 'raw_subscriber_lossless')}},
+}
+h = {'issue': issue}
 h['sim_steps_per_s'] = {'single': get(s, 'single', 'steps_per_s'),
                         'batch': get(s, 'batch', 'steps_per_s'),
-                        'targets': {'single': 50000, 'batch': 200000}}
+                        'targets': {'single': 600000, 'batch': 1000000}}
 p = benches.get('pipeline', {})
 h['pipeline_s_per_crossing'] = {'median': get(p, 'default', 'median_s'),
                                 'max': get(p, 'default', 'max_s'),
