@@ -211,8 +211,26 @@ def _reference_job(args):
     return seed, ref
 
 
-def analyse_crossing(c, reference, cfg: StudyConfig) -> dict:
-    """All estimates of one simulated crossing (only the on-bridge samples are used)."""
+def _low_passed_profile(c, cache: Optional[dict]):
+    """low_pass of the true road input on the bridge. It is the same for every damage case of
+    a road seed at one speed, so a batch filters it once: ``cache`` maps seed -> (input,
+    output), reused only when the input is equal (bit for bit)."""
+    from cp_estimator.derivatives import low_pass
+    x = c.profile_acc_mps2[c.on_bridge]
+    if cache is None:
+        return low_pass(x, c.fs_hz)
+    key = (c.scenario.road.seed if c.scenario.road is not None else None, c.fs_hz)
+    hit = cache.get(key)
+    if hit is not None and np.array_equal(hit[0], x):
+        return hit[1]
+    out = low_pass(x, c.fs_hz)
+    cache[key] = (x, out)
+    return out
+
+
+def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dict] = None) -> dict:
+    """All estimates of one simulated crossing (only the on-bridge samples are used);
+    ``profile_cache`` (a dict per batch) shares the filtered road input between cases."""
     from cp_estimator.derivatives import low_pass
     from cp_estimator.multi_crossing import (RoadSubtractionConfig, band_of, identify_with_reference,
                                              speed_aware_spectrum)
@@ -229,7 +247,7 @@ def analyse_crossing(c, reference, cfg: StudyConfig) -> dict:
                f_ceiling_bridge_truth_hz=nan, ceiling_bridge_truth_valid=False,
                f_ceiling_road_removed_hz=nan, ceiling_road_removed_valid=False,
                rms_residual_mps2=nan)
-    prof = low_pass(c.profile_acc_mps2[m], fs)
+    prof = _low_passed_profile(c, profile_cache)
     bridge = c.bridge_acc_at_contact_mps2[m]
     if est.cp_acc_mps2.size:
         cp = est.cp_acc_mps2
@@ -288,8 +306,9 @@ def _batch_job(args):
     scs = [scenario(cfg, speed, loc, depth, seed, noise_seed_for(seed, speed, ci)) for ci, loc, depth, seed in items]
     crossings = simulate_batch(scs)
     recs = []
+    profile_cache: dict = {}
     for c, (ci, loc, depth, seed) in zip(crossings, items):
-        r = analyse_crossing(c, refs.get(seed), cfg)
+        r = analyse_crossing(c, refs.get(seed), cfg, profile_cache)
         if loc is None:
             r["damage_location"] = None
         recs.append(r)

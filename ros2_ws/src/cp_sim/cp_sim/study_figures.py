@@ -63,7 +63,9 @@ def _mark(ax, f1, extra=True, label=True):
 
 def _save(fig, out_dir, name, written):
     path = os.path.join(out_dir, name)
-    fig.savefig(path, dpi=DPI)
+    # zlib level 1: the same pixels as the default level 6, ~10 % larger files, and
+    # ~20 % of savefig's time less
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     written.append(name)
 
