@@ -30,7 +30,9 @@ offset makes a stamp negative. The same road profile (``road_seed``) is used on 
 pass - it is the same pavement; the noise differs per pass (``noise_seed + pass index``).
 
 Pacing: every ``batch_period_s`` the node publishes all messages that are due, so timing
-is batch-accurate (5 ms), not per-sample. ``real_time_factor`` 1 = real time, > 1
+is batch-accurate (5 ms), not per-sample. The messages are CDR bytes pre-packed 4096 at a
+time (numpy, checked against the cp_msgs_py writers) and published raw in batches, so the
+hot loop is the publish call itself (bench/bench_publish.py). ``real_time_factor`` 1 = real time, > 1
 faster; 0 = "as fast as subscribers take without loss". A publisher cannot see that
 from DDS (a reliable reader acknowledges what reached its history, not what the
 application took), so 0 runs at ``lossless_rate_factor`` x real time: default 4, half of

@@ -7,8 +7,10 @@ disk, 2 % noise, 2 % damping. Every crossing goes through the product's own esti
 road-reference method of ``cp_estimator.multi_crossing`` (one 0.5 m/s survey pass per road
 realisation). Writes DIR/results.json and the figures (PNG).
 
-Work is split into batches of crossings at one speed (``simulate_batch`` vectorises each
-batch) spread over ``--jobs`` processes.
+Work is split into batches of crossings at one speed and seed-major (the crossings of a
+road seed share its contact kinematics) spread over ``--jobs`` processes; the survey passes
+are tasks of their own, each batch is queued as soon as its seeds' references are in, and
+the main process draws the paper figures (dedicated crossings) while the workers run.
 """
 from __future__ import annotations
 

@@ -21,7 +21,10 @@ of a constant matrix. Because the speed is constant the contact kinematics g_k, 
 known before integrating, so Sherman–Morrison with K̂0⁻¹ precomputed turns each step into
 a few small matvecs. The step loop is one numba-compiled kernel (``_integrate``, cached
 on disk; ≈ 1.3 s to compile once): measured on the default 2 m/s crossing 2.6 M steps/s
-against 0.27 M for the former numpy loop (bench/bench_sim.py).
+against 0.27 M for the former numpy loop (bench/bench_sim.py). M, C0 and K0 are block
+diagonal (diagonal modal block + vehicle block), so the kernel walks only the exact non-zeros
+of P and K̂0⁻¹ (``_csr``; same sums bit for bit), and the contact mode rows φ(x_c) are one
+compiled pass too (``_contact_modal_rows``).
 
 Several axles (vehicle.HalfCar: two contacts, the rear axle at x − wheelbase in the front
 wheel's track) add one such term per contact j: K̂_k = K̂0 + G_k A G_kᵀ with
