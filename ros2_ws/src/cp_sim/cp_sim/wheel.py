@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
+import numba
 import numpy as np
 
 WHEEL_MODELS = ("point", "patch", "disk")
@@ -188,6 +189,11 @@ class Envelope:
         if x.size and (u.min() < -1e-9 or u.max() > n - 1 + 1e-9):
             raise ValueError(f"x outside the tabulated envelope [{self.x0_m:.3f}, "
                              f"{self.x0_m + (n - 1) * dx:.3f}] m")
+        if x.size >= 256:   # compiled, the same operations in the same order: same bits
+            h, d1, d2, xc = (np.empty_like(x) for _ in range(4))
+            _hermite5_contact(x, float(self.x0_m), float(dx), float(self.radius_m), self.h_m,
+                              self.dh_dx, self.d2h_dx2_per_m, h, d1, d2, xc)
+            return Contact(h, d1, d2, xc)
         i = np.clip(u.astype(np.intp), 0, n - 2)
         t = u - i
         p0, p1 = self.h_m[i], self.h_m[i + 1]
@@ -223,3 +229,34 @@ def disk_envelope(wheel: Wheel, profile, x_lo_m: float, x_hi_m: float,
     xg = x_lo_m + dx * np.arange(n)
     c = contact(wheel, profile, xg)
     return Envelope(float(x_lo_m), dx, 0.5 * wheel.diameter_m, c.h_m, c.dh_dx, c.d2h_dx2_per_m)
+
+
+@numba.njit(cache=True)
+def _hermite5_contact(x, x0, dx, R, hp, dhp, d2hp, h, d1o, d2o, xco):  # pragma: no cover
+    """Envelope.contact's quintic Hermite, one sample at a time (its numpy expressions
+    verbatim, so every sample gets the same floating-point operations)."""
+    n = hp.size
+    for k in range(x.size):
+        u = (x[k] - x0) / dx
+        i = min(max(int(u), 0), n - 2)
+        t = u - i
+        p0, p1 = hp[i], hp[i + 1]
+        m0, m1 = dhp[i] * dx, dhp[i + 1] * dx
+        a0, a1 = d2hp[i] * dx * dx, d2hp[i + 1] * dx * dx
+        t2 = t * t
+        t3 = t2 * t
+        t4 = t3 * t
+        t5 = t4 * t
+        hv = ((1 - 10 * t3 + 15 * t4 - 6 * t5) * p0 + (t - 6 * t3 + 8 * t4 - 3 * t5) * m0
+              + (0.5 * t2 - 1.5 * t3 + 1.5 * t4 - 0.5 * t5) * a0 + (0.5 * t3 - t4 + 0.5 * t5) * a1
+              + (-4 * t3 + 7 * t4 - 3 * t5) * m1 + (10 * t3 - 15 * t4 + 6 * t5) * p1)
+        d1 = ((-30 * t2 + 60 * t3 - 30 * t4) * (p0 - p1) + (1 - 18 * t2 + 32 * t3 - 15 * t4) * m0
+              + (t - 4.5 * t2 + 6 * t3 - 2.5 * t4) * a0 + (1.5 * t2 - 4 * t3 + 2.5 * t4) * a1
+              + (-12 * t2 + 28 * t3 - 15 * t4) * m1) / dx
+        d2 = ((-60 * t + 180 * t2 - 120 * t3) * (p0 - p1) + (-36 * t + 96 * t2 - 60 * t3) * m0
+              + (1 - 9 * t + 18 * t2 - 10 * t3) * a0 + (3 * t - 12 * t2 + 10 * t3) * a1
+              + (-24 * t + 84 * t2 - 60 * t3) * m1) / (dx * dx)
+        h[k] = hv
+        d1o[k] = d1
+        d2o[k] = d2
+        xco[k] = x[k] + R * d1 / np.sqrt(1.0 + d1 * d1)
