@@ -612,7 +612,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if cfg.figures:
         from cp_sim import study_figures
         figures = study_figures.make_all(cfg, res["records"], res["summary"], res["references"], out_dir,
-                                         progress=show, pooled=res["pooled"], paper=res["while_pool_runs"])
+                                         progress=show, pooled=res["pooled"], paper=res["while_pool_runs"],
+                                         helper_process=cfg.n_jobs > 1)
     wall = time.monotonic() - t_start
     doc = {
         "description": "CP drive-by parametric study (seed paper Figs 14-16) + road-reference method",

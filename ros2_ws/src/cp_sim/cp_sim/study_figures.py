@@ -6,6 +6,7 @@ paper does before its parametric study; Figs 14–16 and the method figures use 
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import sys
 from typing import Dict, List, Optional
@@ -252,9 +253,12 @@ def _line(ax, dmap, depths, **kw):
     ax.plot(100 * np.asarray(depths), y, **kw)
 
 
-def grid_figures(cfg, records, summary, pooled_cases, out_dir, written):
+def grid_figures(cfg, records, summary, pooled_cases, out_dir, written, part=None):
+    """Figs 14-18 from the grid; ``part`` "damage" = Figs 14-16 only, "speed" = 17-18 only."""
     locs = sorted({r["damage_location"] for r in records if r["damage_location"] is not None})
     speeds = sorted({r["speed_mps"] for r in records})
+    if part == "speed":
+        locs = []
 
     # Fig 14: 1 and 7 m/s
     sp14 = [v for v in (1.0, 7.0) if v in speeds] or speeds[:2]
@@ -328,6 +332,8 @@ def grid_figures(cfg, records, summary, pooled_cases, out_dir, written):
         fig.tight_layout()
         _save(fig, out_dir, name.replace(".png", "_zoom.png"), written)
 
+    if part == "damage":
+        return
     # Success rate by speed
     ps = summary["per_speed"]
     v = [p["speed_mps"] for p in ps]
@@ -428,17 +434,36 @@ def paper_part(cfg, out_dir, crossings=None):
     return crossings, written, nums
 
 
+def _speed_figures(cfg, records, summary, pooled_cases, out_dir, ref, fig19):
+    """Figs 17-18 and the method example (Fig 19): (names written, numbers)."""
+    written: List[str] = []
+    grid_figures(cfg, records, summary, pooled_cases, out_dir, written, part="speed")
+    nums = method_example(cfg, ref, fig19, out_dir, written) if ref is not None else {}
+    return written, nums
+
+
 def make_all(cfg, records, summary, references, out_dir, progress=True, crossings=None, pooled=None,
-             paper=None) -> List[str]:
-    """Every figure; ``paper`` = a ``paper_part`` result already drawn (else drawn here)."""
+             paper=None, helper_process=False) -> List[str]:
+    """Every figure; ``paper`` = a ``paper_part`` result already drawn (else drawn here);
+    ``helper_process``: draw Figs 17-19 in a forked process meanwhile (same files)."""
     if progress:
         sys.stderr.write("study: figures ...\n")
     crossings, written, nums = paper if paper is not None else paper_part(cfg, out_dir, crossings)
     written, nums = list(written), dict(nums)
-    grid_figures(cfg, records, summary, (pooled or {}).get("all_speeds", []), out_dir, written)
+    pooled_cases = (pooled or {}).get("all_speeds", [])
     ref = references.get(cfg.seeds[0]) if references else None
-    if ref is not None:
-        nums.update(method_example(cfg, ref, crossings["fig19"], out_dir, written))
+    args = (cfg, records, summary, pooled_cases, out_dir, ref, crossings["fig19"])
+    if helper_process and "fork" in mp.get_all_start_methods():
+        # Figs 17-19 in a forked helper while this process draws Figs 14-16
+        with mp.get_context("fork").Pool(1) as pool:
+            rest = pool.apply_async(_speed_figures, args)
+            grid_figures(cfg, records, summary, pooled_cases, out_dir, written, part="damage")
+            more, extra = rest.get()
+    else:
+        grid_figures(cfg, records, summary, pooled_cases, out_dir, written, part="damage")
+        more, extra = _speed_figures(*args)
+    written += more
+    nums.update(extra)
     summary["figure_numbers"] = {k: (None if v is None or not np.isfinite(v) else round(float(v), 6))
                                  for k, v in nums.items()}
     return written
