@@ -76,7 +76,9 @@ single_s = get(s, 'single', 'warm_s')
 dense_s = get(s, 'dense_yardstick', 'default_crossing_s_scaled')
 issue = {
     'single_crossing_simulate_s': {
-        'what': 'one default 2 m/s crossing (30 k steps), simulate(), median (bench_sim)',
+        'what': 'one default 2 m/s crossing (30 k steps), simulate(), median (bench_sim); measured = '
+                'the scenario again (module caches hit, as the issue\'s before was measured), '
+                'cold_caches_s = a scenario never seen (road envelope tabulated: most of it)',
         'target': 0.05, 'target_ratio_vs_dense': 30, 'before': 0.24, 'before_ratio_vs_dense': 6,
         'measured': single_s,
         'measured_ratio_vs_dense': get(s, 'dense_yardstick', 'ratio_dense_over_simulate_warm'),
