@@ -7,8 +7,10 @@ disk, 2 % noise, 2 % damping. Every crossing goes through the product's own esti
 road-reference method of ``cp_estimator.multi_crossing`` (one 0.5 m/s survey pass per road
 realisation). Writes DIR/results.json and the figures (PNG).
 
-Work is split into batches of crossings at one speed (``simulate_batch`` vectorises each
-batch) spread over ``--jobs`` processes.
+Work is split into batches of crossings at one speed and seed-major (the crossings of a
+road seed share its contact kinematics) spread over ``--jobs`` processes; the survey passes
+are tasks of their own, each batch is queued as soon as its seeds' references are in, and
+the main process draws the paper figures (dedicated crossings) while the workers run.
 """
 from __future__ import annotations
 
@@ -19,13 +21,14 @@ import math
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 from cp_sim.study_config import YAML_KEYS, StudyConfig
-from cp_sim.study_scenarios import RUNOUT_M, noise_seed_for, scenario, simulate_figure_crossings
+from cp_sim.study_scenarios import RUNOUT_M, noise_seed_for, scenario
 
 PROG = "study"
 REFERENCE_WINDOW_M = 3.0      # survey pass processed over [−3, L + 3] m: filter ends off the bridge
@@ -45,7 +48,7 @@ Flags override the --config YAML (keys: %s).
 
 _EPILOG = """\
 examples:
-  study --out /tmp/study                       # the default grid (~1-2 min on 2 cores)
+  study --out /tmp/study                       # the default grid (~11 s on 2 idle cores)
   study --out /tmp/s --speeds 1,7 --depths 0,0.2,0.4 --locations 0.5 --seeds 0
   study --out /tmp/s --config $(ros2 pkg prefix cp_sim)/share/cp_sim/config/study.yaml
 """
@@ -210,8 +213,26 @@ def _reference_job(args):
     return seed, ref
 
 
-def analyse_crossing(c, reference, cfg: StudyConfig) -> dict:
-    """All estimates of one simulated crossing (only the on-bridge samples are used)."""
+def _low_passed_profile(c, cache: Optional[dict]):
+    """low_pass of the true road input on the bridge. It is the same for every damage case of
+    a road seed at one speed, so a batch filters it once: ``cache`` maps seed -> (input,
+    output), reused only when the input is equal (bit for bit)."""
+    from cp_estimator.derivatives import low_pass
+    x = c.profile_acc_mps2[c.on_bridge]
+    if cache is None:
+        return low_pass(x, c.fs_hz)
+    key = (c.scenario.road.seed if c.scenario.road is not None else None, c.fs_hz)
+    hit = cache.get(key)
+    if hit is not None and np.array_equal(hit[0], x):
+        return hit[1]
+    out = low_pass(x, c.fs_hz)
+    cache[key] = (x, out)
+    return out
+
+
+def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dict] = None) -> dict:
+    """All estimates of one simulated crossing (only the on-bridge samples are used);
+    ``profile_cache`` (a dict per batch) shares the filtered road input between cases."""
     from cp_estimator.derivatives import low_pass
     from cp_estimator.multi_crossing import (RoadSubtractionConfig, band_of, identify_with_reference,
                                              speed_aware_spectrum)
@@ -228,7 +249,7 @@ def analyse_crossing(c, reference, cfg: StudyConfig) -> dict:
                f_ceiling_bridge_truth_hz=nan, ceiling_bridge_truth_valid=False,
                f_ceiling_road_removed_hz=nan, ceiling_road_removed_valid=False,
                rms_residual_mps2=nan)
-    prof = low_pass(c.profile_acc_mps2[m], fs)
+    prof = _low_passed_profile(c, profile_cache)
     bridge = c.bridge_acc_at_contact_mps2[m]
     if est.cp_acc_mps2.size:
         cp = est.cp_acc_mps2
@@ -287,8 +308,9 @@ def _batch_job(args):
     scs = [scenario(cfg, speed, loc, depth, seed, noise_seed_for(seed, speed, ci)) for ci, loc, depth, seed in items]
     crossings = simulate_batch(scs)
     recs = []
+    profile_cache: dict = {}
     for c, (ci, loc, depth, seed) in zip(crossings, items):
-        r = analyse_crossing(c, refs.get(seed), cfg)
+        r = analyse_crossing(c, refs.get(seed), cfg, profile_cache)
         if loc is None:
             r["damage_location"] = None
         recs.append(r)
@@ -393,14 +415,20 @@ class _Progress:
             sys.stderr.flush()
 
 
-def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
-    """Simulate and estimate the whole grid; returns {'records', 'summary', ...}."""
+def run_study(cfg: StudyConfig, progress: bool = True, while_pool_runs=None) -> dict:
+    """Simulate and estimate the whole grid; returns {'records', 'summary', ...}.
+
+    With worker processes the main process would only wait, so it runs
+    ``while_pool_runs()`` meanwhile (the study passes the paper figures, which need no grid
+    result); its return value is ``result['while_pool_runs']``. Each survey pass is its own
+    task, queued first; a batch is queued as soon as the survey passes of its road seeds are
+    in (from the pool's result thread), so no worker waits for the slowest survey pass."""
     refs_jobs = [(cfg, s) for s in cfg.seeds]
     batches = plan_batches(cfg)
     n_jobs = cfg.n_jobs
     pb = _Progress(len(refs_jobs) + len(batches), progress, "study")
     records: List[dict] = []
-    fig_crossings = None
+    side = None
     if n_jobs == 1:
         refs = {}
         for a in refs_jobs:
@@ -410,19 +438,51 @@ def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
         for v, items in batches:
             records.extend(_batch_job((cfg, v, items, refs)))
             pb.step()
+        side = while_pool_runs() if while_pool_runs is not None else None
     else:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+        refs: Dict[int, object] = {}
+        waiting = list(batches)
+        n_left = [len(batches)]
+        done = threading.Event()
+        failure: List[BaseException] = []
+
+        def fail(exc):
+            failure.append(exc)
+            done.set()
+
+        def on_batch(recs):  # pool result thread: one callback at a time
+            records.extend(recs)
+            pb.step()
+            n_left[0] -= 1
+            if n_left[0] == 0:
+                done.set()
+
+        def on_ref(res):
+            s, r = res
+            refs[s] = r
+            pb.step()
+            still = []
+            for v, items in waiting:
+                seeds = {it[3] for it in items}
+                if seeds <= refs.keys():
+                    pool.apply_async(_batch_job, ((cfg, v, items, {k: refs[k] for k in seeds}),),
+                                     callback=on_batch, error_callback=fail)
+                else:
+                    still.append((v, items))
+            waiting[:] = still
+
         with ctx.Pool(min(n_jobs, len(refs_jobs) + len(batches))) as pool:
-            fig_job = pool.apply_async(_figure_sims_job, (cfg,)) if cfg.figures else None
-            refs = {}
-            for s, r in pool.imap_unordered(_reference_job, refs_jobs):
-                refs[s] = r
-                pb.step()
-            args = [(cfg, v, items, {s: refs[s] for s in {it[3] for it in items}}) for v, items in batches]
-            for recs in pool.imap_unordered(_batch_job, args):
-                records.extend(recs)
-                pb.step()
-            fig_crossings = fig_job.get() if fig_job is not None else None
+            for a in refs_jobs:
+                pool.apply_async(_reference_job, (a,), callback=on_ref, error_callback=fail)
+            if not batches:
+                done.set()
+            try:
+                side = while_pool_runs() if while_pool_runs is not None else None
+            finally:
+                done.wait()
+        if failure:
+            raise failure[0]
     pb.close()
     records.sort(key=lambda r: (r["speed_mps"], -1 if r["damage_location"] is None else r["damage_location"],
                                 r["damage_depth"], r["seed"] if r["seed"] is not None else -1))
@@ -435,11 +495,7 @@ def run_study(cfg: StudyConfig, progress: bool = True) -> dict:
     summary["method_pooled"] = pooled_summary(pooled)
     summary["cp_pooled_control"] = pooled_summary(pooled_cp)
     return {"records": records, "summary": summary, "references": refs, "pooled": pooled,
-            "figure_crossings": fig_crossings}
-
-
-def _figure_sims_job(cfg):
-    return simulate_figure_crossings(cfg)
+            "while_pool_runs": side}
 
 
 def _case_key(r):
@@ -544,12 +600,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sys.stderr.write(f"{PROG}: error: --out {out_dir}: cannot write there ({exc.strerror})\n")
         return 2
     show = not args.quiet
-    res = run_study(cfg, progress=show)
+
+    def paper_figures():
+        # the dedicated crossings and Figs 4-13 need no grid result: drawn while the
+        # workers run the grid (the main process would only wait)
+        from cp_sim import study_figures
+        return study_figures.paper_part(cfg, out_dir)
+
+    res = run_study(cfg, progress=show, while_pool_runs=paper_figures if cfg.figures else None)
     figures: List[str] = []
     if cfg.figures:
         from cp_sim import study_figures
         figures = study_figures.make_all(cfg, res["records"], res["summary"], res["references"], out_dir,
-                                         progress=show, crossings=res["figure_crossings"], pooled=res["pooled"])
+                                         progress=show, pooled=res["pooled"], paper=res["while_pool_runs"],
+                                         helper_process=cfg.n_jobs > 1)
     wall = time.monotonic() - t_start
     doc = {
         "description": "CP drive-by parametric study (seed paper Figs 14-16) + road-reference method",

@@ -21,7 +21,10 @@ of a constant matrix. Because the speed is constant the contact kinematics g_k, 
 known before integrating, so Sherman–Morrison with K̂0⁻¹ precomputed turns each step into
 a few small matvecs. The step loop is one numba-compiled kernel (``_integrate``, cached
 on disk; ≈ 1.3 s to compile once): measured on the default 2 m/s crossing 2.6 M steps/s
-against 0.27 M for the former numpy loop (bench/bench_sim.py).
+against 0.27 M for the former numpy loop (bench/bench_sim.py). M, C0 and K0 are block
+diagonal (diagonal modal block + vehicle block), so the kernel walks only the exact non-zeros
+of P and K̂0⁻¹ (``_csr``; same sums bit for bit), and the contact mode rows φ(x_c) are one
+compiled pass too (``_contact_modal_rows``).
 
 Several axles (vehicle.HalfCar: two contacts, the rear axle at x − wheelbase in the front
 wheel's track) add one such term per contact j: K̂_k = K̂0 + G_k A G_kᵀ with
@@ -332,15 +335,15 @@ def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.nd
     rng = np.random.default_rng(sc.noise_seed)
     per = []
     for j in range(ax.n):
-        w_c = np.einsum("ki,ki->k", gb[j], Z[:, :nb])
-        acc_c = np.einsum("ki,ki->k", gb[j], A[:, :nb])
+        w_c = _row_dots(gb[j], Z, nb)       # Σ_i gb[k, i] Z[k, i] (einsum "ki,ki->k", compiled)
+        acc_c = _row_dots(gb[j], A, nb)
         cp_disp = w_c + kin.h_m[j]
         td, bd = ax.tyre_dofs[j], ax.body_dofs[j]
         if td >= 0:
             yW = Z[:, nb + td]
             P = ax.W[j] + ax.kT[j] * (cp_disp - yW)
             if ax.cT[j] != 0.0 and V is not None:
-                P = P + ax.cT[j] * (np.einsum("ki,ki->k", gb[j], V[:, :nb]) + kin.hdot_mps[j]
+                P = P + ax.cT[j] * (_row_dots(gb[j], V, nb) + kin.hdot_mps[j]
                                     - V[:, nb + td])
             axle = A[:, nb + td].copy()
         else:
@@ -438,8 +441,11 @@ class _Prepared:
         self.P = np.hstack([Ainv @ (self.c0 * M + self.c2 * C0), Ainv @ (self.c1 * M + C0), Ainv @ M])
         kin = kinematics(sc)
         self.kin = kin
-        gb = np.stack([bridge_fe.modal_rows(sc.bridge, mm.shapes_full, xc) for xc in kin.contact_x_m])
-        gb[~kin.contact_on_bridge] = 0.0
+        # φ(x_c) per step: Hermite cubics of the contact's element × the mode shapes at its
+        # four DOFs (bridge_fe.modal_rows, compiled: no (n, 4, nb) gather), 0 off the bridge
+        gb = np.empty((kin.contact_x_m.shape[0], kin.t_s.size, nb))
+        _contact_modal_rows(kin.contact_x_m, kin.contact_on_bridge, float(sc.bridge.length_m),
+                            int(sc.bridge.n_elements), np.ascontiguousarray(mm.shapes_full), gb)
         self.gb = gb                                         # (c, n, nb)
         self.mid_row = bridge_fe.modal_rows(sc.bridge, mm.shapes_full, [0.5 * sc.bridge.length_m])[0]
         self.n = kin.t_s.size
@@ -464,7 +470,7 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
         p = _Prepared(sc)
         m = p.m
         X = np.empty((p.n, 3 * m))
-        _integrate(p.P, p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
+        _integrate(_csr(p.P), _csr(p.Ainv[:, :p.nb]), p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
                    p.ax.cT, np.array(p.ax.tyre_dofs, dtype=np.int64), p.c0, p.c1, p.c2,
                    np.concatenate([p.z0, p.v0, p.a0]), X)
         Z, V, A = X[:, :m], X[:, m:2 * m], X[:, 2 * m:]
@@ -472,8 +478,19 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
     return out
 
 
+def _csr(A: np.ndarray):
+    """(indptr, indices, values) of the exact non-zeros of A, row by row in column order.
+    M, C0, K0 are block diagonal (diagonal modal block, vehicle block), so K̂0⁻¹ and P are
+    mostly zeros; the kernel walks only these entries, in the dense loop's order, so the sums
+    are the same bit for bit (a skipped term is an exact 0·x)."""
+    rows, cols = np.nonzero(A)
+    ptr = np.zeros(A.shape[0] + 1, dtype=np.int64)
+    np.add.at(ptr, rows + 1, 1)
+    return np.cumsum(ptr), cols.astype(np.int64), np.ascontiguousarray(A[rows, cols])
+
+
 @numba.njit(cache=True)
-def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
+def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
     """Newmark (γ = ½, β = ¼) with the rank-c Woodbury solve, one crossing, in place in X.
 
     Per step k (x = [z; v; a] of the previous step, g_j, u_j = K̂0⁻¹ g_j of this step):
@@ -481,8 +498,11 @@ def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pra
         z⁺ = y − U s,   (I + A GᵀU) s = A Gᵀ y,   A = diag(kT_j + 2cT_j/Δt)   (Woodbury)
         v⁺ = 2Δz/Δt − v,   a⁺ = 4Δz/Δt² − 4v/Δt − a
     with K̂0⁻¹ F_k = −Σ_j (W_j K̂0⁻¹[gb_j; 0] + u_j (kT_j h_j + cT_j ḣ_j)). For c = 1 this is
-    Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m).
+    Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m);
+    P and K̂0⁻¹[:, :nb] come as their non-zeros (``_csr``), K̂0⁻¹ dense for the tyre columns.
     """
+    p_ptr, p_idx, p_val = Pcsr
+    a_ptr, a_idx, a_val = Abcsr
     nc, n, nb = gb.shape
     m = Ainv.shape[0]
     m3 = 3 * m
@@ -507,15 +527,15 @@ def _integrate(P, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pra
                 g[j, nb + td] = -1.0
             for i in range(m):
                 acc = 0.0
-                for l in range(nb):
-                    acc += Ainv[i, l] * gb[j, k, l]
+                for q in range(a_ptr[i], a_ptr[i + 1]):
+                    acc += a_val[q] * gb[j, k, a_idx[q]]
                 ub[j, i] = acc
                 u[j, i] = acc - Ainv[i, nb + td] if td >= 0 else acc
         # y = P x + K̂0⁻¹ F
         for i in range(m):
             acc = 0.0
-            for l in range(m3):
-                acc += P[i, l] * xo[l]
+            for q in range(p_ptr[i], p_ptr[i + 1]):
+                acc += p_val[q] * xo[p_idx[q]]
             for j in range(nc):
                 acc -= W[j] * ub[j, i] + u[j, i] * (kT[j] * h[j, k] + cT[j] * hdot[j, k])
             y[i] = acc
@@ -573,3 +593,44 @@ def _solve_small(A, b):  # pragma: no cover
         for j in range(c + 1, n):
             acc -= A[c, j] * b[j]
         b[c] = acc / A[c, c]
+
+
+@numba.njit(cache=True)
+def _contact_modal_rows(xc, onb, length_m, n_el, shapes_full, out):  # pragma: no cover
+    """out[j, k, :] = φ(xc[j, k]) (0 where not onb[j, k]): bridge_fe.element_shape +
+    hermite_local + modal_rows, fused; xc, onb (c, n), shapes_full (n_dof, nb), out (c, n, nb)."""
+    nc, n = xc.shape
+    nb = out.shape[2]
+    le = length_m / n_el
+    for j in range(nc):
+        for k in range(n):
+            if not onb[j, k]:
+                for i in range(nb):
+                    out[j, k, i] = 0.0
+                continue
+            x = min(max(xc[j, k], 0.0), length_m)
+            e = min(int(x // le), n_el - 1)
+            s = (x - e * le) / le
+            s2 = s * s
+            s3 = s2 * s
+            n0 = 1 - 3 * s2 + 2 * s3
+            n1 = le * (s - 2 * s2 + s3)
+            n2 = 3 * s2 - 2 * s3
+            n3 = le * (-s2 + s3)
+            d = 2 * e
+            for i in range(nb):
+                out[j, k, i] = (n0 * shapes_full[d, i] + n1 * shapes_full[d + 1, i]
+                                + n2 * shapes_full[d + 2, i] + n3 * shapes_full[d + 3, i])
+
+
+@numba.njit(cache=True)
+def _row_dots(g, X, nb):  # pragma: no cover
+    """out[k] = Σ_{i < nb} g[k, i] X[k, i] for g (n, nb), X (n, ≥ nb) (any strides)."""
+    n = g.shape[0]
+    out = np.empty(n)
+    for k in range(n):
+        acc = 0.0
+        for i in range(nb):
+            acc += g[k, i] * X[k, i]
+        out[k] = acc
+    return out
