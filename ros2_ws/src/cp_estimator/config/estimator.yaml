@@ -2,7 +2,7 @@
 # (--params-file); every value here is the default. Names mirror the configuration
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
-# segmentation = SegmenterConfig. Units are in the names.
+# segmentation = SegmenterConfig, fusion = FusionConfig. Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
@@ -53,6 +53,23 @@ estimator:
       backwards_tolerance_m: 0.05
       exit_wait_s: 0.5
       max_imu_lag_s: 5.0
+    fusion:
+      band_low_hz: 3.0
+      band_high_hz: 12.0
+      grid_step_hz: 0.01
+      store_fs_hz: 200.0
+      baseline_crossings: 20
+      window_crossings: 20
+      min_used: 4
+      n_bootstrap: 200
+      ci_level: 0.95
+      systematic_pct: 0.4
+      comb_floor: 0.3
+      z_alarm: 3.0
+      min_change_pct: 2.5
+      min_prominence: 1.5
+      min_peak_to_median: 8.0
+      seed: 12345
     clock:
       streams:
       - ''
@@ -69,6 +86,7 @@ estimator:
     baseline_crossings: 3
     idle_timeout_s: 2.0
     report_jsonl: ''
+    state_file: ''
     vehicles:
     - ''
     discover_vehicles: true
