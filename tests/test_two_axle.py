@@ -102,4 +102,5 @@ def test_simulator_truth_road_share_reduced():
         road_left = _band_pass((res.residual_mps2 - rb[ok][: res.residual_mps2.size]), FS, (1.0, 20.0))
         road_before = _band_pass((cr - low_pass(br, FS))[keep][ok][: res.residual_mps2.size], FS, (1.0, 20.0))
         ratios.append(np.std(road_before) / np.std(road_left))
+    print("road share reduced (3, 8 m/s):", np.round(ratios, 1))
     assert min(ratios) > 30, ratios
