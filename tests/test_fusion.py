@@ -14,8 +14,10 @@ from cp_estimator.fusion import (BridgeFusion, CrossingEvidence, FleetFusion, Fu
 FS = 1000.0
 L = 15.0
 D = 4.0
+# the spectral method (the synthetic crossings carry no tyre force for the modal fit)
 ZERO_BIAS = dict(bias_pct_at_zero=(("single_axle", 0.0), ("two_axle", 0.0)),
-                 bias_pct_per_mps=(("single_axle", 0.0), ("two_axle", 0.0)), systematic_pct=0.0)
+                 bias_pct_per_mps=(("single_axle", 0.0), ("two_axle", 0.0)), systematic_pct=0.0,
+                 method="spectrum")
 
 
 def _road(seed):
@@ -99,7 +101,7 @@ def test_alarm_on_crack_and_not_on_intact_run():
 
 
 def test_state_round_trip_gives_the_same_next_state():
-    cfg = FusionConfig(baseline_crossings=6, window_crossings=8)
+    cfg = FusionConfig(baseline_crossings=6, window_crossings=8, method="spectrum")
     rng = np.random.default_rng(3)
     h2 = _road(3)
     evs = [synthetic_evidence(h2, 5.66, i, rng) for i in range(13)]
@@ -115,7 +117,7 @@ def test_state_round_trip_gives_the_same_next_state():
 
 
 def test_invalid_evidence_counts_but_is_not_used():
-    cfg = FusionConfig(baseline_crossings=4, window_crossings=4)
+    cfg = FusionConfig(baseline_crossings=4, window_crossings=4, method="spectrum")
     bf = BridgeFusion("b", cfg, L)
     ev = CrossingEvidence("b", "car", 0, 0.0, 5.0, "two_axle", float("nan"), np.zeros(0), np.zeros(0),
                           None, None, valid=False, reason="front: too few samples")
@@ -131,3 +133,7 @@ def test_config_validation():
         FusionConfig(band_hz=(5.0, 3.0))
     with pytest.raises(ValueError, match="min_used"):
         FusionConfig(min_used=30)
+    with pytest.raises(ValueError, match="method"):
+        FusionConfig(method="magic")
+    with pytest.raises(ValueError, match="prior_band_hz"):
+        FusionConfig(prior_band_hz=(2.0, 8.0))

@@ -80,6 +80,7 @@ import numpy as np
 
 from .road_learning import RoadLearner, RoadLearningConfig
 from .spectrum import Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
+from .modal_fit import ModalFitConfig, modal_profile, tyre_force
 from .two_axle import TwoAxleConfig, comb_gain, two_axle_residual
 
 KINDS = ("single_axle", "two_axle")
@@ -103,6 +104,16 @@ class FusionConfig:
         f1: one-sided) or 'both'.
     min_prominence: pooled-peak prominence needed for validity.
     seed: bootstrap seed.
+    method: 'modal_fit' (default: per-crossing evidence = the mode-1 output-error profile
+        FE(f) of modal_fit.py, driven by the measured tyre force) or 'spectrum' (the
+        normalised amplitude spectrum of the residual, comb-weighted).
+    prior_band_hz: candidates of the modal fit: a prior band per bridge (default ±30 %
+        around the bridge table's 5.66 Hz design f1; a bridge registry would give its own).
+    modal_grid_step_hz: candidate spacing of the modal fit (parabolic refinement after).
+    modal_bias_pct: constant bias correction of the modal fit per kind (%).
+    min_explained: a crossing's modal fit counts as a valid single-crossing estimate when
+        its best candidate explains at least this fraction of the band energy.
+    modal: ModalFitConfig (band, damping ratio of mode 1 from the bridge table).
     """
 
     band_hz: tuple = (3.0, 12.0)
@@ -123,6 +134,12 @@ class FusionConfig:
     min_prominence: float = 1.5
     min_peak_to_median: float = 8.0
     seed: int = 12345
+    method: str = "modal_fit"
+    prior_band_hz: tuple = (4.0, 8.0)
+    modal_grid_step_hz: float = 0.02
+    modal_bias_pct: tuple = (("single_axle", 0.0), ("two_axle", 0.0))
+    min_explained: float = 0.05
+    modal: ModalFitConfig = field(default_factory=ModalFitConfig)
     two_axle: TwoAxleConfig = field(default_factory=TwoAxleConfig)
     road: RoadLearningConfig = field(default_factory=RoadLearningConfig)
 
@@ -158,18 +175,35 @@ class FusionConfig:
             d = dict(getattr(self, name))
             if set(d) != set(KINDS) or not all(np.isfinite(float(x)) and abs(float(x)) < 10 for x in d.values()):
                 raise ValueError(f"{name}={getattr(self, name)!r}: must give a value in (-10, 10) % for each of {KINDS}")
+        if self.method not in ("modal_fit", "spectrum"):
+            raise ValueError(f"method={self.method!r}: must be 'modal_fit' or 'spectrum'")
+        plo, phi_ = self.prior_band_hz
+        if not (np.isfinite(plo) and np.isfinite(phi_) and lo <= plo < phi_ <= hi):
+            raise ValueError(f"prior_band_hz={self.prior_band_hz!r}: must be (low, high) inside band_hz={self.band_hz!r}")
+        if not (np.isfinite(self.modal_grid_step_hz) and 0 < self.modal_grid_step_hz <= 0.1 * (phi_ - plo)):
+            raise ValueError(f"modal_grid_step_hz={self.modal_grid_step_hz!r}: must be in (0, band width / 10]")
+        d = dict(self.modal_bias_pct)
+        if set(d) != set(KINDS) or not all(np.isfinite(float(x)) and abs(float(x)) < 10 for x in d.values()):
+            raise ValueError(f"modal_bias_pct={self.modal_bias_pct!r}: must give a value in (-10, 10) % for each of {KINDS}")
+        if not (np.isfinite(self.min_explained) and 0 <= self.min_explained < 1):
+            raise ValueError(f"min_explained={self.min_explained!r}: must be in [0, 1)")
+        if not isinstance(self.modal, ModalFitConfig):
+            raise ValueError(f"modal={self.modal!r}: must be a ModalFitConfig")
         if not isinstance(self.two_axle, TwoAxleConfig):
             raise ValueError(f"two_axle={self.two_axle!r}: must be a TwoAxleConfig")
         if not isinstance(self.road, RoadLearningConfig):
             raise ValueError(f"road={self.road!r}: must be a RoadLearningConfig")
 
     def bias_frac(self, kind: str, speed_mps: float) -> float:
+        if self.method == "modal_fit":
+            return dict(self.modal_bias_pct)[kind] / 100.0
         return (dict(self.bias_pct_at_zero)[kind] + dict(self.bias_pct_per_mps)[kind] * speed_mps) / 100.0
 
     @property
     def grid_hz(self) -> np.ndarray:
-        lo, hi = self.band_hz
-        return lo + self.grid_step_hz * np.arange(int(np.floor((hi - lo) / self.grid_step_hz + 1e-9)) + 1)
+        lo, hi = self.prior_band_hz if self.method == "modal_fit" else self.band_hz
+        step = self.modal_grid_step_hz if self.method == "modal_fit" else self.grid_step_hz
+        return lo + step * np.arange(int(np.floor((hi - lo) / step + 1e-9)) + 1)
 
 
 @dataclass
@@ -178,7 +212,9 @@ class CrossingEvidence:
 
     kind 'single_axle': cp_front and x_m (the positions the estimator saw, m past the
     entry) over the front axle's on-bridge window; 'two_axle': cp_front and cp_rear over
-    the window from front entry to rear exit, wheelbase_m. valid / reason: the data.
+    the window from front entry to rear exit, wheelbase_m, x_m of the front axle.
+    force_front / force_rear: tyre forces (N) from the axle's own accelerations
+    (modal_fit.tyre_force), needed by the 'modal_fit' method. valid / reason: the data.
     """
 
     bridge_id: str
@@ -196,6 +232,8 @@ class CrossingEvidence:
     valid: bool = True
     reason: str = ""
     length_m: float = 15.0
+    force_front: np.ndarray | None = None
+    force_rear: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -207,12 +245,15 @@ class CrossingEvidence:
 
 
 def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int, front, rear=None,
-                            x_m=None, wheelbase_m: float | None = None, length_m: float = 15.0
+                            x_m=None, wheelbase_m: float | None = None, length_m: float = 15.0,
+                            body_mass_kg: float = 8900.0, axle_mass_kg: float = 1100.0
                             ) -> CrossingEvidence:
     """CrossingEvidence from the pipeline's per-axle ``CrossingEstimate``(s).
 
     front (and rear) must come from ``process_crossing`` on the same samples; an
-    estimate whose arrays are empty (data rejected) gives invalid evidence.
+    estimate whose arrays are empty (data rejected) gives invalid evidence. x_m: the
+    front axle's reported positions of those samples. body_mass_kg / axle_mass_kg: the
+    quarter car of each axle (Table 2; the pipeline's ``PipelineConfig.vehicle``).
     """
     kind = "two_axle" if rear is not None else "single_axle"
     ok = front.cp_acc_mps2.size > 0 and (rear is None or rear.cp_acc_mps2.size == front.cp_acc_mps2.size)
@@ -223,13 +264,18 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
         reason = f"rear: {rear.reason or 'length differs from the front'}"
     if ok and kind == "single_axle" and (x_m is None or np.size(x_m) != front.cp_acc_mps2.size):
         ok, reason = False, "positions x_m missing or of another length than the CP"
+
+    def force(est):
+        if not ok or est.body_acc_mps2.size != est.cp_acc_mps2.size or est.axle_acc_mps2.size != est.cp_acc_mps2.size:
+            return None
+        return tyre_force(est.body_acc_mps2, est.axle_acc_mps2, body_mass_kg, axle_mass_kg)
     return CrossingEvidence(
         bridge_id=str(bridge_id), vehicle_id=str(vehicle_id), crossing_index=int(crossing_index),
         t_exit_s=float(front.t_end_s), speed_mps=float(front.speed_mps), kind=kind,
         fs_hz=float(front.fs_hz) if ok else float("nan"), t_s=front.t_s, cp_front=front.cp_acc_mps2,
         cp_rear=rear.cp_acc_mps2 if rear is not None else None, wheelbase_m=wheelbase_m,
         x_m=None if x_m is None else np.asarray(x_m, dtype=float), valid=bool(ok), reason=reason,
-        length_m=float(length_m))
+        length_m=float(length_m), force_front=force(front), force_rear=force(rear) if rear is not None else None)
 
 
 @dataclass
@@ -331,9 +377,30 @@ class BridgeFusion:
         if rec.get("A") is not None and n_now <= 1.25 * rec.get("A_n", 0):
             return rec["A"]     # the learned road has not grown much since: keep the spectrum
         r = self.learner.residual(key, rec["x"], rec["cp"], rec["speed"], rec["fs"])
-        rec["A"] = self._spectrum(r, rec["fs"], "single_axle", rec["speed"])
+        if self.config.method == "modal_fit" and rec.get("P") is not None:
+            t = np.arange(r.size) / rec["fs"]
+            rec["A"] = self._modal(t, [rec["x"]], [rec["P"]], t, r, None, "single_axle", rec["speed"])
+        else:
+            rec["A"] = self._spectrum(r, rec["fs"], "single_axle", rec["speed"])
         rec["A_n"] = n_now
         return rec["A"]
+
+    def _modal(self, t, xs, Ps, tr, r, tau, kind, speed) -> np.ndarray:
+        beta = self.config.bias_frac(kind, speed)
+        return modal_profile(t, xs, Ps, tr, r, self.f_grid * (1.0 + beta), self.length_m, tau, self.config.modal)
+
+    def _single_estimate(self, fe: np.ndarray) -> tuple[float, bool, str]:
+        """(f, valid, reason) of one crossing's modal profile: interior maximum explaining
+        at least ``min_explained`` of the band energy."""
+        i = int(np.argmax(fe))
+        if i == 0 or i == fe.size - 1:
+            return float("nan"), False, f"modal fit: best candidate on the band edge ({self.f_grid[i]:.2f} Hz)"
+        if fe[i] < self.config.min_explained:
+            return float("nan"), False, f"modal fit explains only {fe[i]:.3f} of the band energy (need {self.config.min_explained:g})"
+        y0, y1, y2 = np.log(np.maximum(fe[i - 1:i + 2], 1e-300))
+        den = y0 - 2 * y1 + y2
+        d = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+        return float(self.f_grid[i] + d * (self.f_grid[1] - self.f_grid[0])), True, ""
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         """Take one crossing (valid or not) and return the new fused state."""
@@ -352,9 +419,20 @@ class BridgeFusion:
                 rec.update(tau=res.tau_s, f_res=res.f_residual_hz, res_valid=res.residual_valid,
                            reason=res.reason)
                 if res.residual_mps2.size >= 16:
-                    _, rd, fsd = _decimate(res.t_residual_s, res.residual_mps2, fs, cfg.store_fs_hz)
-                    rec["A"] = self._spectrum(rd, fsd, "two_axle", ev.speed_mps)
-                    rec["G"] = comb_gain(self.f_grid * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s)
+                    trd, rd, fsd = _decimate(res.t_residual_s, res.residual_mps2, fs, cfg.store_fs_hz)
+                    if cfg.method == "modal_fit" and ev.force_front is not None and ev.force_rear is not None \
+                            and ev.x_m is not None:
+                        td, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
+                        _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
+                        _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
+                        fe = self._modal(td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
+                                         "two_axle", ev.speed_mps)
+                        rec["A"], rec["G"] = fe, np.ones_like(fe)
+                        f_s, ok_s, why = self._single_estimate(fe)
+                        rec.update(f_res=f_s, res_valid=ok_s, reason=why)
+                    else:
+                        rec["A"] = self._spectrum(rd, fsd, "two_axle", ev.speed_mps)
+                        rec["G"] = comb_gain(self.f_grid * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s)
                     rec["used"] = True
                 else:
                     rec["reason"] = res.reason or "residual too short"
@@ -362,14 +440,22 @@ class BridgeFusion:
                 td, cd, fsd = _decimate(t, np.asarray(ev.cp_front, dtype=float), fs, cfg.store_fs_hz)
                 _, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
                 rec.update(cp=cd, x=xd, fs=fsd)
+                if ev.force_front is not None:
+                    rec["P"] = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)[1]
                 shift, corr, acc = self.learner.add(key, xd, cd, ev.speed_mps)
                 rec.update(shift=shift, corr=corr)
                 rec["used"] = bool(acc)
                 if acc and self.learner.n_accepted(exclude=key) >= cfg.road.min_crossings:
-                    r = self.learner.residual(key, xd, cd, ev.speed_mps, fsd)
-                    sp = amplitude_spectrum(r, fsd, cfg.two_axle.spectrum)
-                    est = identify_peak(sp, cfg.two_axle.spectrum)
-                    rec.update(f_res=est.frequency_hz, res_valid=bool(est.valid), reason=est.reason)
+                    self.records[key] = rec
+                    a = self._single_axle_spectrum(key)
+                    if cfg.method == "modal_fit" and rec.get("P") is not None and a is not None:
+                        f_s, ok_s, why = self._single_estimate(a)
+                        rec.update(f_res=f_s, res_valid=ok_s, reason=why)
+                    else:
+                        r = self.learner.residual(key, xd, cd, ev.speed_mps, fsd)
+                        sp = amplitude_spectrum(r, fsd, cfg.two_axle.spectrum)
+                        est = identify_peak(sp, cfg.two_axle.spectrum)
+                        rec.update(f_res=est.frequency_hz, res_valid=bool(est.valid), reason=est.reason)
                 if not acc:
                     rec["reason"] = f"road alignment failed: correlation {corr:.2f} < {cfg.road.min_correlation:g}"
         self.records[key] = rec
@@ -423,7 +509,7 @@ class BridgeFusion:
         P, fpk = pooled_peak(A, G, self.f_grid, None, cfg.comb_floor)
         f1 = float(fpk[0])
         m = cfg.min_peak_to_median
-        scfg = SpectrumConfig(band_low_hz=cfg.band_hz[0], band_high_hz=cfg.band_hz[1],
+        scfg = SpectrumConfig(band_low_hz=float(self.f_grid[0]), band_high_hz=float(self.f_grid[-1]),
                               min_prominence_ratio=cfg.min_prominence,
                               min_peak_to_median=max(1.0, 1.0 + (m - 1.0) / np.sqrt(n)))
         res_hz = max(r["speed"] for k, r in self.records.items() if k in keys) / self.length_m
@@ -507,7 +593,7 @@ class BridgeFusion:
         obj.baseline_keys = [int(k) for k in d["baseline_keys"]]
         for k, r in d["records"]:
             rr = dict(r)
-            for a in ("A", "G", "cp", "x"):
+            for a in ("A", "G", "cp", "x", "P"):
                 if a in rr and rr[a] is not None:
                     rr[a] = np.asarray(rr[a], dtype=float)
             for a in ("tau", "f_res", "shift", "corr", "speed", "fs"):

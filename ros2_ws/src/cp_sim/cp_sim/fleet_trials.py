@@ -116,7 +116,7 @@ def crossing_evidence(c, pos_err_m: float, bridge_id: str, vehicle_id: str, inde
     if two:
         rear = process_crossing(c.t_s[m], c.rear_body_acc_meas_mps2[m], c.rear_axle_acc_meas_mps2[m],
                                 c.speed_mps, pc)
-    ev = evidence_from_estimates(bridge_id, vehicle_id, index, front, rear, x_m=None if two else x_seen[m],
+    ev = evidence_from_estimates(bridge_id, vehicle_id, index, front, rear, x_m=x_seen[m],
                                  wheelbase_m=d if two else None, length_m=L)
     ev.t_exit_s = float(index)      # crossings are independent passes; order = index
     return ev, m

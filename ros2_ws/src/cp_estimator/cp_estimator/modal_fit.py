@@ -1,0 +1,131 @@
+"""Mode-1 output-error fit driven by the vehicle's own tyre force (per crossing profile).
+
+Why: once the road is removed (two_axle.py, road_learning.py) what is left of the CP is
+the bridge under the tyre(s). Its spectrum peak scatters ±2–9 % from crossing to crossing
+(short record, the moving contact's modulation, the forced response to the road-driven
+tyre force) — pooled over 20 crossings the spectral peak still scatters ±1.2 % (noise-free
+truth, class A) and ±1.1–1.5 % (the product's residuals). But the vehicle measures the
+force it puts on the bridge: Newton on the quarter car (body + axle) gives
+
+    P(t) = (M_b + M_w) g + M_b ÿ_b(t) + M_w ÿ_w(t)
+
+(the band-limited, offset-free accelerations of ``process_crossing``; for a two-axle
+vehicle at dynamic index 1 the same per axle). Mode 1 of the span (φ(x) = sin(πx/L),
+unit modal mass, damping ζ from the bridge table) then follows
+
+    q̈ + 2ζω q̇ + ω² q = Σ_a φ(x_a(t)) P_a(t),   starting at rest at the entry,
+
+and the bridge's share of the CP under axle a is g_a(t) = d²/dt² [φ(x_a(t)) q(t)]
+(convective terms included). For a candidate f = ω/2π the model of the residual is
+
+    single axle:  s(t) = g(t)                       (r = CP − learned road)
+    two axles:    s(t) = g_r(t) − g_f(t − τ)        (r = c_r(t) − c_f(t − τ))
+
+and the fraction of the residual's energy it explains with the best scale a (the modal
+mass and the sign are unknown),
+
+    FE(f) = (s_b · r_b)² / (|s_b|² |r_b|²)          (b: zero-phase band-pass, ``band_hz``),
+
+is the crossing's evidence. Summed over crossings (fusion.py) its peak is f1: the
+forcing, the modulation and the comb are in the model, not in the noise.
+
+Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
+the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
+low).
+
+Measured (prototype on 8 class-A roads × 20 crossings at 2–10 m/s, 2 % noise, the
+product's residuals): pooled f1 +0.29 % ± 0.12 % (quarter car, learned road) and
++0.32 % ± 0.14 % (two-axle) vs FE truth, before the prewarping; one crossing within 2 %
+in 60 % / 54 % of crossings (the spectral peak of the same residuals: 10–37 %).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+from scipy.interpolate import CubicSpline
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class ModalFitConfig:
+    """Settings of the mode-1 output-error profile.
+
+    band_hz: zero-phase band-pass applied to residual and model before comparing.
+    damping_ratio: ζ of mode 1 (bridge table; 2 % for the paper's bridge).
+    """
+
+    band_hz: tuple = (3.0, 12.0)
+    damping_ratio: float = 0.02
+
+    def __post_init__(self) -> None:
+        lo, hi = self.band_hz
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"band_hz={self.band_hz!r}: must be (low, high) with 0 < low < high Hz")
+        if not (np.isfinite(self.damping_ratio) and 0 <= self.damping_ratio < 0.5):
+            raise ValueError(f"damping_ratio={self.damping_ratio!r}: must be in [0, 0.5)")
+
+
+def tyre_force(body_acc_mps2, axle_acc_mps2, body_mass_kg: float, axle_mass_kg: float,
+               gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:
+    """P = (M_b + M_w) g + M_b ÿ_b + M_w ÿ_w (N, compression > 0)."""
+    return ((body_mass_kg + axle_mass_kg) * gravity_mps2 + body_mass_kg * np.asarray(body_acc_mps2, dtype=float)
+            + axle_mass_kg * np.asarray(axle_acc_mps2, dtype=float))
+
+
+def mode_shape(x_m, length_m: float) -> np.ndarray:
+    x = np.asarray(x_m, dtype=float)
+    return np.where((x >= 0) & (x <= length_m), np.sin(np.pi * np.clip(x, 0, length_m) / length_m), 0.0)
+
+
+def _sdof(p: np.ndarray, fs: float, f_hz: float, zeta: float) -> np.ndarray:
+    fa = fs / np.pi * np.tan(np.pi * f_hz / fs)         # prewarped analogue frequency
+    w = 2 * np.pi * fa
+    num, den = signal.bilinear([1.0], [1.0, 2 * zeta * w, w * w], fs)
+    return signal.lfilter(num, den, p)
+
+
+def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
+                  tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig()) -> np.ndarray:
+    """FE(f) of one crossing (module docstring), on ``f_grid``.
+
+    t_s: uniform time base of the window (front-axle entry onwards); x_axles, forces:
+    per axle (front first) positions past the entry and tyre forces on t_s;
+    residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
+    from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
+    """
+    t = np.asarray(t_s, dtype=float)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    tr = np.asarray(residual_t_s, dtype=float)
+    r = np.asarray(residual, dtype=float)
+    sos = signal.butter(4, config.band_hz, btype="band", fs=fs, output="sos")
+    rb = signal.sosfiltfilt(sos, r - r.mean())
+    er = float(rb @ rb)
+    phis = [mode_shape(x, length_m) for x in x_axles]
+    p = np.zeros_like(t)
+    for ph, P in zip(phis, forces):
+        p += ph * np.asarray(P, dtype=float)
+    # the products φ(x_a) q are formed on the residual's own time grid (q is smooth, so it
+    # interpolates well; φ(x_a) q has a kink where an axle enters a vibrating bridge, and
+    # its second derivative must be taken on the grid it is compared on, not interpolated)
+    dtr = float(np.median(np.diff(tr)))
+    if tau_s is None:
+        ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[0], dtype=float)), length_m)
+    else:
+        ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[1], dtype=float)), length_m)
+        ph_f = mode_shape(np.interp(tr - tau_s, t, np.asarray(x_axles[0], dtype=float)), length_m)
+    S = np.empty((f_grid.size, tr.size))
+    for k, f in enumerate(f_grid):
+        q = _sdof(p, fs, float(f), config.damping_ratio)
+        qs = CubicSpline(t, q)
+        u = ph_r * qs(tr)
+        if tau_s is not None:
+            u = u - ph_f * qs(tr - tau_s)
+        S[k] = np.gradient(np.gradient(u, dtr), dtr)
+    S = S - S.mean(axis=1, keepdims=True)
+    Sb = signal.sosfiltfilt(sos, S, axis=1)
+    num = (Sb @ rb) ** 2
+    den = np.einsum("ij,ij->i", Sb, Sb) * er
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)

@@ -1,0 +1,73 @@
+"""Mode-1 output-error profile driven by the tyre force (cp_estimator.modal_fit), synthetic.
+
+The synthetic bridge is integrated at 2 kHz with scipy's ODE-exact lsim (not the
+module's own bilinear filter), so the test checks the physics model, not the code
+against itself."""
+import numpy as np
+import pytest
+from scipy import signal
+
+from cp_estimator.derivatives import low_pass
+from cp_estimator.modal_fit import ModalFitConfig, modal_profile, mode_shape, tyre_force
+
+L = 15.0
+F1 = 5.66
+ZETA = 0.02
+
+
+def bridge_at_contact(t, xs, Ps, f1=F1, zeta=ZETA):
+    """d²/dt²[φ(x_a) q] per axle, q from lsim of q'' + 2ζω q' + ω² q = Σ φ(x_a) P_a."""
+    w = 2 * np.pi * f1
+    p = sum(mode_shape(x, L) * P for x, P in zip(xs, Ps))
+    _, q, _ = signal.lsim(([1.0], [1.0, 2 * zeta * w, w * w]), p, t)
+    fs = 1 / (t[1] - t[0])
+    return [np.gradient(np.gradient(mode_shape(x, L) * q, 1 / fs), 1 / fs) for x in xs]
+
+
+def _peak(f, fe):
+    i = int(np.argmax(fe))
+    y0, y1, y2 = np.log(fe[i - 1:i + 2])
+    return f[i] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * (f[1] - f[0])
+
+
+@pytest.mark.parametrize("v", [2.5, 8.0])
+def test_single_axle_profile_peaks_at_f1(v):
+    rng = np.random.default_rng(int(v))
+    fs = 2000.0
+    t = np.arange(0, L / v, 1 / fs)
+    x = v * t
+    P = 98.1e3 + 3e3 * np.sin(2 * np.pi * 1.9 * t) + 1e3 * rng.normal(size=t.size).cumsum() / np.sqrt(t.size)
+    (g,) = bridge_at_contact(t, [x], [P])
+    r = g * 1e-5 + rng.normal(0, 0.3 * np.std(g * 1e-5), t.size)   # unknown modal scale, 30 % noise
+    k = 10
+    f = np.arange(4.0, 8.0, 0.02)
+    fe = modal_profile(t[::k], [x[::k]], [P[::k]], t[::k], r[::k], f, L)
+    assert abs(_peak(f, fe) - F1) / F1 < 0.003
+    assert fe.max() > 0.5
+
+
+def test_two_axle_profile_peaks_at_f1():
+    rng = np.random.default_rng(1)
+    fs, v, d = 2000.0, 6.0, 4.0
+    t = np.arange(0, (L + d) / v, 1 / fs)
+    xf, xr = v * t, v * t - d
+    Pf = 49e3 + 2e3 * np.sin(2 * np.pi * 1.9 * t)
+    Pr = 49e3 + 2e3 * np.sin(2 * np.pi * 1.9 * t + 1.0)
+    gf, gr = bridge_at_contact(t, [xf, xr], [Pf, Pr])
+    tau = d / v
+    tr = t[t >= tau]
+    r = np.interp(tr, t, gr) - np.interp(tr - tau, t, gf)
+    # the rear axle enters a vibrating bridge: a kink in φ(x_r) q, a spike in its second
+    # derivative; the product's CP is band-limited at 30 Hz before it is decimated
+    r = low_pass(r, fs)
+    r = r + rng.normal(0, 0.2 * np.std(r), r.size)
+    k = 10
+    f = np.arange(4.0, 8.0, 0.02)
+    fe = modal_profile(t[::k], [xf[::k], xr[::k]], [Pf[::k], Pr[::k]], tr[::k], r[::k], f, L, tau_s=tau)
+    assert abs(_peak(f, fe) - F1) / F1 < 0.003
+
+
+def test_tyre_force_static_and_config():
+    assert tyre_force(np.zeros(3), np.zeros(3), 8900.0, 1100.0)[0] == pytest.approx(10000 * 9.80665)
+    with pytest.raises(ValueError, match="damping_ratio"):
+        ModalFitConfig(damping_ratio=0.7)
