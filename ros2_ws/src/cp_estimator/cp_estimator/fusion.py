@@ -124,7 +124,7 @@ class FusionConfig:
     min_used: int = 4
     n_bootstrap: int = 200
     ci_level: float = 0.95
-    systematic_pct: float = 0.4
+    systematic_pct: float = 0.2
     bias_pct_at_zero: tuple = (("single_axle", 0.35), ("two_axle", 1.2))
     bias_pct_per_mps: tuple = (("single_axle", 0.106), ("two_axle", 0.0))
     comb_floor: float = 0.3
