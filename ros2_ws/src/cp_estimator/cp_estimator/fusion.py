@@ -13,12 +13,21 @@ pipeline's per-axle ``CrossingEstimate``):
   A_i(f) from the residual, G_i = 1. Recomputed for the crossings in the current
   window after every new crossing (the learned road improves).
 
-Spectra are evaluated directly (Hann-windowed DFT) on one frequency grid over the
-search band, at frequencies f·(1 + β(v_i)) so that the speed-dependent bias β of the
-CP peak (below) is undone before pooling, and normalised by their in-band RMS so every
-crossing counts alike.
+Per-crossing evidence A_i(f) on one candidate grid, two methods (``FusionConfig.method``):
 
-Pooled spectrum (least squares of |B| over crossings given |R_i| ≈ G_i |B|):
+* 'modal_fit' (default): the mode-1 output-error profile of modal_fit.py — the fraction
+  of the residual's 3–12 Hz energy explained by mode 1 of the span driven by the
+  vehicle's own measured tyre force(s), candidates f over the prior band (4–8 Hz by
+  default, ±30 % around the bridge table's design f1), G_i = 1. The comb, the moving
+  contact's modulation and the forced response are in the model.
+* 'spectrum': the residual's amplitude spectrum (Hann-windowed DFT) over the search band,
+  normalised by its in-band RMS, with G_i the comb gain (two axles) or 1.
+
+Either is evaluated at f·(1 + β(v_i)) so that a modelled bias β (below) is undone
+before pooling.
+
+Pooled evidence (least squares of |B| over crossings given |R_i| ≈ G_i |B|; for the
+modal fit simply the summed explained fraction):
 
     P(f) = Σ_i G_i(f) A_i(f) / (Σ_i G_i(f)² + ε²)
 
