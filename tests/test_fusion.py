@@ -17,7 +17,7 @@ D = 4.0
 # the spectral method (the synthetic crossings carry no tyre force for the modal fit)
 ZERO_BIAS = dict(bias_pct_at_zero=(("single_axle", 0.0), ("two_axle", 0.0)),
                  bias_pct_per_mps=(("single_axle", 0.0), ("two_axle", 0.0)), systematic_pct=0.0,
-                 method="spectrum")
+                 method="spectrum", max_ci_halfwidth_pct=50.0)
 
 
 def _road(seed):

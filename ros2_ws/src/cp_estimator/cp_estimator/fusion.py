@@ -123,6 +123,11 @@ class FusionConfig:
     min_explained: a crossing's modal fit counts as a valid single-crossing estimate when
         its best candidate explains at least this fraction of the band energy.
     modal: ModalFitConfig (band, damping ratio of mode 1 from the bridge table).
+    max_ci_halfwidth_pct: the fused estimate is invalid while its 95 % CI is wider than
+        ± this (% of f1): an uncertain number is not reported as a bridge frequency.
+    min_single_valid: ... and while fewer than this many pooled crossings have a valid
+        single-crossing estimate (modal fit) — a fleet of only fast crossings (8–10 m/s)
+        otherwise pooled to a confident-looking wrong peak (tests/test_fleet_trials.py).
     """
 
     band_hz: tuple = (3.0, 12.0)
@@ -148,6 +153,8 @@ class FusionConfig:
     modal_grid_step_hz: float = 0.02
     modal_bias_pct: tuple = (("single_axle", 0.0), ("two_axle", 0.0))
     min_explained: float = 0.05
+    max_ci_halfwidth_pct: float = 2.5
+    min_single_valid: int = 2
     modal: ModalFitConfig = field(default_factory=ModalFitConfig)
     two_axle: TwoAxleConfig = field(default_factory=TwoAxleConfig)
     road: RoadLearningConfig = field(default_factory=RoadLearningConfig)
@@ -196,6 +203,10 @@ class FusionConfig:
             raise ValueError(f"modal_bias_pct={self.modal_bias_pct!r}: must give a value in (-10, 10) % for each of {KINDS}")
         if not (np.isfinite(self.min_explained) and 0 <= self.min_explained < 1):
             raise ValueError(f"min_explained={self.min_explained!r}: must be in [0, 1)")
+        if not (np.isfinite(self.max_ci_halfwidth_pct) and self.max_ci_halfwidth_pct > 0):
+            raise ValueError(f"max_ci_halfwidth_pct={self.max_ci_halfwidth_pct!r}: must be > 0")
+        if not (isinstance(self.min_single_valid, (int, np.integer)) and self.min_single_valid >= 0):
+            raise ValueError(f"min_single_valid={self.min_single_valid!r}: must be an integer >= 0")
         if not isinstance(self.modal, ModalFitConfig):
             raise ValueError(f"modal={self.modal!r}: must be a ModalFitConfig")
         if not isinstance(self.two_axle, TwoAxleConfig):
@@ -538,6 +549,13 @@ class BridgeFusion:
         hi = f1 + math.hypot(max((qhi - f1) * infl, zq * sigma), sys_hz)
         valid = bool(est.valid)
         reason = "" if valid else f"pooled spectrum: {est.reason}"
+        half = 100.0 * max(f1 - lo, hi - f1) / f1
+        n_single = sum(1 for k in keys if self.records[k].get("res_valid"))
+        if valid and half > cfg.max_ci_halfwidth_pct:
+            valid, reason = False, f"uncertain: 95 % CI +-{half:.1f} % of f1 (allowed +-{cfg.max_ci_halfwidth_pct:g} %)"
+        elif valid and cfg.method == "modal_fit" and n_single < cfg.min_single_valid:
+            valid, reason = False, (f"only {n_single} pooled crossings with a valid single-crossing fit "
+                                    f"(need {cfg.min_single_valid})")
         return f1, lo, hi, sigma, valid, reason, n
 
     def _evaluate(self, last) -> BridgeState:
