@@ -33,10 +33,15 @@ Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/f
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
 low).
 
-Measured (prototype on 8 class-A roads × 20 crossings at 2–10 m/s, 2 % noise, the
-product's residuals): pooled f1 +0.29 % ± 0.12 % (quarter car, learned road) and
-+0.32 % ± 0.14 % (two-axle) vs FE truth, before the prewarping; one crossing within 2 %
-in 60 % / 54 % of crossings (the spectral peak of the same residuals: 10–37 %).
+Measured (fleet trials, cp_sim/fleet_trials.py: 20 class-A roads, 2–10 m/s, 800 mm
+disk, 2 % noise; fused over the first 20 crossings, FE truth 5.659 Hz):
+quarter car (learned road, exact position) +0.05 % ± 0.14 % (max 0.36 %); two-axle with
+0.2 m wander and 2 m position error +0.19 % ± 0.34 % (max 0.93 %), without them
++0.06 % ± 0.08 % (10 roads). The pooled amplitude spectrum of the same residuals
+(method 'spectrum') gave −0.70 % ± 1.56 % and −0.42 % ± 2.17 % (50 % and 30 % of the
+trials within 1 %), and the noise-free bridge acceleration under the tyre pooled that way
+scatters ±1.2 %: the gain comes from the model (the measured force), not cleaner data.
+One crossing within 2 %: 74–93 % at 2–3 m/s, falling to ~0 at 8–10 m/s (docs/fleet_trials.md).
 """
 from __future__ import annotations
 
