@@ -89,7 +89,7 @@ import numpy as np
 
 from .road_learning import RoadLearner, RoadLearningConfig
 from .spectrum import Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
-from .modal_fit import ModalFitConfig, modal_profile, tyre_force
+from .modal_fit import ModalFitConfig, best_offset, modal_profile, tyre_force
 from .two_axle import TwoAxleConfig, comb_gain, two_axle_residual
 
 KINDS = ("single_axle", "two_axle")
@@ -407,7 +407,10 @@ class BridgeFusion:
 
     def _modal(self, t, xs, Ps, tr, r, tau, kind, speed) -> np.ndarray:
         beta = self.config.bias_frac(kind, speed)
-        return modal_profile(t, xs, Ps, tr, r, self.f_grid * (1.0 + beta), self.length_m, tau, self.config.modal)
+        d = best_offset(t, xs, Ps, tr, r, self.f_grid, self.length_m, tau, self.config.modal)
+        self._last_offset = d
+        return modal_profile(t, [x + d for x in xs], Ps, tr, r, self.f_grid * (1.0 + beta), self.length_m, tau,
+                             self.config.modal)
 
     def _single_estimate(self, fe: np.ndarray) -> tuple[float, bool, str]:
         """(f, valid, reason) of one crossing's modal profile: interior maximum explaining

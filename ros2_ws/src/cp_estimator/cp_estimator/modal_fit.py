@@ -60,12 +60,27 @@ class ModalFitConfig:
 
     band_hz: zero-phase band-pass applied to residual and model before comparing.
     damping_ratio: ζ of mode 1 (bridge table; 2 % for the paper's bridge).
+    position_search_m, position_step_m, coarse_step_hz: the reported position may be off
+        by metres (GNSS); ``best_offset`` searches an offset δ in ±position_search_m
+        (maximising the best explained fraction on a coarse frequency grid) and the fine
+        profile is then taken at x + δ. 0 (default) disables the search: tried with ±6 m,
+        it did not help (two-axle, 2 m position error, road 1: +1.39 % vs +1.33 % without;
+        road 4: invalid vs +1.79 %) — δ trades off against f within one crossing.
     """
 
     band_hz: tuple = (3.0, 12.0)
     damping_ratio: float = 0.02
+    position_search_m: float = 0.0
+    position_step_m: float = 0.5
+    coarse_step_hz: float = 0.1
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
+            raise ValueError(f"position_search_m={self.position_search_m!r}: must be in [0, 50] m")
+        if not (np.isfinite(self.position_step_m) and 0 < self.position_step_m <= 5):
+            raise ValueError(f"position_step_m={self.position_step_m!r}: must be in (0, 5] m")
+        if not (np.isfinite(self.coarse_step_hz) and 0 < self.coarse_step_hz <= 1):
+            raise ValueError(f"coarse_step_hz={self.coarse_step_hz!r}: must be in (0, 1] Hz")
         lo, hi = self.band_hz
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
             raise ValueError(f"band_hz={self.band_hz!r}: must be (low, high) with 0 < low < high Hz")
@@ -134,3 +149,20 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     num = (Sb @ rb) ** 2
     den = np.einsum("ij,ij->i", Sb, Sb) * er
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def best_offset(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
+                tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig()) -> float:
+    """Position offset δ (m, added to the reported positions) that lets mode 1 explain the
+    most of the residual, searched on a coarse frequency grid over ``f_grid``'s range."""
+    if config.position_search_m <= 0:
+        return 0.0
+    fc = np.arange(float(f_grid[0]), float(f_grid[-1]) + 1e-9, config.coarse_step_hz)
+    offs = np.arange(-config.position_search_m, config.position_search_m + 1e-9, config.position_step_m)
+    best, best_d = -1.0, 0.0
+    for d in offs:
+        fe = modal_profile(t_s, [np.asarray(x, dtype=float) + d for x in x_axles], forces, residual_t_s, residual,
+                           fc, length_m, tau_s, config)
+        if fe.max() > best:
+            best, best_d = float(fe.max()), float(d)
+    return best_d
