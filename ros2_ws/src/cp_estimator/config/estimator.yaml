@@ -63,13 +63,19 @@ estimator:
       min_used: 4
       n_bootstrap: 200
       ci_level: 0.95
-      systematic_pct: 0.4
+      systematic_pct: 0.2
       comb_floor: 0.3
-      z_alarm: 3.0
-      min_change_pct: 2.5
+      z_alarm: 2.0
+      min_change_pct: 2.0
+      alarm_direction: decrease
       min_prominence: 1.5
       min_peak_to_median: 8.0
       seed: 12345
+      method: modal_fit
+      modal_grid_step_hz: 0.02
+      min_explained: 0.05
+      max_ci_halfwidth_pct: 2.5
+      min_single_valid: 2
     clock:
       streams:
       - ''

@@ -254,6 +254,10 @@ class CrossingEvidence:
     length_m: float = 15.0
     force_front: np.ndarray | None = None
     force_rear: np.ndarray | None = None
+    # the crossing's own two_axle_residual result on these CPs with this fusion's two_axle
+    # config, when the caller has it already (monitor.analyse_crossing: it goes into the
+    # crossing report); None = computed here
+    residual: object = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -437,8 +441,8 @@ class BridgeFusion:
             t = np.asarray(ev.t_s, dtype=float)
             fs = float(ev.fs_hz)
             if ev.kind == "two_axle":
-                res = two_axle_residual(t, ev.cp_front, ev.cp_rear, ev.speed_mps, float(ev.wheelbase_m), fs,
-                                        cfg.two_axle)
+                res = ev.residual if ev.residual is not None else two_axle_residual(
+                    t, ev.cp_front, ev.cp_rear, ev.speed_mps, float(ev.wheelbase_m), fs, cfg.two_axle)
                 rec.update(tau=res.tau_s, f_res=res.f_residual_hz, res_valid=res.residual_valid,
                            reason=res.reason)
                 if res.residual_mps2.size >= 16:

@@ -16,7 +16,9 @@ Per crossing (`analyse_crossing`):
   crossing report; the residual rides along in the evidence so the fusion does not redo it;
 * a single-axle vehicle: the front CP on the bridge with its positions (x = v t since the
   entry: the fusion aligns it along the bridge by the road's own signature, so a per-pass
-  position bias of metres is found there, not trusted here).
+  position bias of metres is found there, not trusted here);
+* both: the tyre force of each axle from its own accelerations (the fusion's mode-1 fit is
+  driven by it: `modal_fit`).
 
 `BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`) and, when given a state file,
 writes it after every crossing (atomically) and reads it back at start: a restarted estimator
@@ -62,6 +64,12 @@ def _invalid_evidence(segment: CrossingSegment, kind: str, reason: str, length_m
         t_s=empty, cp_front=empty, valid=False, reason=reason, length_m=length_m)
 
 
+def _axle_masses(pipeline: PipelineConfig) -> dict:
+    """The quarter car of each axle (the pipeline's vehicle): the tyre force the modal fit is
+    driven by, P - W = Mv yV'' + Mw yW'', uses its masses."""
+    return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg}
+
+
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
                      wheelbase_m: float, length_m: float) -> CrossingOutcome:
     """Report, estimate and fusion evidence of one crossing (see the module docstring)."""
@@ -73,7 +81,7 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     if not two_axle:
         evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                            estimate, None, x_m=segment.speed_mps * estimate.t_s,
-                                           length_m=length_m)
+                                           length_m=length_m, **_axle_masses(pipeline))
         evidence.t_exit_s = float(segment.t_exit_s)
         return CrossingOutcome(report, estimate, evidence)
     # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
@@ -81,7 +89,8 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     front = process_crossing(t, w["body"], w["axle"], v, pipeline)
     rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, pipeline)
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
-                                       front, rear, wheelbase_m=wheelbase_m, length_m=length_m)
+                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
+                                       **_axle_masses(pipeline))
     evidence.t_exit_s = float(segment.t_exit_s)
     if evidence.valid:
         result = two_axle_residual(evidence.t_s, evidence.cp_front, evidence.cp_rear, v, wheelbase_m,
