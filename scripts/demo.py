@@ -124,7 +124,7 @@ def table(title, rows, truths):
         if st.get("valid"):
             fused = f"{num(st['f1_hz']):.3f} [{num(st['f1_ci_low_hz']):.3f}, {num(st['f1_ci_high_hz']):.3f}]"
         else:
-            fused = f"- ({st.get('n_used', 0)}/{st.get('n_crossings', 0)} used)"
+            fused = "none: " + (st.get("reason") or "")[:18]
         change = num(st.get("change_pct"))
         print(f"{rec['crossing_index']:>3} {num(rec.get('speed_mps')):5.2f} {truth:6.3f} {cp:<30} {res:>6} "
               f"{tau:5.2f}   {fused:<24} {(f'{change:+6.2f}%' if math.isfinite(change) else '    n/a'):>7}  "

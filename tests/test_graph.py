@@ -1,8 +1,9 @@
 """The node graph as real processes (`ros2 run`) on an isolated DDS domain.
 
-One run of bridge_pass -> estimator + recorder on a smooth road at 2 m/s serves three checks:
-the live f_cp is within 1 % of the FE f1, the bag holds exactly the messages published, and
-replay of that bag reproduces the live report. The demo is run end to end as well.
+One run of bridge_pass -> estimator + recorder on a smooth road at 2 m/s serves these checks:
+the live f_cp is within 1 % of the FE f1, a fused bridge state follows the crossing live, the
+bag holds exactly the messages published, and replay of that bag reproduces the live report.
+The demo (a fleet on the class-A road, a crack and the alarm) is run end to end as well.
 """
 import json
 import math
@@ -110,12 +111,26 @@ def test_replay_reproduces_the_live_report(graph_run):
 
 
 def test_demo_runs_end_to_end(tmp_path):
+    """make demo: a two-axle truck on the class-A road, the fused estimate with its CI, then a
+    crack and the alarm, replayed from the bag to the same crossings and states."""
     result = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "demo.py"), "--out", str(tmp_path)],
-                            capture_output=True, text=True, env=isolated_env(), timeout=300)
+                            capture_output=True, text=True, env=isolated_env(), timeout=400)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    assert "replay reproduces the live reports: yes" in result.stdout
+    assert "replay reproduces the live reports and fused states: yes" in result.stdout
     (run_dir,) = list(tmp_path.iterdir())
-    assert (run_dir / "spectra.png").stat().st_size > 10_000
+    lines = [json.loads(line) for line in (run_dir / "live_reports.jsonl").read_text().splitlines()]
+    crossings = [r for r in lines if r["kind"] == "crossing"]
+    states = [r for r in lines if r["kind"] == "bridge_state"]
+    assert len(crossings) == len(states) == 22
+    assert all(r["vehicle_id"] == "truck1" for r in crossings)
+    intact = [s for s in states[:12] if s["valid"]]
+    assert intact, "no fused estimate over the intact bridge"
+    assert abs(intact[-1]["f1_hz"] - 5.659) / 5.659 < 0.01, intact[-1]
+    assert intact[-1]["f1_ci_low_hz"] <= intact[-1]["f1_hz"] <= intact[-1]["f1_ci_high_hz"]
+    assert not any(s["alarm"] for s in states[:12]), "alarm before the crack"
+    assert any(s["alarm"] for s in states[12:]), "no alarm after the 20 % crack"
+    assert (run_dir / "fleet.png").stat().st_size > 10_000
+    assert (run_dir / "bridge_state.json").exists()
     assert (run_dir / "bag" / "metadata.yaml").exists()
     leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
     assert leftovers.stdout.strip() == "", "the demo left processes behind"
