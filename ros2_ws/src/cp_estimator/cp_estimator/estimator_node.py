@@ -90,6 +90,8 @@ class Estimator(Node):
             raise ParameterError(f"state_file: {exc}") from None
         self.counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0,
                        "reports": 0}
+        # the same per vehicle ({vehicle_id: {stream: n}}, printed as received["by_vehicle"])
+        self.vehicle_counts = {}
         self.last_message = time.monotonic()
         self._subscribed = {}          # topic -> (vehicle_id, stream)
         self._multi_publisher_warned = set()
@@ -150,32 +152,46 @@ class Estimator(Node):
                 else:
                     self._multi_publisher_warned.discard(name)
 
+    def _vehicle_counts(self, vehicle):
+        return self.vehicle_counts.setdefault(vehicle.vehicle_id, {})
+
     def _imu_callback(self, vehicle, stream):
         add = vehicle.segmenter.add_imu
         counts = self.counts
+        mine = self._vehicle_counts(vehicle)
+        mine[stream] = 0
         monotonic = time.monotonic
 
         def callback(raw):
             stamp_ns, x, y, z = imu_stamp_xyz_cdr(raw)
             add(stream, stamp_ns, (x, y, z))
             counts[stream] += 1
+            mine[stream] += 1
             # any stream counts as alive: under load the executor may run seconds behind,
             # and a backlog of IMU samples is not silence
             self.last_message = monotonic()
         return callback
 
     def _position_callback(self, vehicle):
+        mine = self._vehicle_counts(vehicle)
+        mine["position"] = 0
+
         def callback(raw):
             sample = parse_position_cdr(raw)
             self.counts["position"] += 1
+            mine["position"] += 1
             self.last_message = time.monotonic()
             self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m))
         return callback
 
     def _fix_callback(self, vehicle):
+        mine = self._vehicle_counts(vehicle)
+        mine["fix"] = 0
+
         def callback(raw):
             fix = parse_fix_cdr(raw)
             self.counts["fix"] += 1
+            mine["fix"] += 1
             self.last_message = time.monotonic()
             self._publish(vehicle.add_fix(fix.stamp_ns, fix.latitude_deg, fix.longitude_deg, fix.status))
         return callback
@@ -221,11 +237,13 @@ class Estimator(Node):
 
     def finish(self):
         """Close what is open (reported as cut short) and print the message counts as one JSON
-        line on stdout, ``{"node": "estimator", "received": {...}}``, for benches and tests."""
+        line on stdout, ``{"node": "estimator", "received": {...}}``, for benches and tests: the
+        totals per stream and "reports", and "by_vehicle": {vehicle_id: {stream: n}}."""
         try:
             self._publish(self.fleet.flush())
         finally:
-            print(json.dumps({"node": "estimator", "received": self.counts}), flush=True)
+            received = {**self.counts, "by_vehicle": self.vehicle_counts}
+            print(json.dumps({"node": "estimator", "received": received}), flush=True)
 
 
 def _jsonable(d):
