@@ -236,6 +236,7 @@ def main(argv=None) -> int:
     workdir = a.workdir or tempfile.mkdtemp(prefix='bench_vehicles_')
     runs = []
     t_start = time.monotonic()
+    interrupted = False
     try:
         i = 0
         while i < len(counts):
@@ -245,6 +246,8 @@ def main(argv=None) -> int:
             if extend and i == len(counts) - 1 and r.get('lossless') and counts[i] < a.max_n:
                 counts.append(counts[i] + 1)
             i += 1
+    except KeyboardInterrupt:  # bench.sh's timeout: the counts done so far are still printed
+        interrupted = True
     finally:
         if not a.keep and not a.workdir:
             shutil.rmtree(workdir, ignore_errors=True)
@@ -270,6 +273,8 @@ def main(argv=None) -> int:
                 f'{os.cpu_count()} cores',
     }
     out = {'headline': headline, 'runs': runs, 'wall_s': round(time.monotonic() - t_start, 1)}
+    if interrupted:
+        out['interrupted'] = True
     print(json.dumps(out, indent=1))
     return 0
 

@@ -36,12 +36,14 @@ run transport 150  python bench/bench_transport.py "${TRANSPORT_ARGS[@]}"
 run recorder  120  python bench/bench_recorder.py --quick
 if [ -f bench/bench_replay.py ]; then run replay 90 python bench/bench_replay.py; fi
 run graph     240  python bench/bench_graph.py "${GRAPH_ARGS[@]}"
+run vehicles  300  python bench/bench_vehicles.py $([ "${BENCH_QUICK:-0}" = 1 ] && echo --quick)
 
 python - "$OUT" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 benches, meta = {}, {}
-for name in ('sim', 'study', 'publish', 'pipeline', 'transport', 'recorder', 'replay', 'graph'):
+for name in ('sim', 'study', 'publish', 'pipeline', 'transport', 'recorder', 'replay', 'graph',
+             'vehicles'):
     if not os.path.exists(os.path.join(out, name + '.rc')):
         continue
     rc, wall = open(os.path.join(out, name + '.rc')).read().split()
