@@ -258,6 +258,8 @@ def main(argv=None) -> int:
         highest = r['vehicles']
     headline = {
         'highest_lossless_vehicles': highest,
+        # the sweep stopped at --max-n still lossless: the ceiling is higher than measured
+        'highest_is_the_cap': bool(runs) and highest == max(r['vehicles'] for r in runs),
         'tried': [r['vehicles'] for r in runs],
         'lossless': {r['vehicles']: r.get('lossless') for r in runs},
         'lost_total': {r['vehicles']: {
