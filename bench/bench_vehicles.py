@@ -85,13 +85,13 @@ def publishing_window(sim: Proc):
     return end - float(m.group(2)), end
 
 
-def fleet_run(workdir, n, budget_s=150.0) -> dict:
+def fleet_run(workdir, n, budget_s=150.0, sim_nice=0) -> dict:
     domain = random.SystemRandom().randint(1, 200)
     env = fresh_env(domain)
     rundir = os.path.join(workdir, f'n{n}')
     os.makedirs(rundir, exist_ok=True)
     vehicles = [f'v{i + 1}' for i in range(n)]
-    result = {'vehicles': n, 'domain_id': domain,
+    result = {'vehicles': n, 'domain_id': domain, 'sim_nice': sim_nice,
               'loadavg_before': [round(x, 2) for x in os.getloadavg()]}
     procs, sims, sampler = {}, {}, None
     try:
@@ -112,8 +112,12 @@ def fleet_run(workdir, n, budget_s=150.0) -> dict:
                   '-p', f'runout_m:={RUNOUT_M}', '-p', 'min_subscribers:=2',
                   '-p', 'wait_for_subscribers_s:=90.0']
         for v in vehicles:  # started together
-            sims[v] = Proc(['ros2', 'run', 'cp_sim', 'bridge_pass', '--ros-args',
+            nice = ['nice', '-n', str(sim_nice)] if sim_nice else []
+            sims[v] = Proc([*nice, 'ros2', 'run', 'cp_sim', 'bridge_pass', '--ros-args',
                             '-r', f'__ns:=/{v}', *params], env, rundir, f'sim_{v}')
+            if sim_nice:
+                result.setdefault('sim_autogroup_nice', []).append(_autogroup_nice(sims[v].pid,
+                                                                                   sim_nice))
         deadline = time.monotonic() + budget_s
         rcs = {}
         for v, sim in sims.items():
@@ -207,6 +211,17 @@ def fleet_run(workdir, n, budget_s=150.0) -> dict:
             sampler.stop()
 
 
+def _autogroup_nice(pid, nice):
+    """With CONFIG_SCHED_AUTOGROUP each session (every Proc here) is its own scheduling group
+    and a process's nice value only counts inside it: set the group's nice as well."""
+    try:
+        with open(f'/proc/{pid}/autogroup', 'w') as f:
+            f.write(str(nice))
+        return True
+    except OSError:
+        return False
+
+
 def _path(stream):
     return {'body': 'body/imu', 'axle': 'axle/imu', 'position': 'position'}[stream]
 
@@ -224,6 +239,10 @@ def main(argv=None) -> int:
     ap.add_argument('--counts', default=None, help='explicit vehicle counts, e.g. 1,2,3,4')
     ap.add_argument('--max-n', type=int, default=6,
                     help='go on past 4 up to this many vehicles while lossless')
+    ap.add_argument('--sim-nice', type=int, default=0,
+                    help='run the bridge_pass processes at this nice level, their autogroups too '
+                         '(diagnosis: do the estimator and recorder keep up when the '
+                         'simulators yield the CPU?)')
     ap.add_argument('--workdir', default=None)
     ap.add_argument('--keep', action='store_true', help='keep the work directory')
     a = ap.parse_args(argv)
@@ -240,7 +259,7 @@ def main(argv=None) -> int:
     try:
         i = 0
         while i < len(counts):
-            r = fleet_run(workdir, counts[i])
+            r = fleet_run(workdir, counts[i], sim_nice=a.sim_nice)
             progress(r)
             runs.append(r)
             if extend and i == len(counts) - 1 and r.get('lossless') and counts[i] < a.max_n:
