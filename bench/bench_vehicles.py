@@ -26,6 +26,28 @@ Measured per N:
 Default counts: 1, 2, 3, 4, then 5 and 6 while the previous count was lossless (``--max-n``);
 ``--quick``: 1, 2, 4. ``highest_lossless_vehicles`` = the highest N with every count lossless
 up to it. Machine load (loadavg) is printed with each N: the dev machine is shared.
+
+Measured on the 2-core dev machine (2026-12-15, shared, loadavg 4-12), two full sweeps:
+every N = 1..6 lossless at both nodes, one valid crossing per vehicle (f_cp 5.670 Hz, FE f1
+5.659), simulators at 1.00x real time (max lag <= 0.16 s). CPU while publishing, cores:
+
+    N   estimator    recorder     bridge_pass (sum)   total        per vehicle
+    1   0.115-0.117  0.099-0.115  0.10-0.14           0.32-0.37    0.32-0.37
+    2   0.21-0.22    0.14-0.15    0.21-0.24           0.57-0.59    0.29
+    4   0.36-0.43    0.22-0.24    0.39-0.42           0.96-1.08    0.24-0.27
+    6   0.46-0.54    0.30-0.35    0.57-0.62           1.34-1.51    0.22-0.25
+
+i.e. ~0.08-0.11 core per vehicle in the estimator, ~0.05-0.06 in the recorder, ~0.1 per bridge_pass.
+N = 7 and 8 (``--counts 7,8``) were NOT lossless (7: 3 % lost once at loadavg 12, 36 % once
+at loadavg 4-10; 8: ~40-50 % at both nodes, every crossing then reported invalid with its
+missing samples, none with a wrong f_cp). The cause is CPU, not the nodes' throughput: with
+N + 2 processes (+ the other users') on 2 cores the demand passes what is free, the
+simulators fall behind real time (0.6-0.8x, lag 3-11 s) and catch up in bursts, and under
+fair-share scheduling (each process its own autogroup) the single estimator and recorder
+get ~0.2 core each - less than at N = 6 - where they need ~0.7 and ~0.4: their 4 s KEEP_LAST
+IMU histories overflow (gaps of 0.6-3 s). The simulators' own CPU doubles then (~0.2 each:
+reliable repair traffic to readers behind). ``--sim-nice 10`` (simulators deprioritised)
+cut the loss at N = 8 about 3x but not to zero while others loaded the machine.
 """
 from __future__ import annotations
 
@@ -140,7 +162,8 @@ def fleet_run(workdir, n, budget_s=150.0, sim_nice=0) -> dict:
             procs[k].stop(grace=30.0)
         bad = {v: rc for v, rc in rcs.items() if rc != 0}
         if bad:
-            result['error'] = f'bridge_pass rc: {bad}: ' + sims[next(iter(bad))].read(err=True)[-800:]
+            first = sims[next(iter(bad))]
+            result['error'] = f'bridge_pass rc: {bad}: ' + first.read(err=True)[-800:]
             return result
         sent = {v: [j for j in sims[v].json_lines() if 'published' in j][-1] for v in vehicles}
         est = [j for j in procs['estimator'].json_lines() if j.get('node') == 'estimator']
@@ -170,7 +193,8 @@ def fleet_run(workdir, n, budget_s=150.0, sim_nice=0) -> dict:
                              if r.get('kind') == 'crossing']
         result['crossings'] = {v: [{'valid': r['valid'], 'f_cp_hz': r.get('f_cp_hz'),
                                     'reason': r.get('reason') or None}
-                                   for r in crossings if r.get('vehicle_id') == v] for v in vehicles}
+                                   for r in crossings if r.get('vehicle_id') == v]
+                              for v in vehicles}
         result['one_valid_crossing_each'] = all(
             len(c) == 1 and c[0]['valid'] for c in result['crossings'].values())
         # CPU while publishing

@@ -14,9 +14,11 @@ Checks (contract v2, vehicles are namespaces):
 
 Two vehicles at different speeds (/truck1, /truck2) and four at once (/v1 ... /v4). The
 processes are real (``ros2 run``) on the session's isolated DDS domain; smooth road, short
-approach and run-out. Real-time factors: see RTF_* below (chosen from bench/bench_vehicles.py
-on the 2-core dev machine, not to hide a loss: a loss fails the test and the message says
-where it was lost).
+approach and run-out. Real-time factors: RTF_* below. bench/bench_vehicles.py measured
+1..6 vehicles at real time lossless on the 2-core dev machine (7 and 8 were not: CPU
+starvation, see its docstring), so both tests put the load of 4 vehicles at real time
+(16 k IMU messages/s into each node) on it, with margin; a loss fails the test, naming the
+topic and node where it was lost. Each test takes ~15 s.
 """
 import json
 import time
