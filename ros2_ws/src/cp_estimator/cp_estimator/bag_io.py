@@ -469,30 +469,14 @@ def open_bag(path, required: Iterable[str] = IMU_TOPICS, strict: bool = False,
 
 
 def crc_writer_class():
-    """rosbags' rosbag2 Writer whose MCAP chunks carry their CRC.
+    """rosbags' rosbag2 Writer whose MCAP chunks carry their CRC, uncompressed
+    (``bag_writer.writer_class('none')``: one writer for the recorder, bag_repair and tests).
 
     rosbags 0.11 writes ``uncompressed_crc = 0`` (no check); with the CRC, readers
     (rosbags, mcap, bag_io) detect a damaged chunk instead of returning bad bytes.
     """
-    import struct
-    import zlib
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.rosbag2.storage_mcap import McapWriter
-
-    class CrcMcapWriter(McapWriter):
-        def close_chunk(self) -> None:
-            crc = zlib.crc32(self.chunk.bio.getbuffer())
-            start = self.bio.tell()
-            super().close_chunk()
-            end = self.bio.tell()
-            self.bio.seek(start + 9 + 24)  # opcode, length, start, end, size -> crc
-            self.bio.write(struct.pack('<I', crc))
-            self.bio.seek(end)
-
-    class CrcWriter(Writer):
-        STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: CrcMcapWriter}
-
-    return CrcWriter
+    from .bag_writer import writer_class
+    return writer_class('none')
 
 
 def read_messages(path, topics_wanted=IMU_TOPICS, raw: bool = True, **kw):
