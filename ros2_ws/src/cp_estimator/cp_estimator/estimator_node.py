@@ -48,7 +48,7 @@ from std_msgs.msg import Float64
 
 from .crossing_analysis import report_line, state_report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
-from .monitor import BridgeMonitor, state_json
+from .monitor import BridgeMonitor, jsonable, state_json
 from .vehicles import Fleet
 
 class ParameterError(Exception):
@@ -208,7 +208,7 @@ class Estimator(Node):
             outcome = self.monitor.analyse(segment)
             report = outcome.report
             self.counts["reports"] += 1
-            self._record({"kind": "crossing", **_jsonable(report.to_dict())})
+            self._record({"kind": "crossing", **{k: jsonable(v) for k, v in report.to_dict().items()}})
             alive = rclpy.ok()
             if not alive:
                 print(f"[estimator] {report_line(report)} (not published: shutting down)", flush=True)
@@ -244,15 +244,6 @@ class Estimator(Node):
         finally:
             received = {**self.counts, "by_vehicle": self.vehicle_counts}
             print(json.dumps({"node": "estimator", "received": received}), flush=True)
-
-
-def _jsonable(d):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, float) and v != v:
-            v = None
-        out[k] = v
-    return out
 
 
 def usage() -> str:

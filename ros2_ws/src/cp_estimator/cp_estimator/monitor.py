@@ -191,12 +191,15 @@ class BridgeMonitor:
         self.restored = True
 
 
+def jsonable(value):
+    """A report value as JSON has it: NaN/Inf as null, numpy scalars as Python ones."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return jsonable(value.item())
+    return value
+
+
 def state_json(state: BridgeState) -> dict:
     """The JSON-lines record of a bridge state (NaN as null), "kind": "bridge_state"."""
-    def clean(v):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
-        if isinstance(v, (np.floating, np.integer, np.bool_)):
-            return clean(v.item())
-        return v
-    return {"kind": "bridge_state", **{k: clean(v) for k, v in state.to_dict().items()}}
+    return {"kind": "bridge_state", **{k: jsonable(v) for k, v in state.to_dict().items()}}

@@ -36,7 +36,7 @@ from cp_msgs_py.position import parse_position
 
 from .bag_io import IMU_TOPICS, BagError, open_bag
 from .crossing_analysis import report_line, state_report_line
-from .monitor import BridgeMonitor, state_json
+from .monitor import BridgeMonitor, jsonable as _jsonable, state_json
 from .estimator_config import NODE_PARAMS, build_configs, load_params_file
 from .vehicles import Fleet
 
@@ -144,14 +144,6 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
-
-
-def _jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return _jsonable(value.item())
-    return value
 
 
 def report_json(report) -> str:
