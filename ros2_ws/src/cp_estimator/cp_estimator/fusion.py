@@ -123,8 +123,9 @@ class FusionConfig:
     min_explained: a crossing's modal fit counts as a valid single-crossing estimate when
         its best candidate explains at least this fraction of the band energy.
     modal: ModalFitConfig (band, damping ratio of mode 1 from the bridge table).
-    max_ci_halfwidth_pct: the fused estimate is invalid while its 95 % CI is wider than
-        ± this (% of f1): an uncertain number is not reported as a bridge frequency.
+    max_ci_halfwidth_pct: the fused estimate is invalid while z·σ* (robust bootstrap
+        spread, with the systematic term) exceeds this (% of f1): an uncertain number is
+        not reported as a bridge frequency.
     min_single_valid: ... and while fewer than this many pooled crossings have a valid
         single-crossing estimate (modal fit) — a fleet of only fast crossings (8–10 m/s)
         otherwise pooled to a confident-looking wrong peak (tests/test_fleet_trials.py).
@@ -404,6 +405,7 @@ class BridgeFusion:
         if self.config.method == "modal_fit" and rec.get("P") is not None:
             t = np.arange(r.size) / rec["fs"]
             rec["A"] = self._modal(t, [rec["x"]], [rec["P"]], t, r, None, "single_axle", rec["speed"])
+            rec["f_res"], rec["res_valid"], _ = self._single_estimate(rec["A"])   # refreshed as the road improves
         else:
             rec["A"] = self._spectrum(r, rec["fs"], "single_axle", rec["speed"])
         rec["A_n"] = n_now
@@ -556,10 +558,12 @@ class BridgeFusion:
         hi = f1 + math.hypot(max((qhi - f1) * infl, zq * sigma), sys_hz)
         valid = bool(est.valid)
         reason = "" if valid else f"pooled spectrum: {est.reason}"
-        half = 100.0 * max(f1 - lo, hi - f1) / f1
+        # validity from the robust spread (a few bootstrap replicates jumping to a band edge
+        # widen the percentile CI, which is reported as it is, without making f1 unusable)
+        half = 100.0 * math.hypot(zq * sigma, sys_hz) / f1
         n_single = sum(1 for k in keys if self.records[k].get("res_valid"))
         if valid and half > cfg.max_ci_halfwidth_pct:
-            valid, reason = False, f"uncertain: 95 % CI +-{half:.1f} % of f1 (allowed +-{cfg.max_ci_halfwidth_pct:g} %)"
+            valid, reason = False, f"uncertain: robust 95 % half-width {half:.1f} % of f1 (allowed {cfg.max_ci_halfwidth_pct:g} %)"
         elif valid and cfg.method == "modal_fit" and n_single < cfg.min_single_valid:
             valid, reason = False, (f"only {n_single} pooled crossings with a valid single-crossing fit "
                                     f"(need {cfg.min_single_valid})")
