@@ -126,9 +126,13 @@ class FusionConfig:
     max_ci_halfwidth_pct: the fused estimate is invalid while z·σ* (robust bootstrap
         spread, with the systematic term) exceeds this (% of f1): an uncertain number is
         not reported as a bridge frequency.
-    min_single_valid: ... and while fewer than this many pooled crossings have a valid
-        single-crossing estimate (modal fit) — a fleet of only fast crossings (8–10 m/s)
-        otherwise pooled to a confident-looking wrong peak (tests/test_fleet_trials.py).
+    min_single_valid: ... and, for a pool holding two-axle crossings, while fewer than this
+        many pooled crossings have a valid single-crossing estimate (modal fit) — a two-axle
+        fleet of only fast crossings (8–10 m/s) otherwise pooled to a confident-looking wrong
+        peak (tests/test_fleet_trials.py). Not applied to single-axle pools: a learned-road
+        residual of one crossing rarely explains enough energy for a valid single fit, and
+        with the condition the quarter car's trials fell from 20/20 to 17/20 valid (15/20
+        alarms); without it 20/20 and 20/20 (docs/fleet_trials.md).
     """
 
     band_hz: tuple = (3.0, 12.0)
@@ -564,7 +568,8 @@ class BridgeFusion:
         n_single = sum(1 for k in keys if self.records[k].get("res_valid"))
         if valid and half > cfg.max_ci_halfwidth_pct:
             valid, reason = False, f"uncertain: robust 95 % half-width {half:.1f} % of f1 (allowed {cfg.max_ci_halfwidth_pct:g} %)"
-        elif valid and cfg.method == "modal_fit" and n_single < cfg.min_single_valid:
+        elif (valid and cfg.method == "modal_fit" and n_single < cfg.min_single_valid
+              and any(self.records[k].get("kind") == "two_axle" for k in keys)):
             valid, reason = False, (f"only {n_single} pooled crossings with a valid single-crossing fit "
                                     f"(need {cfg.min_single_valid})")
         return f1, lo, hi, sigma, valid, reason, n
