@@ -1,9 +1,11 @@
 """`ros2 run cp_estimator replay BAG` — reprocess a recorded bag offline.
 
 Reads a rosbag2 MCAP bag directory (or a bare .mcap), feeds its messages in log-time order into
-the same `CrossingSegmenter` and `analyse_segment` as the live estimator node, with the same
-parameters (`--params-file`, the node's YAML; `-p name=value` overrides), and prints one line per
-crossing, or one JSON object per crossing with `--json`. `--export DIR` writes one CSV per
+the same `CrossingSegmenter`s and `monitor.BridgeMonitor` as the live estimator node (the
+crossing's analysis, then the fusion of all crossings per bridge), with the same parameters
+(`--params-file`, the node's YAML; `-p name=value` overrides), and prints one line per crossing
+followed by its bridge's fused state, or JSON lines ("kind": "crossing" / "bridge_state") with
+`--json`. `--export DIR` writes one CSV per
 crossing with columns t, body, axle, cp (time in s from bridge entry; accelerations in m/s^2,
 gravity and offsets removed, band-limited as the pipeline uses them). `--plot PNG` draws the CP
 and axle spectra of every analysed crossing with the bridge's true frequencies when the bag
