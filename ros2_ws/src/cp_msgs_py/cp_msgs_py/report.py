@@ -76,15 +76,7 @@ class CrossingReport:
     @classmethod
     def from_dict(cls, d: dict) -> 'CrossingReport':
         """From a flat dict; unknown keys go to ``extra``; values are coerced."""
-        names = {f.name for f in dataclasses.fields(cls)} - {'extra'}
-        known = {k: v for k, v in d.items() if k in names}
-        extra = dict(d.get('extra', {}))
-        extra.update({k: v for k, v in d.items() if k not in names and k != 'extra'})
-        for k, v in list(known.items()):
-            known[k] = _coerce(k, v)
-        if 'level' in known:
-            known['level'] = _level_int(known['level'])
-        return cls(**known, extra=extra)
+        return _from_flat(cls, d, _coerce)
 
     def to_dict(self) -> dict:
         """Flat dict (extra keys merged in), JSON-friendly except NaN floats."""
@@ -113,6 +105,18 @@ def _parse_bool(text) -> bool:
     if t in ('false', '0', 'no', ''):
         return False
     raise ValueError(f'not a bool: {text!r}')
+
+
+def _from_flat(cls, d: dict, coerce, skip=('extra',)):
+    """cls from a flat dict: its fields coerced, ``level`` to an int, any other key (but those
+    in ``skip``) into ``extra``."""
+    names = {f.name for f in dataclasses.fields(cls)} - {'extra'}
+    known = {k: coerce(k, v) for k, v in d.items() if k in names}
+    extra = dict(d.get('extra', {}))
+    extra.update({k: v for k, v in d.items() if k not in names and k not in skip})
+    if 'level' in known:
+        known['level'] = _level_int(known['level'])
+    return cls(**known, extra=extra)
 
 
 def _coerce(key: str, value):
@@ -165,22 +169,33 @@ def build_crossing_report(reports, stamp_ns: int = 0):
 
     ``stamp_ns`` should be the stamp-clock time of the crossing's exit (t_exit).
     """
+    return _diagnostic_array(reports, CrossingReport, build_status, stamp_ns)
+
+
+def _diagnostic_array(items, item_class, build, stamp_ns: int):
+    """DiagnosticArray of build(item) for an item (item_class or dict) or a list of them."""
     from diagnostic_msgs.msg import DiagnosticArray
-    if isinstance(reports, (CrossingReport, dict)):
-        reports = [reports]
+    if isinstance(items, (item_class, dict)):
+        items = [items]
     msg = DiagnosticArray()
     stamps.set_stamp(msg.header, stamp_ns)
-    msg.status = [build_status(r) for r in reports]
+    msg.status = [build(i) for i in items]
     return msg
+
+
+def _required_values(status, keys, what: str) -> tuple[dict, dict]:
+    """(the schema's keys, the other key-values) of a DiagnosticStatus, as strings;
+    ValueError naming the missing keys."""
+    values = {str(kv.key): str(kv.value) for kv in status.values}
+    missing = [k for k in keys if k not in values]
+    if missing:
+        raise ValueError(f'{what} {status.name!r} lacks keys {missing}')
+    return {k: values.pop(k) for k in keys}, values
 
 
 def parse_status(status) -> CrossingReport:
     """Typed report from one DiagnosticStatus (rclpy or rosbags)."""
-    values = {str(kv.key): str(kv.value) for kv in status.values}
-    missing = [k for k in REPORT_KEYS if k not in values]
-    if missing:
-        raise ValueError(f'crossing report {status.name!r} lacks keys {missing}')
-    d = {k: values.pop(k) for k in REPORT_KEYS}
+    d, values = _required_values(status, REPORT_KEYS, 'crossing report')
     d.update(vehicle_id=values.pop('vehicle_id', ''), bridge_id=str(status.name), level=_level_int(status.level),
              message=str(status.message), hardware_id=str(status.hardware_id),
              extra=values)
@@ -248,13 +263,8 @@ class BridgeState:
 
     @classmethod
     def from_dict(cls, d: dict) -> 'BridgeState':
-        names = {f.name for f in dataclasses.fields(cls)} - {'extra'}
-        known = {k: _coerce_state(k, v) for k, v in d.items() if k in names}
-        extra = dict(d.get('extra', {}))
-        extra.update({k: v for k, v in d.items() if k not in names and k not in ('extra', 'kind')})
-        if 'level' in known:
-            known['level'] = _level_int(known['level'])
-        return cls(**known, extra=extra)
+        """From a flat dict (a JSON line: its "kind" is dropped); unknown keys go to ``extra``."""
+        return _from_flat(cls, d, _coerce_state, skip=('extra', 'kind'))
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -297,21 +307,11 @@ def build_state_status(state):
 
 def build_bridge_state(states, stamp_ns: int = 0):
     """DiagnosticArray with one status per bridge (a BridgeState, a dict or a list of them)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    if isinstance(states, (BridgeState, dict)):
-        states = [states]
-    msg = DiagnosticArray()
-    stamps.set_stamp(msg.header, stamp_ns)
-    msg.status = [build_state_status(s) for s in states]
-    return msg
+    return _diagnostic_array(states, BridgeState, build_state_status, stamp_ns)
 
 
 def parse_state_status(status) -> BridgeState:
-    values = {str(kv.key): str(kv.value) for kv in status.values}
-    missing = [k for k in BRIDGE_STATE_KEYS if k not in values]
-    if missing:
-        raise ValueError(f'bridge state {status.name!r} lacks keys {missing}')
-    d = {k: values.pop(k) for k in BRIDGE_STATE_KEYS}
+    d, values = _required_values(status, BRIDGE_STATE_KEYS, 'bridge state')
     d.update(level=_level_int(status.level), message=str(status.message),
              hardware_id=str(status.hardware_id), extra=values)
     return BridgeState.from_dict(d)
