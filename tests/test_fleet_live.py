@@ -16,9 +16,12 @@ Two vehicles at different speeds (/truck1, /truck2) and four at once (/v1 ... /v
 processes are real (``ros2 run``) on the session's isolated DDS domain; smooth road, short
 approach and run-out. Real-time factors: RTF_* below. bench/bench_vehicles.py measured
 1..6 vehicles at real time lossless on the 2-core dev machine (7 and 8 were not: CPU
-starvation, see its docstring), so both tests put the load of 4 vehicles at real time
-(16 k IMU messages/s into each node) on it, with margin; a loss fails the test, naming the
-topic and node where it was lost. Each test takes ~15 s.
+starvation, see its docstring). These tests check the fleet's function, not that capacity:
+both put the load of 2 vehicles at real time (8 k IMU messages/s into each node) on the
+machine, a third of what was measured lossless, so that a CI host shared with other work
+keeps the margin (at twice this load, with one core taken by other work, 1 run in 8 lost an
+IMU burst to CPU starvation). A loss fails the test, naming the topic and node where it was
+lost. The tests take ~15 and ~25 s.
 """
 import json
 import time
@@ -30,8 +33,8 @@ from ros_helpers import ProcGroup, wait_for_line
 pytestmark = pytest.mark.ros
 
 F1_TOLERANCE = 0.015
-RTF_TWO = 2.0   # 2 vehicles x 2 IMUs x 2 kHz x 2 = 16 k IMU msg/s into each of estimator, recorder
-RTF_FOUR = 1.0  # 4 vehicles x 2 IMUs x 2 kHz x 1 = 16 k IMU msg/s: the same load
+RTF_TWO = 1.0   # 2 vehicles x 2 IMUs x 2 kHz x 1 = 8 k IMU msg/s into each of estimator, recorder
+RTF_FOUR = 0.5  # 4 vehicles x 2 IMUs x 2 kHz x 0.5 = 8 k IMU msg/s: the same load
 STREAM_KEYS = {'vehicle/body/imu': 'body', 'vehicle/axle/imu': 'axle',
                'vehicle/position': 'position'}
 
@@ -114,7 +117,7 @@ def check_fleet(run, vehicles):
         [(r['vehicle_id'], r['valid'], r.get('reason')) for r in run['crossings']], log)
     for ns, _ in vehicles:
         (r,) = by_vehicle[ns]
-        assert r['valid'], (ns, r)
+        assert r['valid'], (ns, r.get('reason'), r)
         assert abs(r['f_cp_hz'] - f1) / f1 < F1_TOLERANCE, (ns, r['f_cp_hz'], f1)
     # no message lost at the estimator (per vehicle) or the recorder (per topic)
     received = run['received']['received']

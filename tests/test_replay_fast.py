@@ -550,8 +550,8 @@ def test_idle_memory_stays_bounded_with_batches():
     for a in range(0, stamps.size, 1000):
         seg.add_imu_batch("body", stamps[a:a + 1000], np.zeros(1000))
         s = seg.streams["body"]
-        assert len(s._samples) + (s._tail[0].size if s._tail else 0) + s._batched \
-            <= 2 * s._SETTLE_AFTER + 2 * FS
+        # the buffer holds the margin plus at most one doubling, whatever was fed before
+        assert s._t.size <= max(s._MIN_CAPACITY, 4 * (FS * seg.config.margin_s + 1000))
     assert len(seg.streams["body"].samples) == FS * seg.config.margin_s + 1
 
 

@@ -24,10 +24,8 @@ present, stamps strictly increasing, no duplicates, no gap over `max_gap_s` and 
 from __future__ import annotations
 
 import math
-from collections import deque
-from itertools import islice
 from dataclasses import dataclass, field
-from typing import Deque, Dict, List, Mapping, Optional, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -154,188 +152,165 @@ class CrossingSegment:
 class _Stream:
     """Samples of one IMU stream: a rolling margin off the bridge, everything while on it.
 
-    The samples, oldest first, are `_samples` (a deque of (stamp, value), what `add` appends
-    to) followed by `_tail` (arrays of stamps and values, what batches become). Batches
-    (`CrossingSegmenter.add_imu_batch`) are applied - with exactly the per-sample semantics
-    of `add` - only when the samples or counters are looked at, or enough have piled up;
-    `latest_ns` is always current.
+    Storage is one pair of arrays (stamps int64, values float64 (n, 3)) used as a sliding
+    window: trimming the front moves a start index, appending writes past the end, and the
+    arrays are reallocated (never overwritten in place) only when the end is reached, so
+    cutting a crossing is a slice and `columns` hands out views that stay valid. Samples added
+    one at a time (the live node) are staged in two lists first and moved into the arrays
+    in blocks: a list append is cheaper per message than a numpy element store.
+
+    Trims are applied lazily: "drop the leading samples below t" after every sample leaves
+    what one drop to the last threshold, over the samples there at that time, leaves (the
+    thresholds only rise). Counters (out of order, duplicates) are counted at `add`.
     """
 
-    _SETTLE_AFTER = 1 << 16     # samples held unapplied at most
+    _STAGE = 4096          # staged samples moved into the arrays at a time
+    _MIN_CAPACITY = 8192
 
     def __init__(self):
-        self._samples: Deque[Tuple[int, float]] = deque()
-        self._tail: Optional[Tuple[np.ndarray, np.ndarray]] = None
+        self._t = np.zeros(0, np.int64)
+        self._v = np.zeros((0, 3))
+        self._lo = self._hi = 0              # the samples are _t[_lo:_hi], then the staged ones
+        self._base = 0                       # how many samples came before _t[0]
+        self._st: List[int] = []
+        self._sv: List[Tuple[float, float, float]] = []
+        # pending trim: leading samples below _trim_ns, among the first _trim_upto ever added
+        self._trim_ns: Optional[int] = None
+        self._trim_upto = 0
         self.latest_ns: Optional[int] = None
-        self._out_of_order = 0
-        self._duplicates = 0
-        # (stamps int64, values float64, margin_ns if added off the bridge else None), in order
-        self._batches: List[Tuple[np.ndarray, np.ndarray, Optional[int]]] = []
-        self._batched = 0
-        self._latest_before_batches: Optional[int] = None
+        self.out_of_order = 0
+        self.duplicates = 0
 
     # ---- what the segmenter and tests look at --------------------------------------------------
-    @property
-    def samples(self) -> Deque[Tuple[int, float]]:
-        self._settle()
-        self._materialise()
-        return self._samples
-
-    @property
-    def out_of_order(self) -> int:
-        self._settle()
-        return self._out_of_order
-
-    @out_of_order.setter
-    def out_of_order(self, value: int):
-        self._settle()
-        self._out_of_order = value
-
-    @property
-    def duplicates(self) -> int:
-        self._settle()
-        return self._duplicates
-
-    @duplicates.setter
-    def duplicates(self, value: int):
-        self._settle()
-        self._duplicates = value
-
     def columns(self) -> Tuple[np.ndarray, np.ndarray]:
-        """(stamps int64 (n,), values float64 (n, 3): x, y, z) of all samples, oldest first."""
+        """(stamps int64 (n,), values float64 (n, 3): x, y, z) of all samples, oldest first.
+        Views into the buffer: valid until the caller changes the stream."""
         self._settle()
-        stamps, values = _columns(self._samples)
-        if self._tail is not None:
-            stamps = np.concatenate((stamps, self._tail[0]))
-            values = np.concatenate((values, self._tail[1]))
-        return stamps, values
+        return self._t[self._lo:self._hi], self._v[self._lo:self._hi]
+
+    @property
+    def samples(self) -> List[Tuple[int, Tuple[float, float, float]]]:
+        """The (stamp, (x, y, z)) pairs, oldest first (for inspection and tests)."""
+        stamps, values = self.columns()
+        return list(zip(stamps.tolist(), map(tuple, values.tolist())))
 
     # ---- changes -------------------------------------------------------------------------------
     def add(self, stamp_ns: int, value: Tuple[float, float, float]):
-        if self._batches:
-            self._settle()
-        if self._tail is not None:
-            self._materialise()
-        if self.latest_ns is not None:
-            if stamp_ns == self.latest_ns:
-                self._duplicates += 1
-            elif stamp_ns < self.latest_ns:
-                self._out_of_order += 1
-        if self.latest_ns is None or stamp_ns > self.latest_ns:
+        latest = self.latest_ns
+        if latest is None or stamp_ns > latest:
             self.latest_ns = stamp_ns
-        self._samples.append((stamp_ns, value))
+        elif stamp_ns == latest:
+            self.duplicates += 1
+        else:
+            self.out_of_order += 1
+        self._st.append(stamp_ns)
+        self._sv.append(value)
+        if len(self._st) >= self._STAGE:
+            self._unstage()
+
+    def add_rolling(self, stamp_ns: int, value: Tuple[float, float, float], margin_ns: int):
+        """``add``, ``trim_before(latest_ns - margin_ns)`` and ``reset_counters()`` in one
+        call: a sample off the bridge (the live node's most frequent call)."""
+        latest = self.latest_ns
+        if latest is None or stamp_ns > latest:
+            self.latest_ns = latest = stamp_ns
+        st = self._st
+        st.append(stamp_ns)
+        self._sv.append(value)
+        threshold = latest - margin_ns
+        pending = self._trim_ns
+        if pending is not None and threshold < pending:
+            self._settle()
+            pending = None
+        if pending is None or threshold >= pending:
+            self._trim_ns = threshold
+            self._trim_upto = self._base + self._hi + len(st)
+        self.out_of_order = self.duplicates = 0
+        if len(st) >= self._STAGE:
+            self._unstage()
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray, margin_ns: Optional[int]):
         """`add` of each sample, followed (margin_ns not None: off the bridge) after each one
-        by ``trim_before(latest_ns - margin_ns)`` and ``reset_counters()``; deferred."""
-        if not self._batches:
-            self._latest_before_batches = self.latest_ns
-        newest = max(stamps.tolist()) if stamps.size <= 64 else int(stamps.max())
-        if self.latest_ns is None or newest > self.latest_ns:
-            self.latest_ns = newest
-        self._batches.append((stamps, values, margin_ns))
-        self._batched += stamps.size
-        if self._batched > self._SETTLE_AFTER:
-            self._settle()
+        by ``trim_before(latest_ns - margin_ns)`` and ``reset_counters()``."""
+        if not stamps.size:
+            return
+        latest = self.latest_ns
+        running = np.maximum.accumulate(stamps)
+        if latest is not None:
+            running = np.maximum(running, latest)
+        newest = int(running[-1])
+        if margin_ns is None:
+            # each stamp against the newest stamp before it
+            if latest is None:
+                before, current = running[:-1], stamps[1:]
+            else:
+                before, current = np.concatenate(([latest], running[:-1])), stamps
+            self.duplicates += int(np.count_nonzero(current == before))
+            self.out_of_order += int(np.count_nonzero(current < before))
+        self.latest_ns = newest
+        self._unstage()
+        self._append(stamps, values)
+        if margin_ns is not None:
+            self.trim_before(newest - margin_ns)
+            self.reset_counters()
 
     def trim_before(self, stamp_ns: int):
-        if self._batches:
-            self._settle()
-        samples = self._samples
-        while samples and samples[0][0] < stamp_ns:
-            samples.popleft()
-        if not samples and self._tail is not None:
-            stamps, values = self._tail
-            if stamps[0] < stamp_ns:
-                keep = np.flatnonzero(stamps >= stamp_ns)
-                self._tail = (stamps[keep[0]:].copy(), values[keep[0]:].copy()) if keep.size else None
+        if self._trim_ns is not None and stamp_ns < self._trim_ns:
+            self._settle()  # a lower threshold: the pending one first (it covers fewer samples)
+        if self._trim_ns is None or stamp_ns >= self._trim_ns:
+            self._trim_ns = stamp_ns
+            self._trim_upto = self._base + self._hi + len(self._st)
 
     def drop_first(self, n: int):
         """Drop the n oldest samples (`trim_before` when the caller knows how many go)."""
         self._settle()
-        head = len(self._samples)
-        if n >= head:
-            self._samples.clear()
-            if self._tail is not None:
-                k = n - head
-                if k >= self._tail[0].size:
-                    self._tail = None
-                elif k:
-                    self._tail = (self._tail[0][k:].copy(), self._tail[1][k:].copy())
-        elif n > 64:
-            self._samples = deque(islice(self._samples, n, None))
-        else:
-            for _ in range(n):
-                self._samples.popleft()
+        self._lo = min(self._hi, self._lo + int(n))
 
     def restart(self):
         """Forget everything: the sender's clock went back (a new run), old samples are void."""
-        self._samples.clear()
-        self._tail = None
-        self._batches, self._batched = [], 0
-        self.latest_ns = self._latest_before_batches = None
-        self._out_of_order = self._duplicates = 0
+        self.__init__()
 
     def reset_counters(self):
-        if self._batches:
-            self._settle()
-        self._out_of_order = 0
-        self._duplicates = 0
+        self.out_of_order = 0
+        self.duplicates = 0
 
-    # ---- deferred batches ----------------------------------------------------------------------
+    # ---- storage -------------------------------------------------------------------------------
     def _settle(self):
-        """Apply the deferred batches: each run of batches added in the same state at once."""
-        if not self._batches:
+        """Staged samples into the arrays, then the pending trim."""
+        self._unstage()
+        self._apply_trim()
+
+    def _apply_trim(self):
+        if self._trim_ns is None:
             return
-        batches, self._batches, self._batched = self._batches, [], 0
-        latest = self._latest_before_batches
-        i = 0
-        while i < len(batches):
-            margin = batches[i][2]
-            j = i + 1
-            while j < len(batches) and batches[j][2] == margin:
-                j += 1
-            if j - i == 1:
-                stamps, values = batches[i][0], batches[i][1]
-            else:
-                stamps = np.concatenate([b[0] for b in batches[i:j]])
-                values = np.concatenate([b[1] for b in batches[i:j]])
-            i = j
-            running = np.maximum.accumulate(stamps)
-            newest = int(running[-1]) if latest is None else max(latest, int(running[-1]))
-            if margin is None:
-                # each stamp against the newest stamp before it
-                if latest is None:
-                    before, current = running[:-1], stamps[1:]
-                else:
-                    before = np.concatenate(([latest], np.maximum(running[:-1], latest)))
-                    current = stamps
-                self._duplicates += int(np.count_nonzero(current == before))
-                self._out_of_order += int(np.count_nonzero(current < before))
-                self._append(stamps, values)
-            else:
-                # Trimming to (newest so far - margin) after every sample leaves what one trim
-                # to (newest - margin) after the last leaves: the thresholds only grow, and
-                # every sample an earlier trim dropped is below the last threshold too.
-                self._append(stamps, values)
-                self.trim_before(newest - margin)
-                self._out_of_order = 0
-                self._duplicates = 0
-            latest = newest
+        upto = max(self._lo, min(self._hi, self._trim_upto - self._base))
+        below = self._t[self._lo:upto] < self._trim_ns
+        run = int(np.argmin(below)) if not below.all() else below.size
+        self._lo += run
+        if self._lo < upto or upto == self._trim_upto - self._base:
+            self._trim_ns = None  # done: the run ended, or it reached the last sample it covers
 
-    def _append(self, stamps, values):
-        if self._tail is None:
-            self._tail = (stamps, values)
-        else:
-            self._tail = (np.concatenate((self._tail[0], stamps)),
-                          np.concatenate((self._tail[1], values)))
+    def _unstage(self):
+        if self._st:
+            stamps = np.array(self._st, dtype=np.int64)
+            values = np.array(self._sv, dtype=np.float64).reshape(-1, 3)
+            self._st, self._sv = [], []
+            self._append(stamps, values)
 
-    def _materialise(self):
-        """Move the tail into the deque (for code that looks at the (stamp, value) pairs)."""
-        if self._tail is not None:
-            stamps, values = self._tail
-            self._tail = None
-            self._samples.extend(zip(stamps.tolist(), map(tuple, values.tolist())))
+    def _append(self, stamps: np.ndarray, values: np.ndarray):
+        k = stamps.size
+        if self._hi + k > self._t.size:
+            self._apply_trim()  # before copying: what is gone is not copied
+            n = self._hi - self._lo
+            cap = max(self._MIN_CAPACITY, 2 * (n + k))
+            t, v = np.empty(cap, np.int64), np.empty((cap, 3))
+            t[:n], v[:n] = self._t[self._lo:self._hi], self._v[self._lo:self._hi]
+            # a new buffer, never an in-place move: views handed out by `columns` stay valid
+            self._base += self._lo
+            self._t, self._v, self._lo, self._hi = t, v, 0, n
+        self._t[self._hi:self._hi + k] = stamps
+        self._v[self._hi:self._hi + k] = values
+        self._hi += k
 
 
 @dataclass
@@ -411,10 +386,8 @@ class CrossingSegmenter:
         if self.crossing is None and not self.pending:
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
-            s.add(stamp_ns, value)
-            s.trim_before(s.latest_ns - (self._margin_ns if self._hold_ns is None
-                                         else self._margin_for(s.latest_ns)))
-            s.reset_counters()
+            s.add_rolling(stamp_ns, value, self._margin_ns if self._hold_ns is None
+                          else self._margin_for(max(stamp_ns, s.latest_ns or stamp_ns)))
         else:
             s.add(stamp_ns, value)
             self._check_stalled(s.latest_ns)
@@ -748,14 +721,6 @@ def _copy_1d(values, dtype) -> np.ndarray:
     if type(values) is np.ndarray and values.dtype == dtype and values.ndim == 1:
         return values.copy()
     return np.array(values, dtype=dtype).reshape(-1)
-
-
-def _columns(samples) -> Tuple[np.ndarray, np.ndarray]:
-    """(stamps int64, values float64) of a stream's (stamp, value) samples."""
-    if not samples:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=float)
-    stamps, values = zip(*samples)
-    return np.array(stamps, dtype=np.int64), np.array(values, dtype=float).reshape(-1, 3)
 
 
 def _xyz(value) -> Tuple[float, float, float]:

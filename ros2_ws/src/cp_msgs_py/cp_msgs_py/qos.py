@@ -13,7 +13,14 @@ Why these choices (measured on the 2-core dev machine, rclpy + Fast DDS, Jazzy):
   published so tests can assert that nothing was dropped.
 * VOLATILE durability for the streams: a late joiner does not want seconds of stale
   samples; the simulator waits for its subscribers before the first pass instead.
-* ``/vehicle/position``: same policy, depth sized to the same seconds at 200 Hz.
+* ``/vehicle/position`` and ``vehicle/fix``: same policy, but a history of
+  ``LOW_RATE_HISTORY_S`` seconds. A sample lost on the way (a full receive queue under load) is
+  re-sent only after the writer's next heartbeat, and Fast DDS piggybacks heartbeats on the
+  bytes written, so a topic of small, infrequent messages sees few of them (the periodic one is
+  every 3 s). With 4 s of history at real-time factor 2 the writer overwrote such samples first:
+  the recorder and the estimator each lost a few position messages (1-in-6 runs of
+  tests/test_fleet_live.py with one busy core; none of the 20x busier IMU streams). 30 s holds
+  them past the periodic heartbeat up to real-time factor 10, for a few hundred kB.
 * results (``/cp/bridge_frequency``, ``/cp/crossing_report``): RELIABLE, KEEP_LAST 100,
   VOLATILE (a result is an event; a recorder started later must not get old ones).
 * ``/sim/bridge_modes``: latched = RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1, so a
@@ -27,10 +34,12 @@ from cp_msgs_py import topics
 #: seconds of samples a reader may fall behind before KEEP_LAST overwrites.
 IMU_HISTORY_S = 4.0
 IMU_DEPTH = int(IMU_HISTORY_S * topics.SAMPLE_RATE_HZ)          # 8000
-POSITION_DEPTH = int(IMU_HISTORY_S * topics.POSITION_RATE_HZ)   # 800
+#: seconds of history of the low-rate streams (position, GNSS fix): see the module docstring.
+LOW_RATE_HISTORY_S = 30.0
+POSITION_DEPTH = int(LOW_RATE_HISTORY_S * topics.POSITION_RATE_HZ)   # 6000
 RESULTS_DEPTH = 100
-#: GNSS fixes: the same seconds of history at the highest contract rate (20 Hz).
-FIX_DEPTH = int(IMU_HISTORY_S * 20)
+#: GNSS fixes: at the highest contract rate (20 Hz).
+FIX_DEPTH = int(LOW_RATE_HISTORY_S * 20)
 
 #: the profiles as plain data (usable without rclpy, e.g. for bag metadata).
 PROFILE_SPECS = {
