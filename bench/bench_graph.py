@@ -335,6 +335,8 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
         result['estimator_lost'] = ({t: published[t] - est_received[key[t]] for t in STREAMS}
                                     if est_received else 'no exit line')
         result['estimator_reports'] = est_received.get('reports') if est_received else None
+        # the estimator's own share of the latency: cut (segmenter) and analysis, per crossing
+        result['estimator_processing_ms'] = est[-1].get('processing_ms') if est else None
         if recorder:
             rec = [j for j in procs['recorder'].json_lines() if 'counts' in j]
             rec_counts = rec[-1]['counts'] if rec else None
@@ -389,7 +391,7 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
 
 def progress(r):
     keys = ('tag', 'real_time_factor', 'lossless', 'estimator_lost', 'recorder_lost',
-            'latency_ms', 'cpu_share_while_publishing', 'exited_early', 'error')
+            'latency_ms', 'estimator_processing_ms', 'cpu_share_while_publishing', 'exited_early', 'error')
     print(json.dumps({'progress': {k: r.get(k) for k in keys if k in r}}), file=sys.stderr,
           flush=True)
 

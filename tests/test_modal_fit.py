@@ -71,3 +71,51 @@ def test_tyre_force_static_and_config():
     assert tyre_force(np.zeros(3), np.zeros(3), 8900.0, 1100.0)[0] == pytest.approx(10000 * 9.80665)
     with pytest.raises(ValueError, match="damping_ratio"):
         ModalFitConfig(damping_ratio=0.7)
+
+
+@pytest.mark.parametrize("fs", [200.0, 1000.0, 2000.0])
+@pytest.mark.parametrize("f_hz", [3.0, 5.66, 12.0])
+def test_closed_form_bilinear_equals_scipy(fs, f_hz):
+    """_sdof_coefficients is signal.bilinear of the prewarped SDOF, in closed form."""
+    from cp_estimator.modal_fit import _sdof_coefficients
+    b, a = _sdof_coefficients(fs, f_hz, ZETA)
+    w = 2 * fs * np.tan(np.pi * f_hz / fs)
+    b_ref, a_ref = signal.bilinear([1.0], [1.0, 2 * ZETA * w, w * w], fs)
+    np.testing.assert_allclose(b, b_ref, rtol=1e-12)
+    np.testing.assert_allclose(a, a_ref, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("tau", [None, 0.6])
+def test_blocked_profile_equals_one_candidate_at_a_time(tau):
+    """modal_profile (blocks of candidates, one spline per block) against the plain loop it
+    replaced: per f, scipy's bilinear SDOF, its own CubicSpline, the second derivative."""
+    from scipy.interpolate import CubicSpline
+    rng = np.random.default_rng(3)
+    fs, v = 500.0, 6.0
+    t = np.arange(0, (L + 4.0) / v, 1 / fs)
+    xs = [v * t] if tau is None else [v * t, v * t - 4.0]
+    Ps = [98e3 + 2e3 * rng.normal(size=t.size) for _ in xs]
+    tr = t if tau is None else t[: t.size - int(tau * fs)] + tau
+    r = rng.normal(size=tr.size)
+    f_grid = np.linspace(4.0, 8.0, 70)      # three blocks, the last one partial
+    got = modal_profile(t, xs, Ps, tr, r, f_grid, L, tau)
+
+    cfg = ModalFitConfig()
+    sos = signal.butter(4, cfg.band_hz, btype="band", fs=fs, output="sos")
+    rb = signal.sosfiltfilt(sos, r - r.mean())
+    p = sum(mode_shape(x, L) * P for x, P in zip(xs, Ps))
+    if tau is None:
+        ph_r = mode_shape(xs[0], L)
+    else:
+        ph_r = mode_shape(np.interp(tr, t, xs[1]), L)
+        ph_f = mode_shape(np.interp(tr - tau, t, xs[0]), L)
+    want = []
+    for f in f_grid:
+        w = 2 * fs * np.tan(np.pi * f / fs)
+        q = signal.lfilter(*signal.bilinear([1.0], [1.0, 2 * cfg.damping_ratio * w, w * w], fs), p)
+        qs = CubicSpline(t, q)
+        u = ph_r * qs(tr) if tau is None else ph_r * qs(tr) - ph_f * qs(tr - tau)
+        s = np.gradient(np.gradient(u, 1 / fs), 1 / fs)
+        sb = signal.sosfiltfilt(sos, s - s.mean())
+        want.append((sb @ rb) ** 2 / ((sb @ sb) * (rb @ rb)))
+    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-14)

@@ -93,6 +93,7 @@ class Estimator(Node):
         # the same per vehicle ({vehicle_id: {stream: n}}, printed as received["by_vehicle"])
         self.vehicle_counts = {}
         self.last_message = time.monotonic()
+        self.processing_ms = []        # per crossing: cut / analysis / fusion, ms (see _publish)
         self._subscribed = {}          # topic -> (vehicle_id, stream)
         self._multi_publisher_warned = set()
 
@@ -177,11 +178,12 @@ class Estimator(Node):
         mine["position"] = 0
 
         def callback(raw):
+            t0 = time.perf_counter()
             sample = parse_position_cdr(raw)
             self.counts["position"] += 1
             mine["position"] += 1
             self.last_message = time.monotonic()
-            self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m))
+            self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m), t0)
         return callback
 
     def _fix_callback(self, vehicle):
@@ -200,11 +202,15 @@ class Estimator(Node):
         idle = time.monotonic() - self.last_message > self.idle_timeout_s
         self._publish(self.fleet.poll(idle=idle))
 
-    def _publish(self, segments):
+    def _publish(self, segments, t_received=None):
         """Analyse, then record before publishing: at shutdown (SIGINT) the rclpy context is
         gone, and the crossing cut short by it must still reach report_jsonl and the log.
-        The crossing report goes out first, the fused bridge state (slower: a bootstrap) after."""
+        The crossing report goes out first, the fused bridge state (slower: a bootstrap) after.
+        ``t_received``: perf_counter() when the position message that closed the crossing was
+        taken; the node's share of the exit-to-report latency is kept per crossing
+        (``processing_ms`` in the exit line: cut, analysis, fusion)."""
         for segment in segments:
+            t_analyse = time.perf_counter()
             outcome = self.monitor.analyse(segment)
             report = outcome.report
             self.counts["reports"] += 1
@@ -222,7 +228,13 @@ class Estimator(Node):
                 self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
                 if report.valid:
                     self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
+            t_published = time.perf_counter()
             state = self.monitor.fuse(outcome.evidence)
+            timing = {"analysis": t_published - t_analyse, "fusion": time.perf_counter() - t_published}
+            if t_received is not None:
+                timing["cut"] = t_analyse - t_received
+                t_received = None   # a second segment of the same call waited for the first
+            self.processing_ms.append({k: round(v * 1e3, 2) for k, v in timing.items()})
             self._record(state_json(state))
             if not alive:
                 print(f"[estimator] {state_report_line(state)}", flush=True)
@@ -237,13 +249,16 @@ class Estimator(Node):
 
     def finish(self):
         """Close what is open (reported as cut short) and print the message counts as one JSON
-        line on stdout, ``{"node": "estimator", "received": {...}}``, for benches and tests: the
-        totals per stream and "reports", and "by_vehicle": {vehicle_id: {stream: n}}."""
+        line on stdout, ``{"node": "estimator", "received": {...}, "processing_ms": [...]}``, for
+        benches and tests: the totals per stream and "reports", "by_vehicle": {vehicle_id:
+        {stream: n}}, and per crossing the node's time from the closing message to the report
+        (cut, analysis) and the fusion after it."""
         try:
             self._publish(self.fleet.flush())
         finally:
             received = {**self.counts, "by_vehicle": self.vehicle_counts}
-            print(json.dumps({"node": "estimator", "received": received}), flush=True)
+            print(json.dumps({"node": "estimator", "received": received,
+                              "processing_ms": self.processing_ms}), flush=True)
 
 
 def usage() -> str:

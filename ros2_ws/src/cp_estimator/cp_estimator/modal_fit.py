@@ -48,8 +48,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
-from scipy.interpolate import CubicSpline
+
+# scipy (signal, interpolate: ~0.5-0.8 s to import) is imported where a fit runs, so that a
+# replay or node that never fits a mode does not pay for it at start-up
 
 GRAVITY_MPS2 = 9.80665
 
@@ -100,11 +101,27 @@ def mode_shape(x_m, length_m: float) -> np.ndarray:
     return np.where((x >= 0) & (x <= length_m), np.sin(np.pi * np.clip(x, 0, length_m) / length_m), 0.0)
 
 
+def _sdof_coefficients(fs: float, f_hz: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of ``signal.bilinear([1], [1, 2ζw, w²], fs)`` in closed form: with s = K(1 − z⁻¹)/
+    (1 + z⁻¹), K = 2 fs, 1/(s² + 2ζws + w²) = (1 + z⁻¹)² / (K² (1 − z⁻¹)² + 2ζwK (1 − z⁻²) +
+    w² (1 + z⁻¹)²). scipy's general polynomial route cost 2.3 ms a call, 2/3 of a profile;
+    tests/test_modal_fit.py checks the two agree."""
+    w = 2 * np.pi * fs / np.pi * np.tan(np.pi * f_hz / fs)   # prewarped analogue frequency
+    k = 2.0 * fs
+    a0 = k * k + 2 * zeta * w * k + w * w
+    b = np.array([1.0, 2.0, 1.0]) / a0
+    a = np.array([1.0, (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0])
+    return b, a
+
+
 def _sdof(p: np.ndarray, fs: float, f_hz: float, zeta: float) -> np.ndarray:
-    fa = fs / np.pi * np.tan(np.pi * f_hz / fs)         # prewarped analogue frequency
-    w = 2 * np.pi * fa
-    num, den = signal.bilinear([1.0], [1.0, 2 * zeta * w, w * w], fs)
-    return signal.lfilter(num, den, p)
+    from scipy import signal
+    b, a = _sdof_coefficients(fs, f_hz, zeta)
+    return signal.lfilter(b, a, p)
+
+
+#: candidate frequencies per block in `modal_profile` (bounds memory: a few (block, n) arrays)
+_BLOCK = 32
 
 
 def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
@@ -116,6 +133,8 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
     from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
     """
+    from scipy import signal
+    from scipy.interpolate import CubicSpline
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)
@@ -136,18 +155,26 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     else:
         ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[1], dtype=float)), length_m)
         ph_f = mode_shape(np.interp(tr - tau_s, t, np.asarray(x_axles[0], dtype=float)), length_m)
-    S = np.empty((f_grid.size, tr.size))
-    for k, f in enumerate(f_grid):
-        q = _sdof(p, fs, float(f), config.damping_ratio)
-        qs = CubicSpline(t, q)
-        u = ph_r * qs(tr)
-        if tau_s is not None:
-            u = u - ph_f * qs(tr - tau_s)
-        S[k] = np.gradient(np.gradient(u, dtr), dtr)
-    S = S - S.mean(axis=1, keepdims=True)
-    Sb = signal.sosfiltfilt(sos, S, axis=1)
-    num = (Sb @ rb) ** 2
-    den = np.einsum("ij,ij->i", Sb, Sb) * er
+    on_own_grid = tau_s is None and tr.size == t.size and np.array_equal(tr, t)
+    f_grid = np.asarray(f_grid, dtype=float)
+    num = np.empty(f_grid.size)
+    den = np.empty(f_grid.size)
+    # blocks of candidates: one spline solve and one filtering pass per block, not per f
+    for lo in range(0, f_grid.size, _BLOCK):
+        fb = f_grid[lo:lo + _BLOCK]
+        Q = np.array([_sdof(p, fs, float(f), config.damping_ratio) for f in fb])
+        if on_own_grid:
+            U = ph_r * Q                       # the spline through q, at its own knots, is q
+        else:
+            qs = CubicSpline(t, Q, axis=1)
+            U = ph_r * qs(tr)
+            if tau_s is not None:
+                U -= ph_f * qs(tr - tau_s)
+        S = np.gradient(np.gradient(U, dtr, axis=1), dtr, axis=1)
+        S -= S.mean(axis=1, keepdims=True)
+        Sb = signal.sosfiltfilt(sos, S, axis=1)
+        num[lo:lo + fb.size] = (Sb @ rb) ** 2
+        den[lo:lo + fb.size] = np.einsum("ij,ij->i", Sb, Sb) * er
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
 
 

@@ -107,15 +107,19 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     runs.append([route[0].segmenter, route[1], block.stamp_ns[rows], block.xyz[rows], rows, 0])
             events = np.flatnonzero(~block.parsed)
             for run in runs:
-                run[4] = np.searchsorted(run[4], events).tolist()
+                run[4] = np.searchsorted(run[4], events)
             ev_topics = block.topic[events].tolist()
-            for k, (ti, data) in enumerate(zip(ev_topics, block.data[events].tolist())):
+            ev_data = block.data[events].tolist()
+            k = 0
+            while k < len(ev_topics):
+                ti, data = ev_topics[k], ev_data[k]
                 for run in runs:
-                    a, b = run[5], run[4][k]
+                    a, b = run[5], int(run[4][k])
                     if b > a:
                         run[0].add_imu_batch(run[1], run[2][a:b], run[3][a:b])
                         run[5] = b
                 route = routes[ti]
+                k += 1
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
                         from cp_msgs_py.bag import deserialize
@@ -129,6 +133,10 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     p = parse_position(data)
                     counts["position"] += 1
                     handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
+                    if vehicle.segmenter.crossing is not None:
+                        taken = _open_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id)
+                        counts["position"] += taken
+                        k += taken
                 elif stream == "fix":
                     f = parse_fix(data)
                     counts["fix"] += 1
@@ -146,6 +154,51 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
+
+
+#: positions looked ahead at a time by `_open_run` (bounds the parse work wasted at an exit)
+_RUN_LOOKAHEAD = 512
+
+
+def _open_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
+    """Replay's fast path inside an open crossing: the events from k on that are positions of
+    the same topic, which `add_position` would only append (segmenter.open_run_length), are
+    appended at once and the vehicle's IMU samples up to the last of them added as one batch
+    per stream - instead of a batch per stream per position. Returns how many were taken."""
+    seg = vehicle.segmenter
+    end = k
+    stop = min(len(ev_topics), k + _RUN_LOOKAHEAD)
+    while end < stop and ev_topics[end] == ti:
+        end += 1
+    if end == k:
+        return 0
+    parsed = [parse_position(d) for d in ev_data[k:end]]
+    same = next((i for i, p in enumerate(parsed) if p.bridge_id != bridge_id), len(parsed))
+    if not same:
+        return 0
+    stamps = np.fromiter((p.stamp_ns for p in parsed[:same]), np.int64, same)
+    xs = np.fromiter((p.x_m for p in parsed[:same]), float, same)
+    # the newest IMU stamp of this vehicle added before each of these positions
+    newest = np.full(same, np.iinfo(np.int64).min)
+    mine = [run for run in runs if run[0] is seg]
+    for name, s in seg.streams.items():
+        if s.latest_ns is not None:
+            newest[:] = np.maximum(newest, s.latest_ns)
+    for run in mine:
+        rows = run[4][k:k + same]      # this stream's samples before each of the positions
+        if run[2].size:
+            cum = np.maximum.accumulate(run[2])
+            newest = np.where(rows > 0, np.maximum(newest, cum[np.maximum(rows - 1, 0)]), newest)
+    n = seg.open_run_length(stamps, xs, newest)
+    if not n:
+        return 0
+    seg.extend_open_crossing(stamps[:n], xs[:n])
+    for run in mine:
+        a, b = run[5], int(run[4][k + n - 1])
+        if b > a:
+            run[0].add_imu_batch(run[1], run[2][a:b], run[3][a:b])
+            run[5] = b
+    return n
 
 
 def report_json(report) -> str:

@@ -42,7 +42,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .derivatives import DerivativeConfig, low_pass
 
@@ -93,6 +92,12 @@ class RoadLearningConfig:
             raise ValueError(f"cutoff_hz={self.cutoff_hz!r}: must be > 0 Hz")
         if not (isinstance(self.filter_order, (int, np.integer)) and 1 <= self.filter_order <= 10):
             raise ValueError(f"filter_order={self.filter_order!r}: must be an integer in [1, 10]")
+
+
+def CubicSpline(*args, **kwargs):
+    """scipy.interpolate.CubicSpline, imported on first use (~0.5 s: not at start-up)."""
+    from scipy.interpolate import CubicSpline as spline
+    return spline(*args, **kwargs)
 
 
 def _h_gain(f_hz, cutoff_hz: float, order: int) -> np.ndarray:

@@ -42,11 +42,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .derivatives import DerivativeConfig, low_pass
 from .spectrum import FrequencyEstimate, Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
 
+
+
+def CubicSpline(*args, **kwargs):
+    """scipy.interpolate.CubicSpline, imported on first use (~0.5 s: not at start-up)."""
+    from scipy.interpolate import CubicSpline as spline
+    return spline(*args, **kwargs)
 
 def _method_band() -> SpectrumConfig:
     return SpectrumConfig(band_low_hz=3.0, band_high_hz=12.0)
