@@ -161,33 +161,36 @@ def test_small_backward_jitter_is_disorder_not_a_restart():
     assert "out of order" in feed(CrossingSegmenter(), msgs)[0].reason
 
 
-def test_open_run_length_stops_where_add_position_would_change_the_state():
+def test_quiet_run_length_stops_where_add_position_would_change_the_state():
     """Replay's fast path takes a run of positions at once only while add_position would just
     append them: it stops at the exit, a backwards jump, a stamp going back, and refuses a
-    run while IMU data is far ahead of the positions (a stall) or no crossing is open."""
+    run while IMU data is far ahead of the positions (a stall); off the bridge it stops at
+    the entry."""
     seg = CrossingSegmenter()
     ms = 1_000_000
-    assert seg.open_run_length(np.array([1]), np.array([1.0]), np.array([0])) == 0  # none open
+    assert seg.quiet_run_length(np.array([1]), np.array([1.0]), np.array([0])) == 0  # no position yet
     seg.add_position(0, "sim_bridge", -0.5)
+    approach = np.array([-0.4, -0.3, -0.1, 0.1, 0.2])       # the entry at the 4th
+    assert seg.quiet_run_length(np.arange(1, 6) * ms, approach, np.zeros(5, np.int64)) == 3
     seg.add_position(100 * ms, "sim_bridge", 0.5)          # entered
     assert seg.crossing is not None
     t = (200 + 100 * np.arange(10)) * ms
     x = 0.5 + 0.5 * np.arange(1, 11)
     imu = t - 50 * ms
-    assert seg.open_run_length(t, x, imu) == 10
+    assert seg.quiet_run_length(t, x, imu) == 10
     x_exit = x.copy()
     x_exit[6:] = L + 0.1                                   # the exit at the 7th
-    assert seg.open_run_length(t, x_exit, imu) == 6
+    assert seg.quiet_run_length(t, x_exit, imu) == 6
     x_back = x.copy()
     x_back[3] = 0.2                                        # went back by more than the tolerance
-    assert seg.open_run_length(t, x_back, imu) == 3
+    assert seg.quiet_run_length(t, x_back, imu) == 3
     t_back = t.copy()
     t_back[4] = t_back[3]                                  # a repeated stamp
-    assert seg.open_run_length(t_back, x, imu) == 4
+    assert seg.quiet_run_length(t_back, x, imu) == 4
     stalled = imu.copy()
     stalled[0] = t[0] + int(seg.config.position_timeout_s * 1e9)   # IMU > timeout ahead
-    assert seg.open_run_length(t, x, stalled) == 0
+    assert seg.quiet_run_length(t, x, stalled) == 0
     # what it appends is what add_position would have appended
-    seg.extend_open_crossing(t[:4], x[:4])
+    seg.extend_quiet_run(t[:4], x[:4])
     assert seg.crossing.positions[-4:] == list(zip(t[:4].tolist(), x[:4].tolist()))
     assert seg.last_position == (int(t[3]), "sim_bridge", float(x[3]))

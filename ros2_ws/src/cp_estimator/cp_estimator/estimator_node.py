@@ -279,6 +279,12 @@ def main(args=None):
         return 2
     node = None
     try:
+        # what the analysis and the fusion import when first used (numpy's lazy submodules
+        # ~25 ms, scipy.signal/interpolate ~1 s): a replay saves it where unused, the live
+        # node pays it here, not in the latency of its first crossing
+        import numpy.fft, numpy.ma, numpy.polynomial  # noqa: F401,E401
+        import scipy.interpolate  # noqa: F401
+        import scipy.signal  # noqa: F401
         node = Estimator()
         executor = make_executor()
         executor.add_node(node)

@@ -680,5 +680,6 @@ class FleetFusion:
 
 
 def _norm_ppf(p: float) -> float:
-    from scipy.stats import norm
-    return float(norm.ppf(p))
+    # the standard library's inverse normal CDF (scipy.stats costs ~0.5 s to import)
+    from statistics import NormalDist
+    return float(NormalDist().inv_cdf(p))

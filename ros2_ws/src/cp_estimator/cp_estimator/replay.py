@@ -133,10 +133,9 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     p = parse_position(data)
                     counts["position"] += 1
                     handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
-                    if vehicle.segmenter.crossing is not None:
-                        taken = _open_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id)
-                        counts["position"] += taken
-                        k += taken
+                    taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id)
+                    counts["position"] += taken
+                    k += taken
                 elif stream == "fix":
                     f = parse_fix(data)
                     counts["fix"] += 1
@@ -156,15 +155,16 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     return results, info
 
 
-#: positions looked ahead at a time by `_open_run` (bounds the parse work wasted at an exit)
+#: positions looked ahead at a time by `_quiet_run` (bounds the parse work wasted at an exit)
 _RUN_LOOKAHEAD = 512
 
 
-def _open_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
-    """Replay's fast path inside an open crossing: the events from k on that are positions of
-    the same topic, which `add_position` would only append (segmenter.open_run_length), are
-    appended at once and the vehicle's IMU samples up to the last of them added as one batch
-    per stream - instead of a batch per stream per position. Returns how many were taken."""
+def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
+    """Replay's fast path: the events from k on that are positions of the same topic which
+    `add_position` would only record (segmenter.quiet_run_length: inside an open crossing, or
+    off the bridge) are taken at once, and the vehicle's IMU samples up to the last of them
+    added as one batch per stream - instead of a batch per stream per position. Returns how
+    many were taken."""
     seg = vehicle.segmenter
     end = k
     stop = min(len(ev_topics), k + _RUN_LOOKAHEAD)
@@ -189,10 +189,10 @@ def _open_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
         if run[2].size:
             cum = np.maximum.accumulate(run[2])
             newest = np.where(rows > 0, np.maximum(newest, cum[np.maximum(rows - 1, 0)]), newest)
-    n = seg.open_run_length(stamps, xs, newest)
+    n = seg.quiet_run_length(stamps, xs, newest)
     if not n:
         return 0
-    seg.extend_open_crossing(stamps[:n], xs[:n])
+    seg.extend_quiet_run(stamps[:n], xs[:n])
     for run in mine:
         a, b = run[5], int(run[4][k + n - 1])
         if b > a:

@@ -467,38 +467,49 @@ class CrossingSegmenter:
         out.extend(self.poll())
         return out
 
-    # ---- replay's fast path: a run of positions inside an open crossing -------------------------
-    def open_run_length(self, stamps_ns: np.ndarray, xs_m: np.ndarray,
-                        newest_imu_ns: np.ndarray) -> int:
-        """How many of these next positions (same bridge as the open crossing, in order) would
-        `add_position` only append to it: no exit (nor the front axle's), no reason to
-        abandon it, no stall - given ``newest_imu_ns[i]``, the newest IMU stamp of this
-        vehicle (any stream) added before position i. 0 when no crossing is open. Replay
-        appends such a run at once (`extend_open_crossing`) and adds the IMU samples after:
-        while a crossing is open, IMU samples are only kept, so the order does not matter."""
-        c = self.crossing
-        if c is None or self.pending or self._ready or self._late_positions \
-                or self.last_position is None or not stamps_ns.size:
+    # ---- replay's fast path: runs of positions that change nothing but the positions -----------
+    def quiet_run_length(self, stamps_ns: np.ndarray, xs_m: np.ndarray,
+                         newest_imu_ns: np.ndarray) -> int:
+        """How many of these next positions (all of the last position's bridge, in order)
+        `add_position` would only record: inside an open crossing no exit (nor the front
+        axle's), no reason to abandon it and no stall, given ``newest_imu_ns[i]``, the newest
+        IMU stamp of this vehicle (any stream) added before position i; off the bridge with
+        nothing open or pending, no entry. Replay takes such a run at once
+        (`extend_quiet_run`) and adds the IMU samples after it: inside a crossing IMU
+        samples are only kept, off it they are trimmed sample by sample whatever the batches,
+        so the order does not matter."""
+        if self._ready or self.pending or self._late_positions or self.last_position is None \
+                or not stamps_ns.size:
             return 0
+        c = self.crossing
         cfg = self.config
-        start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
-        previous = np.concatenate(([self.last_position[0]], stamps_ns[:-1]))
-        reach = np.maximum.accumulate(np.maximum(xs_m, c.max_x_m))
-        ok = (np.isfinite(xs_m) & (stamps_ns > previous)
-              & (xs_m >= np.concatenate(([c.max_x_m], reach[:-1])) - cfg.backwards_tolerance_m)
-              & (xs_m < (c.exit_x_m if c.t_front_exit_ns is not None else min(c.exit_x_m, c.length_m)))
-              & (stamps_ns - start <= cfg.max_crossing_s * 1e9)
-              # the checks IMU samples trigger (_check_stalled, poll), against the position before
-              & (newest_imu_ns - previous <= cfg.position_timeout_s * 1e9)
-              & (newest_imu_ns - start <= cfg.max_crossing_s * 1e9))
+        finite = np.isfinite(xs_m)
+        if c is None:
+            if self._hold_ns is not None or not math.isfinite(self.last_position[2]):
+                return 0
+            before = np.concatenate(([self.last_position[2]], xs_m[:-1]))
+            ok = finite & ((xs_m < 0.0) | (before >= 0.0))      # no entry (x passing 0)
+        else:
+            start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
+            previous = np.concatenate(([self.last_position[0]], stamps_ns[:-1]))
+            reach = np.maximum.accumulate(np.maximum(np.where(finite, xs_m, -np.inf), c.max_x_m))
+            limit = c.exit_x_m if c.t_front_exit_ns is not None else min(c.exit_x_m, c.length_m)
+            ok = (finite & (stamps_ns > previous)
+                  & (xs_m >= np.concatenate(([c.max_x_m], reach[:-1])) - cfg.backwards_tolerance_m)
+                  & (xs_m < limit)
+                  & (stamps_ns - start <= cfg.max_crossing_s * 1e9)
+                  # what IMU samples check (_check_stalled, poll), against the position before
+                  & (newest_imu_ns - previous <= cfg.position_timeout_s * 1e9)
+                  & (newest_imu_ns - start <= cfg.max_crossing_s * 1e9))
         return int(np.argmin(ok)) if not ok.all() else int(ok.size)
 
-    def extend_open_crossing(self, stamps_ns: np.ndarray, xs_m: np.ndarray) -> None:
-        """Append a run `open_run_length` accepted: what `add_position` does with each."""
+    def extend_quiet_run(self, stamps_ns: np.ndarray, xs_m: np.ndarray) -> None:
+        """Take a run `quiet_run_length` accepted: what `add_position` does with each."""
         c = self.crossing
-        c.positions.extend(zip(stamps_ns.tolist(), xs_m.tolist()))
-        c.max_x_m = max(c.max_x_m, float(xs_m.max()))
-        self.last_position = (int(stamps_ns[-1]), c.bridge_id, float(xs_m[-1]))
+        if c is not None:
+            c.positions.extend(zip(stamps_ns.tolist(), xs_m.tolist()))
+            c.max_x_m = max(c.max_x_m, float(xs_m.max()))
+        self.last_position = (int(stamps_ns[-1]), self.last_position[1], float(xs_m[-1]))
 
     def add_positions(self, samples) -> List[CrossingSegment]:
         """Position samples (stamp_ns, bridge_id, x_m) that come late by design - a GNSS fit
