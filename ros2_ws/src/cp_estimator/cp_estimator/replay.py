@@ -114,10 +114,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             while k < len(ev_topics):
                 ti, data = ev_topics[k], ev_data[k]
                 for run in runs:
-                    a, b = run[5], int(run[4][k])
-                    if b > a:
-                        run[0].add_imu_batch(run[1], run[2][a:b], run[3][a:b])
-                        run[5] = b
+                    _feed(run, int(run[4][k]))
                 route = routes[ti]
                 k += 1
                 if route is None:
@@ -141,8 +138,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     counts["fix"] += 1
                     handle(vehicle.add_fix(f.stamp_ns, f.latitude_deg, f.longitude_deg, f.status))
             for run in runs:
-                if run[5] < run[2].size:
-                    run[0].add_imu_batch(run[1], run[2][run[5]:], run[3][run[5]:])
+                _feed(run, run[2].size)
         handle(fleet.flush())
         problems = list(bag.problems)
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
@@ -194,11 +190,17 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
         return 0
     seg.extend_quiet_run(stamps[:n], xs[:n])
     for run in mine:
-        a, b = run[5], int(run[4][k + n - 1])
-        if b > a:
-            run[0].add_imu_batch(run[1], run[2][a:b], run[3][a:b])
-            run[5] = b
+        _feed(run, int(run[4][k + n - 1]))
     return n
+
+
+def _feed(run, upto: int) -> None:
+    """A stream's parsed IMU rows not fed yet, up to (not including) row ``upto``, as one
+    batch. run = [segmenter, stream, stamps, xyz, rows before each event, rows fed]."""
+    a = run[5]
+    if upto > a:
+        run[0].add_imu_batch(run[1], run[2][a:upto], run[3][a:upto])
+        run[5] = upto
 
 
 def report_json(report) -> str:
