@@ -104,7 +104,10 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 counts[route[1]] += int(np.count_nonzero(is_topic))
                 rows = np.flatnonzero(is_topic & block.parsed)
                 if rows.size:
-                    runs.append([route[0].segmenter, route[1], block.stamp_ns[rows], block.xyz[rows], rows, 0])
+                    stamps = block.stamp_ns[rows]
+                    # [segmenter, stream, stamps, xyz, rows before each event, rows fed, running max]
+                    runs.append([route[0].segmenter, route[1], stamps, block.xyz[rows], rows, 0,
+                                 np.maximum.accumulate(stamps)])
             events = np.flatnonzero(~block.parsed)
             for run in runs:
                 run[4] = np.searchsorted(run[4], events)
@@ -168,7 +171,12 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
         end += 1
     if end == k:
         return 0
-    parsed = [parse_position(d) for d in ev_data[k:end]]
+    parsed = []
+    for d in ev_data[k:end]:
+        try:
+            parsed.append(parse_position(d))
+        except Exception:  # noqa: BLE001 - a bad message raises in its own turn, not early
+            break
     same = next((i for i, p in enumerate(parsed) if p.bridge_id != bridge_id), len(parsed))
     if not same:
         return 0
@@ -183,8 +191,7 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
     for run in mine:
         rows = run[4][k:k + same]      # this stream's samples before each of the positions
         if run[2].size:
-            cum = np.maximum.accumulate(run[2])
-            newest = np.where(rows > 0, np.maximum(newest, cum[np.maximum(rows - 1, 0)]), newest)
+            newest = np.where(rows > 0, np.maximum(newest, run[6][np.maximum(rows - 1, 0)]), newest)
     n = seg.quiet_run_length(stamps, xs, newest)
     if not n:
         return 0
@@ -196,7 +203,7 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
 
 def _feed(run, upto: int) -> None:
     """A stream's parsed IMU rows not fed yet, up to (not including) row ``upto``, as one
-    batch. run = [segmenter, stream, stamps, xyz, rows before each event, rows fed]."""
+    batch (run: see where replay_bag builds it)."""
     a = run[5]
     if upto > a:
         run[0].add_imu_batch(run[1], run[2][a:upto], run[3][a:upto])
