@@ -183,11 +183,9 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
     stamps = np.fromiter((p.stamp_ns for p in parsed[:same]), np.int64, same)
     xs = np.fromiter((p.x_m for p in parsed[:same]), float, same)
     # the newest IMU stamp of this vehicle added before each of these positions
-    newest = np.full(same, np.iinfo(np.int64).min)
+    latest = [s.latest_ns for s in seg.streams.values() if s.latest_ns is not None]
+    newest = np.full(same, max(latest, default=np.iinfo(np.int64).min), np.int64)
     mine = [run for run in runs if run[0] is seg]
-    for name, s in seg.streams.items():
-        if s.latest_ns is not None:
-            newest[:] = np.maximum(newest, s.latest_ns)
     for run in mine:
         rows = run[4][k:k + same]      # this stream's samples before each of the positions
         if run[2].size:

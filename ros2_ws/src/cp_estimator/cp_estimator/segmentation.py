@@ -214,19 +214,11 @@ class _Stream:
         latest = self.latest_ns
         if latest is None or stamp_ns > latest:
             self.latest_ns = latest = stamp_ns
-        st = self._st
-        st.append(stamp_ns)
+        self._st.append(stamp_ns)
         self._sv.append(value)
-        threshold = latest - margin_ns
-        pending = self._trim_ns
-        if pending is not None and threshold < pending:
-            self._settle()
-            pending = None
-        if pending is None or threshold >= pending:
-            self._trim_ns = threshold
-            self._trim_upto = self._base + self._hi + len(st)
+        self.trim_before(latest - margin_ns)
         self.out_of_order = self.duplicates = 0
-        if len(st) >= self._STAGE:
+        if len(self._st) >= self._STAGE:
             self._unstage()
 
     def add_batch(self, stamps: np.ndarray, values: np.ndarray, margin_ns: Optional[int]):
@@ -386,8 +378,11 @@ class CrossingSegmenter:
         if self.crossing is None and not self.pending:
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
-            s.add_rolling(stamp_ns, value, self._margin_ns if self._hold_ns is None
-                          else self._margin_for(max(stamp_ns, s.latest_ns or stamp_ns)))
+            if self._hold_ns is None:   # the usual case, spared a call (the live hot path)
+                s.add_rolling(stamp_ns, value, self._margin_ns)
+            else:
+                newest = stamp_ns if s.latest_ns is None else max(stamp_ns, s.latest_ns)
+                s.add_rolling(stamp_ns, value, self._margin_for(newest))
         else:
             s.add(stamp_ns, value)
             self._check_stalled(s.latest_ns)
