@@ -157,6 +157,22 @@ def test_position_round_trip_three_kinds(bridge_id):
     assert deserialize_message(raw, PointStamped) == msg
 
 
+def test_position_run_parser_equals_the_message_parser():
+    w = position.PositionCdrWriter('bridge_7')
+    stamps = [2_000_500_000 + k * 5_000_000 for k in range(300)] + [-1_500_000_000, 2**40]
+    xs = list(np.linspace(-5.0, 20.0, 300)) + [1e-300, -0.0]
+    bufs = [w.pack(t, x) for t, x in zip(stamps, xs)]
+    t, x, bridge = position.parse_position_run(bufs)
+    one = [position.parse_position(b) for b in bufs]
+    assert t.dtype == np.int64 and t.tolist() == [p.stamp_ns for p in one]
+    assert x.tolist() == [p.x_m for p in one] and bridge == 'bridge_7'
+    # not alike: another frame id, another length, a broken first message -> None
+    other = position.PositionCdrWriter('bridge_8').pack(0, 1.0)
+    longer = position.PositionCdrWriter('bridge_77').pack(0, 1.0)
+    for run in (bufs[:3] + [other], bufs[:3] + [longer], [b'\x00\x01'] + bufs[:3], []):
+        assert position.parse_position_run(run) is None
+
+
 def test_bridge_modes_round_trip_three_kinds():
     freqs = [5.659, 22.64, 50.93]
     msg = modes.build_bridge_modes(np.array(freqs))

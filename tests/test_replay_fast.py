@@ -629,3 +629,24 @@ def test_log_times_beyond_int64(tmp_path):
         got = column_rows(bag)
         assert same_rows(got, message_rows(bag))
     assert [r[1] for r in got[-2:]] == [2**63 + 7, 2**64 - 5]
+
+
+def test_vehicles_are_those_with_data(tmp_path):
+    """A recorder lists every topic it subscribed to; a vehicle whose topics stayed silent is
+    not one of the bag's vehicles (replay once said '2 vehicles ((none), truck1)')."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from cp_msgs_py import bag as cp_bag
+    from test_bag_io import _messages
+    path = str(tmp_path / 'bag')
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        for stream in ('body', 'axle', 'position'):      # truck2: subscribed, never heard
+            topic = topics.vehicle_topic(stream, 'truck2')
+            typ = topics.POSITION_TYPE if stream == 'position' else topics.IMU_TYPE
+            w.add_connection(topic, typ, typestore=cp_bag.typestore())
+        conns = {}
+        for topic, typ, t, data in _messages():
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=cp_bag.typestore())
+            w.write(conns[topic], t, data)
+    _, info = replay_bag(path, build_configs({}))
+    assert info['vehicles'] == ['']

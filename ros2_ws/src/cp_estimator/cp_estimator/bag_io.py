@@ -349,9 +349,8 @@ def _qos_list(value) -> list:
     if not value:
         return []
     if isinstance(value, str):
-        from ruamel.yaml import YAML
         try:
-            value = YAML(typ='safe').load(value)
+            value = _safe_yaml(value)
         except Exception:  # noqa: BLE001 - foreign metadata: keep going without QoS
             return []
     return list(value) if isinstance(value, list) else []
@@ -382,10 +381,16 @@ def _typestore_for(infos):
     return store
 
 
+def _safe_yaml(text: str):
+    # PyYAML's libyaml loader: ruamel's pure-Python one (what rosbags uses) took 0.5 s of a
+    # replay to read the demo bag's metadata.yaml and its 15 QoS strings; this takes ~10 ms
+    import yaml
+    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+
+
 def _load_metadata(path: Path) -> dict:
-    from ruamel.yaml import YAML
     try:
-        doc = YAML(typ='safe').load(path.read_text('utf-8'))
+        doc = _safe_yaml(path.read_text('utf-8'))
         info = doc['rosbag2_bagfile_information']
         if not isinstance(info, dict):
             raise TypeError

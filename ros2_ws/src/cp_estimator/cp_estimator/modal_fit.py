@@ -49,6 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .band_filters import zero_phase_butter
+
 # scipy (signal, interpolate: ~0.5-0.8 s to import) is imported where a fit runs, so that a
 # replay or node that never fits a mode does not pay for it at start-up
 
@@ -133,14 +135,12 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
     from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
     """
-    from scipy import signal
     from scipy.interpolate import CubicSpline
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)
     r = np.asarray(residual, dtype=float)
-    sos = signal.butter(4, config.band_hz, btype="band", fs=fs, output="sos")
-    rb = signal.sosfiltfilt(sos, r - r.mean())
+    rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
     er = float(rb @ rb)
     phis = [mode_shape(x, length_m) for x in x_axles]
     p = np.zeros_like(t)
@@ -172,7 +172,7 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
                 U -= ph_f * qs(tr - tau_s)
         S = np.gradient(np.gradient(U, dtr, axis=1), dtr, axis=1)
         S -= S.mean(axis=1, keepdims=True)
-        Sb = signal.sosfiltfilt(sos, S, axis=1)
+        Sb = zero_phase_butter(S, fs, config.band_hz, axis=1)
         num[lo:lo + fb.size] = (Sb @ rb) ** 2
         den[lo:lo + fb.size] = np.einsum("ij,ij->i", Sb, Sb) * er
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)

@@ -34,7 +34,7 @@ from cp_msgs_py import topics
 from cp_msgs_py.imu import imu_stamp_xyz
 from cp_msgs_py.modes import parse_bridge_modes
 from cp_msgs_py.navsat import parse_fix
-from cp_msgs_py.position import parse_position
+from cp_msgs_py.position import parse_position, parse_position_run
 
 from .bag_io import IMU_TOPICS, BagError, open_bag
 from .crossing_analysis import report_line, state_report_line
@@ -71,6 +71,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes = []
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
+    seen = set()  # vehicles with data (a recorder also lists the topics of silent ones)
 
     def handle(segments):
         for segment in segments:
@@ -104,6 +105,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 counts[route[1]] += int(np.count_nonzero(is_topic))
                 rows = np.flatnonzero(is_topic & block.parsed)
                 if rows.size:
+                    seen.add(route[0].vehicle_id)
                     stamps = block.stamp_ns[rows]
                     # [segmenter, stream, stamps, xyz, rows before each event, rows fed, running max]
                     runs.append([route[0].segmenter, route[1], stamps, block.xyz[rows], rows, 0,
@@ -126,6 +128,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                         modes = parse_bridge_modes(deserialize(data, topics.BRIDGE_MODES_TYPE))
                     continue
                 vehicle, stream = route
+                seen.add(vehicle.vehicle_id)
                 if stream in _IMU_STREAMS:
                     stamp_ns, x, y, z = imu_stamp_xyz(data)   # an irregular message: raises as before
                     vehicle.segmenter.add_imu(stream, stamp_ns, (x, y, z))
@@ -147,7 +150,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
                          if v.tracker is not None for p in v.tracker.problems]
     info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-            "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(fleet.vehicles),
+            "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(seen),
             "evidence": evidence, "states": states}
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
@@ -171,17 +174,24 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
         end += 1
     if end == k:
         return 0
-    parsed = []
-    for d in ev_data[k:end]:
-        try:
-            parsed.append(parse_position(d))
-        except Exception:  # noqa: BLE001 - a bad message raises in its own turn, not early
-            break
-    same = next((i for i, p in enumerate(parsed) if p.bridge_id != bridge_id), len(parsed))
-    if not same:
-        return 0
-    stamps = np.fromiter((p.stamp_ns for p in parsed[:same]), np.int64, same)
-    xs = np.fromiter((p.x_m for p in parsed[:same]), float, same)
+    alike = parse_position_run(ev_data[k:end])
+    if alike is not None:
+        stamps, xs, bid = alike
+        if bid != bridge_id:
+            return 0
+        same = stamps.size
+    else:  # one by one: a bad message raises in its own turn, not early
+        parsed = []
+        for d in ev_data[k:end]:
+            try:
+                parsed.append(parse_position(d))
+            except Exception:  # noqa: BLE001
+                break
+        same = next((i for i, p in enumerate(parsed) if p.bridge_id != bridge_id), len(parsed))
+        if not same:
+            return 0
+        stamps = np.fromiter((p.stamp_ns for p in parsed[:same]), np.int64, same)
+        xs = np.fromiter((p.x_m for p in parsed[:same]), float, same)
     # the newest IMU stamp of this vehicle added before each of these positions
     latest = [s.latest_ns for s in seg.streams.values() if s.latest_ns is not None]
     newest = np.full(same, max(latest, default=np.iinfo(np.int64).min), np.int64)

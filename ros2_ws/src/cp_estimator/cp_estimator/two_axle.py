@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .band_filters import zero_phase_butter
 from .derivatives import DerivativeConfig, low_pass
 from .spectrum import FrequencyEstimate, Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
 
@@ -126,12 +127,8 @@ def delay(t_s: np.ndarray, y: np.ndarray, tau_s: float, t_eval: np.ndarray) -> n
 
 def _band_pass(x: np.ndarray, fs: float, band: tuple) -> np.ndarray:
     """Zero-phase 4th-order Butterworth band-pass (no circular wrap of the record's ends)."""
-    from scipy import signal
     lo, hi = band
-    hi = min(hi, 0.45 * fs)
-    sos = signal.butter(4, [lo, hi], btype="band", fs=fs, output="sos") if lo > 0 else \
-        signal.butter(4, hi, btype="low", fs=fs, output="sos")
-    return signal.sosfiltfilt(sos, x - x.mean())
+    return zero_phase_butter(x - x.mean(), fs, (lo if lo > 0 else 0.0, min(hi, 0.45 * fs)))
 
 
 def estimate_delay(t_s, cp_front, cp_rear, tau0_s: float, fs_hz: float,
