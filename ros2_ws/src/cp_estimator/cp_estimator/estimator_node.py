@@ -93,7 +93,7 @@ class Estimator(Node):
         # the same per vehicle ({vehicle_id: {stream: n}}, printed as received["by_vehicle"])
         self.vehicle_counts = {}
         self.last_message = time.monotonic()
-        self.processing_ms = []        # per crossing: cut / analysis / fusion, ms (see _publish)
+        self.processing_ms = []        # per crossing: cut / analysis (publish) / fusion, ms (see _publish)
         self._subscribed = {}          # topic -> (vehicle_id, stream)
         self._multi_publisher_warned = set()
 
@@ -208,10 +208,12 @@ class Estimator(Node):
         The crossing report goes out first, the fused bridge state (slower: a bootstrap) after.
         ``t_received``: perf_counter() when the position message that closed the crossing was
         taken; the node's share of the exit-to-report latency is kept per crossing
-        (``processing_ms`` in the exit line: cut, analysis, fusion)."""
+        (``processing_ms`` in the exit line: cut, analysis - of which publish: record, log and
+        publish the report -, fusion)."""
         for segment in segments:
             t_analyse = time.perf_counter()
             outcome = self.monitor.analyse(segment)
+            t_analysed = time.perf_counter()
             report = outcome.report
             self.counts["reports"] += 1
             self._record({"kind": "crossing", **{k: jsonable(v) for k, v in report.to_dict().items()}})
@@ -230,7 +232,8 @@ class Estimator(Node):
                     self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
             t_published = time.perf_counter()
             state = self.monitor.fuse(outcome.evidence)
-            timing = {"analysis": t_published - t_analyse, "fusion": time.perf_counter() - t_published}
+            timing = {"analysis": t_published - t_analyse, "publish": t_published - t_analysed,
+                      "fusion": time.perf_counter() - t_published}
             if t_received is not None:
                 timing["cut"] = t_analyse - t_received
                 t_received = None   # a second segment of the same call waited for the first
