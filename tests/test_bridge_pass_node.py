@@ -272,3 +272,35 @@ def test_default_plan_is_the_contract_grid_and_pitch_zero_keeps_z_only():
     plan = {st.key: st for st in sim.plan_streams(cfg, data, 0, 0)}
     assert plan['body'].kind == 'z' and plan['axle'].kind == 'xyz'
     assert len(plan['body'].t_s) == 51
+
+
+def test_ctrl_c_under_a_publish_is_an_interruption_not_an_error(monkeypatch, capsys):
+    """Ctrl-C: rclpy's signal handler shuts the context down, and a publish under way then
+    raises RCLError ("publisher's context is invalid") before the KeyboardInterrupt is
+    delivered. That is the user's interruption (exit 130), not a failure with an error line.
+    The same exception while the context is alive stays an error (exit 1)."""
+    import rclpy
+    from cp_sim import bridge_pass_node
+
+    class Interrupted:
+        def __init__(self):
+            pass
+
+        def run(self):
+            rclpy.shutdown()          # what rclpy's SIGINT handler does
+            raise RuntimeError("Failed to publish: publisher's context is invalid")
+
+        def destroy_node(self):
+            pass
+
+    class Broken(Interrupted):
+        def run(self):
+            raise RuntimeError("something else")
+
+    monkeypatch.setattr(bridge_pass_node, 'BridgePass', Interrupted)
+    assert bridge_pass_node.main([]) == bridge_pass_node.EXIT_INTERRUPTED == 130
+    assert 'error' not in capsys.readouterr().err
+    monkeypatch.setattr(bridge_pass_node, 'BridgePass', Broken)
+    monkeypatch.delenv('CP_TRACEBACK', raising=False)
+    assert bridge_pass_node.main([]) == bridge_pass_node.EXIT_FAILED
+    assert 'error: RuntimeError: something else' in capsys.readouterr().err

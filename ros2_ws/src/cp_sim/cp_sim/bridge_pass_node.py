@@ -431,11 +431,16 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_INTERRUPTED
     except Exception as e:  # one actionable line; CP_TRACEBACK=1 shows the traceback
-        if os.environ.get('CP_TRACEBACK'):
-            raise
-        print(f'{NODE_NAME}: error: {type(e).__name__}: {e} (CP_TRACEBACK=1 for details)',
-              file=sys.stderr, flush=True)
-        code = EXIT_FAILED
+        if not rclpy.ok():
+            # Ctrl-C: rclpy's handler shuts the context down, and a publish under way then
+            # fails ("publisher's context is invalid") before the KeyboardInterrupt arrives
+            code = EXIT_INTERRUPTED
+        else:
+            if os.environ.get('CP_TRACEBACK'):
+                raise
+            print(f'{NODE_NAME}: error: {type(e).__name__}: {e} (CP_TRACEBACK=1 for details)',
+                  file=sys.stderr, flush=True)
+            code = EXIT_FAILED
     finally:
         if node is not None:
             node.destroy_node()
