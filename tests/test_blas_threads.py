@@ -2,7 +2,7 @@
 
 cp_estimator and cp_sim set OPENBLAS_NUM_THREADS=1 when they are imported before numpy and
 no thread count is set: OpenBLAS's idle workers spin after every small call, which cost the
-demo bag's replay 29 % more CPU and the study 8 % of its wall time (cp_estimator/__init__.py).
+demo bag's replay 29 % more CPU and the study 8 % of its wall time (cp_msgs_py/blas_threads.py).
 Each case runs in a fresh interpreter: the setting only acts before numpy loads."""
 import os
 import subprocess

@@ -4,5 +4,5 @@ Modules: :mod:`topics` (names, types, frames, rates, clock convention), :mod:`qo
 :mod:`imu`, :mod:`position`, :mod:`modes`, :mod:`report` (builders and parsers for
 rclpy messages, raw CDR bytes and rosbags messages), :mod:`stamps`, :mod:`bag`
 (rosbags typestore and MCAP schema helpers), :mod:`rx` (the lossless subscriber pattern
-for the 2 kHz streams).
+for the 2 kHz streams), :mod:`blas_threads` (one BLAS thread per process of the product).
 """
