@@ -382,10 +382,17 @@ def _typestore_for(infos):
 
 
 def _safe_yaml(text: str):
-    # PyYAML's libyaml loader: ruamel's pure-Python one (what rosbags uses) took 0.5 s of a
-    # replay to read the demo bag's metadata.yaml and its 15 QoS strings; this takes ~10 ms
+    # PyYAML's libyaml safe loader: ruamel's pure-Python one (what rosbags uses) took 0.5 s of
+    # a replay to read the demo bag's metadata.yaml and its 15 QoS strings, PyYAML's own
+    # Python safe_load 51 ms, this 6 ms
     import yaml
-    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+    if not hasattr(yaml, 'CSafeLoader'):   # PyYAML built without libyaml
+        return yaml.safe_load(text)
+    loader = yaml.CSafeLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def _load_metadata(path: Path) -> dict:
