@@ -47,11 +47,17 @@ class PositionCdrWriter:
                          self._xyz.pack(x_m, 0.0, 0.0)))
 
 
-def parse_position_cdr(buf) -> PositionSample:
+def _layout(buf) -> tuple[str, int, int, str, int]:
+    """(byte order, sec, nanosec, frame_id, offset of point.x) of PointStamped CDR bytes."""
     order, max_align, sec, nanosec, frame_id, end = _cdr.read_header(buf)
     base = 4 + _cdr.align(end, max_align)
     if base + 24 > len(buf):
         raise ValueError(f'PointStamped CDR buffer too short ({len(buf)} bytes)')
+    return order, sec, nanosec, frame_id, base
+
+
+def parse_position_cdr(buf) -> PositionSample:
+    order, sec, nanosec, frame_id, base = _layout(buf)
     (x,) = struct.unpack_from(order + 'd', buf, base)
     return PositionSample(sec * stamps.NS_PER_S + nanosec, x, frame_id)
 
@@ -65,12 +71,10 @@ def parse_position_run(bufs) -> tuple[np.ndarray, np.ndarray, str] | None:
     if not bufs:
         return None
     try:
-        first = parse_position_cdr(bufs[0])
+        order, _, _, bridge_id, base = _layout(bufs[0])
     except Exception:  # noqa: BLE001 - the caller's one-by-one path reports it
         return None
     size = len(bufs[0])
-    order, max_align, _, _, _, end = _cdr.read_header(bufs[0])
-    base = 4 + _cdr.align(end, max_align)
     if any(len(b) != size for b in bufs):
         return None
     rows = np.frombuffer(b''.join(bufs), dtype=np.uint8).reshape(len(bufs), size)
@@ -80,7 +84,7 @@ def parse_position_run(bufs) -> tuple[np.ndarray, np.ndarray, str] | None:
     sec = rows[:, 4:8].copy().view(order + 'i4')[:, 0].astype(np.int64)
     nanosec = rows[:, 8:12].copy().view(order + 'u4')[:, 0].astype(np.int64)
     x = rows[:, base:base + 8].copy().view(order + 'f8')[:, 0].astype(float)
-    return sec * stamps.NS_PER_S + nanosec, x, first.bridge_id
+    return sec * stamps.NS_PER_S + nanosec, x, bridge_id
 
 
 def parse_position(msg) -> PositionSample:
