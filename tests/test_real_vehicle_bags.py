@@ -23,6 +23,9 @@ CASES = {
     "tilted_20deg": dict(tilt_deg=20.0),
     "combined": dict(body_rate=1000.0, axle_rate=500.0, jitter_s=40e-6, axle_offset_s=250e-6,
                      drop_fraction=0.002, tilt_deg=20.0, seed=5),
+    # slow IMUs: one lost body sample at 400 Hz is a 5.2 ms gap (two periods plus jitter)
+    "slow_400_500hz_lost": dict(body_rate=400.0, axle_rate=500.0, jitter_s=200e-6,
+                                axle_offset_s=250e-6, drop_fraction=0.001, tilt_deg=5.0, seed=3),
 }
 
 
@@ -57,11 +60,13 @@ def test_real_vehicle_bag_gives_the_bridge_frequency(bags, name):
     _check_f(report)
     for key in ("n_missing", "n_filled", "largest_gap_s"):
         assert key in report.extra
-    assert report.extra["largest_gap_s"] < 0.005
-    if name in ("2khz_lost", "combined"):
-        assert report.extra["n_filled"] > 0 and report.extra["n_missing"] > 0
     # the grid is the slowest stream's rate
     slowest = min(CASES[name].get("body_rate", 2000.0), CASES[name].get("axle_rate", 2000.0))
+    assert report.extra["largest_gap_s"] < max(0.005, 2.5 / slowest)
+    if name in ("2khz_lost", "combined", "slow_400_500hz_lost"):
+        assert report.extra["n_filled"] > 0 and report.extra["n_missing"] > 0
+    if name == "slow_400_500hz_lost":       # bridged only because the tolerance follows the rate
+        assert report.extra["largest_gap_s"] > 0.005
     assert estimate.fs_hz == pytest.approx(slowest, rel=1e-3)
 
 

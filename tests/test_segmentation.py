@@ -10,14 +10,14 @@ L = 15.0
 
 
 def stream_messages(speed=5.0, approach=2.0, runout=2.0, position_rate=100.0, t0=0.0,
-                    bridge="sim_bridge"):
+                    bridge="sim_bridge", fs=FS):
     """Messages of one pass as (kind, stamp_ns, payload), IMU and position interleaved by time."""
     duration = (approach + L + runout) / speed
-    n = int(duration * FS)
-    t = t0 + np.arange(n) / FS
+    n = int(duration * fs)
+    t = t0 + np.arange(n) / fs
     x = -approach + speed * (t - t0)
     msgs = []
-    every = int(FS / position_rate)
+    every = int(fs / position_rate)
     for i in range(n):
         ns = int(round(t[i] * 1e9))
         msgs.append(("body", ns, np.sin(2 * np.pi * 5.6 * t[i]) + 9.81))
@@ -89,6 +89,32 @@ def test_gap_is_reported_invalid():
     s = feed(CrossingSegmenter(), msgs)[0]
     assert not s.complete
     assert "missing" in s.reason
+
+
+def test_gap_tolerance_follows_a_slow_stream_rate():
+    """At 400 Hz one lost sample is a 5 ms gap (plus jitter), which max_gap_s (5 ms) alone would
+    refuse; max_gap_periods (2.5) bridges it, and still refuses three lost in a row."""
+    msgs = stream_messages(speed=5.0, fs=400.0)
+    body = [m for m in msgs if m[0] == "body"]
+    mid = len(body) // 2
+    late = body[mid + 1]
+    jittered = ("body", late[1] + 200_000, late[2])            # the next sample 0.2 ms late
+
+    def without(lost, replace=None):
+        out = [m for m in msgs if m not in lost]
+        return [replace.get(m, m) for m in out] if replace else out
+
+    s = feed(CrossingSegmenter(), without([body[mid]], {late: jittered}))[0]
+    assert s.complete, s.reason
+    assert s.stats["largest_gap_s"] == pytest.approx(0.0052, abs=1e-6)
+    assert s.stats["n_body_missing"] == 1
+    s = feed(CrossingSegmenter(), without(body[mid:mid + 3]))[0]
+    assert not s.complete
+    assert "largest gap 10.0 ms; tolerated: gaps up to 6.25 ms" in s.reason
+    # the fixed floor still holds for a fast stream: at 2 kHz, 2.5 periods is only 1.25 ms
+    s = feed(CrossingSegmenter(SegmenterConfig(max_gap_s=0.001)),
+             [m for m in stream_messages(speed=5.0) if not (m[0] == "body" and 1_900_000_000 <= m[1] < 1_901_100_000)])[0]
+    assert not s.complete and "tolerated: gaps up to 1.25 ms" in s.reason
 
 
 def test_missing_axle_stream_is_reported():

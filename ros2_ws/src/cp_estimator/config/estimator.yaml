@@ -47,11 +47,12 @@ estimator:
       max_crossing_s: 120.0
       max_missing_fraction: 0.01
       max_gap_s: 0.005
+      max_gap_periods: 2.5
       gravity_window_s: 1.0
       clock_reset_s: 0.5
       position_timeout_s: 5.0
       backwards_tolerance_m: 0.05
-      exit_wait_s: 0.5
+      exit_wait_s: 2.0
       max_imu_lag_s: 5.0
     fusion:
       band_low_hz: 3.0

@@ -78,6 +78,7 @@ _DESCRIPTIONS = {
     "vehicle.wheelbase_m": "front-to-rear axle distance, m (two-axle crossings end at x = L + wheelbase)",
     "segmentation.sample_rate_hz": "analysis grid rate, Hz; 0 = the slowest IMU stream's median rate",
     "segmentation.max_gap_s": "longest gap (time without an IMU sample) bridged by interpolation, s",
+    "segmentation.max_gap_periods": "... or this many of the stream's periods, if longer (one lost sample at any rate)",
     "segmentation.max_missing_fraction": "share of an IMU stream's samples that may be lost (bridged)",
     "segmentation.gravity_window_s": "time before the entry over which each IMU's gravity direction is estimated, s",
     "clock.streams": "IMUs with a clock offset: stream name (axle) or vehicle_id/stream",

@@ -16,7 +16,8 @@ and projection, gaps, anti-aliasing) onto ONE uniform analysis grid (`sample_rat
 slowest stream's median rate when 0). Stamps are never paired.
 
 A finished crossing is checked before anyone computes a frequency from it: body and axle
-present, stamps strictly increasing, no duplicates, no gap over `max_gap_s` and no more than
+present, stamps strictly increasing, no duplicates, no gap over `max_gap_s` (or over
+`max_gap_periods` of the stream's own period, if that is longer) and no more than
 `max_missing_fraction` of a stream lost (shorter gaps are bridged and counted: `n_filled`,
 `largest_gap_s`), all samples finite, the crossing seen from entry to exit. Any failure gives
 `problems`, and the report built from the segment is then invalid with that reason.
@@ -54,6 +55,10 @@ class SegmenterConfig:
     # ... as long as no gap (time without a sample) is longer than this: a few IMU periods.
     # A longer gap makes the crossing invalid (interpolating over it would invent data).
     max_gap_s: float = 0.005
+    # ... or than this many of the stream's own periods, if that is longer: one lost sample
+    # (a gap of 2 periods, plus jitter) is bridged at any rate, also where 2 periods of a
+    # slow IMU (400 Hz: 5 ms) already exceed max_gap_s.
+    max_gap_periods: float = 2.5
     # Samples before the entry over which each IMU's gravity direction is estimated (the
     # vehicle at constant speed: the mean specific force is gravity, in the sensor's axes).
     gravity_window_s: float = 1.0
@@ -74,8 +79,11 @@ class SegmenterConfig:
     # While on the bridge: x decreasing by more than this means the vehicle went back.
     backwards_tolerance_m: float = 0.05
     # After the exit, once one IMU stream has passed it, wait at most this long (stamp time)
-    # for the other to catch up.
-    exit_wait_s: float = 0.5
+    # for the others to catch up. A stream that is merely late costs nothing (the crossing is
+    # cut when it arrives); live, a DDS retransmission under load can hold one IMU topic
+    # more than a second of stamps behind the others (seen at real-time factor 3), and cutting
+    # then would lose its last samples and make the live result differ from replay.
+    exit_wait_s: float = 2.0
     # The IMU streams may arrive behind the position stream (10x the messages, one executor):
     # an exit is finalised without IMU data only once the position is this far past it.
     max_imu_lag_s: float = 5.0
@@ -90,6 +98,7 @@ class SegmenterConfig:
                 and self.sample_rate_hz >= 0):
             raise ValueError(f"sample_rate_hz={self.sample_rate_hz!r}: must be >= 0 Hz (0 = from the data)")
         _positive("max_gap_s", self.max_gap_s)
+        _positive("max_gap_periods", self.max_gap_periods)
         _positive("gravity_window_s", self.gravity_window_s)
         if not (isinstance(self.wheelbase_m, (int, float)) and math.isfinite(self.wheelbase_m)
                 and self.wheelbase_m >= 0):
@@ -717,12 +726,13 @@ class CrossingSegmenter:
             largest_gap = max(largest_gap, r.largest_gap_s)
             stats[f"n_{name}_missing"] = r.n_missing
             stats[f"{name}_rate_hz"] = 1e9 / periods[name] if periods[name] else math.nan
-            if r.n_expected and (r.largest_gap_s > cfg.max_gap_s
+            max_gap = max(cfg.max_gap_s, cfg.max_gap_periods * (periods[name] or 0) * 1e-9)
+            if r.n_expected and (r.largest_gap_s > max_gap
                                  or r.n_missing > cfg.max_missing_fraction * r.n_expected):
                 problems.append(
                     f"{r.n_missing} of {r.n_expected} {name} samples missing (largest gap "
                     f"{r.largest_gap_s * 1e3:.1f} ms; tolerated: gaps up to "
-                    f"{cfg.max_gap_s * 1e3:g} ms, {cfg.max_missing_fraction:.2%} of the samples)")
+                    f"{max_gap * 1e3:.3g} ms, {cfg.max_missing_fraction:.2%} of the samples)")
         stats["n_expected"] = n_expected
         stats["n_missing"] = n_missing
         stats["n_filled"] = n_filled
