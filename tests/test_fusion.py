@@ -128,6 +128,23 @@ def test_invalid_evidence_counts_but_is_not_used():
         assert key in st.to_dict()
 
 
+def test_an_unused_crossing_leaves_the_fused_state_as_it_was():
+    """The bootstrap is seeded by the pooled crossings, not by how many arrived: an invalid
+    crossing in between must not redraw it (it moved the CI low end by 1 % before)."""
+    cfg = FusionConfig(baseline_crossings=20, window_crossings=20, **ZERO_BIAS)
+    bad = CrossingEvidence("b", "truck", 99, 0.0, 5.0, "two_axle", float("nan"), np.zeros(0), np.zeros(0),
+                           None, None, valid=False, reason="crossing cut short")
+    rng = np.random.default_rng(2)
+    h2 = _road(2)
+    bf = BridgeFusion("b", cfg, L)
+    for i in range(6):
+        before = bf.add(synthetic_evidence(h2, 5.66, i, rng)).to_dict()
+    after = bf.add(bad).to_dict()
+    assert after["n_crossings"] == before["n_crossings"] + 1
+    for key in ("n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "sigma_hz", "valid"):
+        assert after[key] == before[key], key
+
+
 def test_config_validation():
     with pytest.raises(ValueError, match="band_hz"):
         FusionConfig(band_hz=(5.0, 3.0))

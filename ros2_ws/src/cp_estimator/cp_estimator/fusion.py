@@ -42,8 +42,8 @@ z·σ* with σ* the robust (MAD) bootstrap spread × sqrt(n/(n−1)). Measured c
 85 %, plain ±z·std 100 % (lobe jumps inflate the std, width 3.9 %), this rule 92.5 %
 (median width 3.2 % of f1)), then a systematic term s_sys·f1 (what is left of
 the bias after its correction) added in quadrature to each side. The bootstrap seed
-is derived from (config.seed, n_crossings), so a restored state reproduces the same
-next state.
+is derived from (config.seed, the newest pooled crossing, n), so a restored state reproduces
+the same next state and a crossing that is not used leaves the CI as it was.
 
 Bias: one crossing's CP peak sits above f1 and the offset grows with speed. For the
 15 m bridge and the Table 2 quarter car the brief measured +0.26 % (2 m/s) … +1.00 %
@@ -587,7 +587,10 @@ class BridgeFusion:
             else:   # slide the baseline until it is valid
                 self.baseline_keys = self.baseline_keys[1:]
         window = used[-cfg.window_crossings:]
-        f, lo, hi, s, valid, reason, n = self._pool(window, self.n_crossings)
+        # seeded by the newest crossing in the window, not by the count of crossings: an
+        # unusable crossing changes no evidence, so it must not redraw the bootstrap (and move
+        # the CI) either
+        f, lo, hi, s, valid, reason, n = self._pool(window, window[-1] if window else 0)
         base_f = self.baseline["f1"] if self.baseline else nan
         base_s = self.baseline["sigma"] if self.baseline else nan
         change = 100.0 * (f - base_f) / base_f if self.baseline and valid else nan
