@@ -168,6 +168,21 @@ def plot(path, rows, truths, n_intact):
     plt.close(fig)
 
 
+def explain_difference(live, offline, keys_c, keys_s):
+    """Name the first crossing where replay and the live node part, with both reasons: the usual
+    cause is live data that arrived too late for the cut (a lagging topic), which the bag has."""
+    if len(live) != len(offline):
+        print(f"  live reported {len(live)} crossings, replay {len(offline)}")
+    for (lr, ls), (orr, os_) in zip(live, offline):
+        differ = [k for k in keys_c if lr.get(k) != orr.get(k)] + [k for k in keys_s if ls.get(k) != os_.get(k)]
+        if differ:
+            print(f"  first difference at crossing {lr.get('crossing_index')}: {', '.join(differ)}")
+            for who, r in (("live", lr), ("replay", orr)):
+                print(f"    {who:>6}: f_cp {num(r.get('f_cp_hz')):.4f} Hz, valid {r.get('valid')}, "
+                      f"reason: {r.get('reason') or '-'}")
+            return
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=os.path.join(ROOT, "demo_out"), help="output folder (default demo_out/)")
@@ -281,6 +296,8 @@ def main(argv=None):
             all(a[0].get(k) == b[0].get(k) for k in keys_c) and all(a[1].get(k) == b[1].get(k) for k in keys_s)
             for a, b in zip(live, offline))
         print(f"\nreplay reproduces the live reports and fused states: {'yes' if same else 'NO'}")
+        if not same:
+            explain_difference(live, offline, keys_c, keys_s)
         print(f"fused f1 per crossing (CI, FE truth, alarm): {png}")
         print(f"bag: {bag}\nstate file: {state_path}\nwall time: {time.monotonic() - started:.0f} s")
         if not same:
