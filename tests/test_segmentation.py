@@ -74,6 +74,47 @@ def test_imu_arriving_late_gives_the_same_crossing():
     np.testing.assert_array_equal(a.axle, b.axle)
 
 
+def test_live_a_late_stream_is_not_taken_for_a_stopped_one():
+    """Live, a reliable topic held back by a DDS repair lets the other stamps run ahead; with
+    `silence_s` a stream counts as stopped only once nothing of it has arrived for the same
+    time, so the crossing is cut as replay cuts it. Without it (replay) the stamps decide."""
+    msgs = stream_messages(speed=2.0)
+    t_mid = int(3.0e9)
+    # the positions after t_mid arrive 6 s of IMU stamps late (> position_timeout_s)
+    late = sorted(msgs, key=lambda m: m[1] + (int(6e9) if m[0] == "pos" and m[1] > t_mid else 0))
+    reference = feed(CrossingSegmenter(), msgs)[0]
+    assert reference.complete
+    assert "position stream stopped" in feed(CrossingSegmenter(), late)[0].reason
+    heard = {"position": 0.1, "body": 0.0, "axle": 0.0}     # s since each was last received
+    s = feed(CrossingSegmenter(silence_s=heard.get), late)[0]
+    assert s.complete, s.reason
+    np.testing.assert_array_equal(s.body, reference.body)
+    # really silent: cut short, as before
+    heard["position"] = 6.0
+    assert "position stream stopped" in feed(CrossingSegmenter(silence_s=heard.get), late)[0].reason
+    # an IMU stream held back past the exit by more than exit_wait_s: waited for while heard
+    msgs = stream_messages(speed=2.0, runout=8.0)
+    reference = feed(CrossingSegmenter(), msgs)[0]
+    lagging = sorted(msgs, key=lambda m: m[1] + (int(3e9) if m[0] == "body" else 0))
+    assert "body samples missing" in feed(CrossingSegmenter(), lagging)[0].reason
+    heard.update(position=0.0, body=0.1)
+    s = feed(CrossingSegmenter(silence_s=heard.get), lagging)[0]
+    assert s.complete, s.reason
+    np.testing.assert_array_equal(s.body, reference.body)
+
+
+def test_a_gap_in_the_position_stamps_on_the_bridge_is_a_stop():
+    """A position stream that resumes after more than position_timeout_s (of its own stamps)
+    stopped on the bridge, whether or not IMU samples showed it first."""
+    msgs = stream_messages(speed=1.0, runout=12.0)
+    gap = (int(5.0e9), int(11.0e9))
+    resumed = [m for m in msgs if not (m[0] == "pos" and gap[0] < m[1] < gap[1])]
+    positions_only_first = sorted(resumed, key=lambda m: (m[0] != "pos", m[1]))   # no IMU in between
+    for order in (resumed, positions_only_first):
+        s = feed(CrossingSegmenter(silence_s=lambda n: 0.0), order)[0]
+        assert s.reason == "crossing cut short: the position stream stopped on the bridge", s.reason
+
+
 def test_passes_are_counted_per_bridge():
     msgs = stream_messages(t0=0.0) + stream_messages(t0=10.0)
     segments = feed(CrossingSegmenter(), msgs)

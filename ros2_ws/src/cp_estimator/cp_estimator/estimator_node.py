@@ -25,6 +25,7 @@ unpack of three doubles), so a message costs one callback and a struct unpack, o
 executor (cp_msgs_py.rx, measured ~4x less CPU per message than the default executor).
 """
 import json
+import math
 import sys
 import time
 
@@ -82,7 +83,10 @@ class Estimator(Node):
         if not self.idle_timeout_s > 0:
             raise ParameterError(f"idle_timeout_s={self.idle_timeout_s}: must be > 0 s")
         self.report_path = self.get_parameter("report_jsonl").value
-        self.fleet = Fleet(self.config.segmenter, self.config.registry)
+        # per vehicle, stream -> time.monotonic() of its last message: the segmenters take a
+        # stream for stopped only once it is also silent (late DDS repairs hold a topic back)
+        self.heard = {}
+        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self._silence_of)
         state_path = self.get_parameter("state_file").value
         try:
             self.monitor = BridgeMonitor.from_config(self.config, state_path)
@@ -156,45 +160,59 @@ class Estimator(Node):
     def _vehicle_counts(self, vehicle):
         return self.vehicle_counts.setdefault(vehicle.vehicle_id, {})
 
+    def _silence_of(self, vehicle_id):
+        heard = self.heard.setdefault(vehicle_id, {})
+        monotonic = time.monotonic
+
+        def silence_s(stream):
+            return monotonic() - heard.get(stream, -math.inf)
+        return silence_s
+
     def _imu_callback(self, vehicle, stream):
         add = vehicle.segmenter.add_imu
         counts = self.counts
         mine = self._vehicle_counts(vehicle)
         mine[stream] = 0
+        heard = self.heard.setdefault(vehicle.vehicle_id, {})
         monotonic = time.monotonic
 
         def callback(raw):
             stamp_ns, x, y, z = imu_stamp_xyz_cdr(raw)
+            # heard before it is added: adding it may decide whether a stream has stopped
+            heard[stream] = now = monotonic()
             add(stream, stamp_ns, (x, y, z))
             counts[stream] += 1
             mine[stream] += 1
             # any stream counts as alive: under load the executor may run seconds behind,
             # and a backlog of IMU samples is not silence
-            self.last_message = monotonic()
+            self.last_message = now
         return callback
 
     def _position_callback(self, vehicle):
         mine = self._vehicle_counts(vehicle)
         mine["position"] = 0
+        heard = self.heard.setdefault(vehicle.vehicle_id, {})
 
         def callback(raw):
             t0 = time.perf_counter()
             sample = parse_position_cdr(raw)
             self.counts["position"] += 1
             mine["position"] += 1
-            self.last_message = time.monotonic()
+            heard["position"] = self.last_message = time.monotonic()
             self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m), t0)
         return callback
 
     def _fix_callback(self, vehicle):
         mine = self._vehicle_counts(vehicle)
         mine["fix"] = 0
+        heard = self.heard.setdefault(vehicle.vehicle_id, {})
 
         def callback(raw):
             fix = parse_fix_cdr(raw)
             self.counts["fix"] += 1
             mine["fix"] += 1
-            self.last_message = time.monotonic()
+            # the fixes are this vehicle's position stream (the fit emits the positions)
+            heard["position"] = self.last_message = time.monotonic()
             self._publish(vehicle.add_fix(fix.stamp_ns, fix.latitude_deg, fix.longitude_deg, fix.status))
         return callback
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -334,11 +334,22 @@ class CrossingSegmenter:
     `add_imu` and `add_position` take stamps in integer nanoseconds. `add_position` and `poll`
     return the crossings that became final; `flush` ends the data (end of a bag, node shutdown)
     and returns whatever was still open, marked incomplete.
+
+    Whether a stream has stopped is decided from the stamps (the position stream
+    `position_timeout_s` behind the IMU, an IMU stream `exit_wait_s` behind the others, ...),
+    so a bag gives the same crossings however fast it is read. Live, `silence_s` (stream name,
+    or 'position', -> seconds since a message of it was last received) adds a second condition
+    to each such rule: the stream must also have been silent that long. A reliable DDS reader
+    delivers in order, so one lost packet holds a topic back until the writer repairs it
+    (seconds under load): stamps then run ahead of a stream that is late, not stopped, and
+    more so the faster the data are replayed.
     """
 
-    def __init__(self, config: SegmenterConfig = SegmenterConfig(), vehicle_id: str = ""):
+    def __init__(self, config: SegmenterConfig = SegmenterConfig(), vehicle_id: str = "",
+                 silence_s: Optional[Callable[[str], float]] = None):
         self.config = config
         self.vehicle_id = vehicle_id
+        self._silence_s = silence_s
         # body and axle always; rear_body / rear_axle from their first sample (two axles)
         self.streams: Dict[str, _Stream] = {name: _Stream() for name in STREAMS}
         # stream -> problem noted by the caller (e.g. two publishers on one topic), reported
@@ -365,6 +376,11 @@ class CrossingSegmenter:
                 raise KeyError(stream)
             s = self.streams[stream] = _Stream()
         return s
+
+    def _silent(self, names, seconds: float) -> bool:
+        """Live: nothing received on any of these streams for `seconds`. Replay: True (the
+        stamps decide alone)."""
+        return self._silence_s is None or all(self._silence_s(n) > seconds for n in names)
 
     def hold(self, since_ns: Optional[int]) -> None:
         """Keep every IMU sample from `since_ns` on while no crossing is open (None: the usual
@@ -448,6 +464,9 @@ class CrossingSegmenter:
                 self._abandon(c, f"position stream changed bridge id or gave x={x_m} mid-crossing")
             elif previous is not None and stamp_ns <= previous[0]:
                 self._abandon(c, "position stamps went back mid-crossing")
+            elif previous is not None and stamp_ns - previous[0] > self.config.position_timeout_s * 1e9:
+                # what the IMU stamps show in replay, when the stream resumes live
+                self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
             elif x_m < c.max_x_m - self.config.backwards_tolerance_m:
                 self._abandon(c, f"crossing cut short: position went back from "
                                  f"{c.max_x_m:.2f} m to {x_m:.2f} m")
@@ -499,6 +518,7 @@ class CrossingSegmenter:
             reach = np.maximum.accumulate(np.maximum(np.where(finite, xs_m, -np.inf), c.max_x_m))
             limit = c.exit_x_m if c.t_front_exit_ns is not None else min(c.exit_x_m, c.length_m)
             ok = (finite & (stamps_ns > previous)
+                  & (stamps_ns - previous <= cfg.position_timeout_s * 1e9)
                   & (xs_m >= np.concatenate(([c.max_x_m], reach[:-1])) - cfg.backwards_tolerance_m)
                   & (xs_m < limit)
                   & (stamps_ns - start <= cfg.max_crossing_s * 1e9)
@@ -587,7 +607,9 @@ class CrossingSegmenter:
         if c is not None and self.last_position is not None and not self._late_positions:
             newest_imu = max((s.latest_ns or 0) for s in self.streams.values())
             start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
-            if idle or newest_imu - self.last_position[0] > self.config.position_timeout_s * 1e9:
+            timeout = self.config.position_timeout_s
+            if idle or (newest_imu - self.last_position[0] > timeout * 1e9
+                        and self._silent(("position",), timeout)):
                 self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
             elif newest_imu - start > self.config.max_crossing_s * 1e9:
                 self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
@@ -595,11 +617,14 @@ class CrossingSegmenter:
             c = self.pending[0]
             latest = [s.latest_ns for s in self.streams.values() if s.latest_ns is not None]
             caught_up = len(latest) == len(self.streams) and min(latest) >= c.t_exit_ns
-            # One stream is past the exit and the other did not follow in time (it is missing).
-            waited_out = bool(latest) and max(latest) - c.t_exit_ns > self.config.exit_wait_s * 1e9
+            behind = [n for n, s in self.streams.items() if s.latest_ns is None or s.latest_ns < c.t_exit_ns]
+            # One stream is past the exit and another did not follow in time (it is missing).
+            waited_out = (bool(latest) and max(latest) - c.t_exit_ns > self.config.exit_wait_s * 1e9
+                          and self._silent(behind, self.config.exit_wait_s))
             # No IMU data is coming at all, while the vehicle has long left the bridge.
             abandoned = (self.last_position is not None
-                         and self.last_position[0] - c.t_exit_ns > self.config.max_imu_lag_s * 1e9)
+                         and self.last_position[0] - c.t_exit_ns > self.config.max_imu_lag_s * 1e9
+                         and self._silent(behind, self.config.max_imu_lag_s))
             if not (caught_up or waited_out or abandoned or idle):
                 break
             self.pending.pop(0)
@@ -614,7 +639,9 @@ class CrossingSegmenter:
         add_position / poll (one rule for the live node and replay)."""
         if self.last_position is None or self._late_positions:
             return
-        stalled = newest_imu_ns - self.last_position[0] > self.config.position_timeout_s * 1e9
+        timeout = self.config.position_timeout_s
+        stalled = (newest_imu_ns - self.last_position[0] > timeout * 1e9
+                   and self._silent(("position",), timeout))
         c = self.crossing
         if c is not None:
             start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]

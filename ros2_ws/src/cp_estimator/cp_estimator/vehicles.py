@@ -8,7 +8,7 @@ with their vehicle_id.
 """
 from __future__ import annotations
 
-from typing import Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 from cp_msgs_py import topics
 
@@ -17,9 +17,9 @@ from .segmentation import CrossingSegment, CrossingSegmenter, SegmenterConfig
 
 
 class Vehicle:
-    def __init__(self, vehicle_id: str, config: SegmenterConfig, registry=None):
+    def __init__(self, vehicle_id: str, config: SegmenterConfig, registry=None, silence_s=None):
         self.vehicle_id = vehicle_id
-        self.segmenter = CrossingSegmenter(config, vehicle_id)
+        self.segmenter = CrossingSegmenter(config, vehicle_id, silence_s)
         self.registry = registry
         self.tracker: Optional[FixTracker] = None
         self._hold_pad_ns = int((config.gravity_window_s + 1.0) * 1e9)
@@ -62,17 +62,21 @@ class Vehicle:
 
 
 class Fleet:
-    """Vehicles by id, created as their topics appear."""
+    """Vehicles by id, created as their topics appear. `silence` (live only): vehicle_id ->
+    that vehicle's `CrossingSegmenter` silence_s."""
 
-    def __init__(self, config: SegmenterConfig, registry=None):
+    def __init__(self, config: SegmenterConfig, registry=None,
+                 silence: Optional[Callable[[str], Callable[[str], float]]] = None):
         self.config = config
         self.registry = registry
+        self.silence = silence
         self.vehicles: Dict[str, Vehicle] = {}
 
     def vehicle(self, vehicle_id: str) -> Vehicle:
         v = self.vehicles.get(vehicle_id)
         if v is None:
-            v = self.vehicles[vehicle_id] = Vehicle(vehicle_id, self.config, self.registry)
+            silence_s = self.silence(vehicle_id) if self.silence else None
+            v = self.vehicles[vehicle_id] = Vehicle(vehicle_id, self.config, self.registry, silence_s)
         return v
 
     def route(self, topic: str) -> Optional[Tuple[Vehicle, str]]:
