@@ -103,6 +103,23 @@ def test_live_a_late_stream_is_not_taken_for_a_stopped_one():
     np.testing.assert_array_equal(s.body, reference.body)
 
 
+def test_live_a_position_stream_late_at_the_entry_keeps_the_samples_it_needs():
+    """Off the bridge the IMU is trimmed to margin_s behind its newest stamp; live, while the
+    position stream is heard but lags further, the samples an entry it has yet to reveal needs
+    are kept, so the crossing is the one replay cuts."""
+    msgs = stream_messages(speed=2.0, approach=4.0)
+    reference = feed(CrossingSegmenter(), msgs)[0]
+    # the positions from 0.5 s on (1.5 s before the entry) arrive 7 s of IMU stamps late
+    late = sorted(msgs, key=lambda m: m[1] + (int(7e9) if m[0] == "pos" and m[1] > 0.5e9 else 0))
+    assert not feed(CrossingSegmenter(), late)[0].complete      # trimmed: margin_s is 5 s
+    heard = {"position": 0.1, "body": 0.0, "axle": 0.0}
+    s = feed(CrossingSegmenter(silence_s=heard.get), late)[0]
+    assert s.complete, s.reason
+    assert not s.notes
+    np.testing.assert_array_equal(s.body, reference.body)
+    np.testing.assert_array_equal(s.t_s, reference.t_s)
+
+
 def test_a_gap_in_the_position_stamps_on_the_bridge_is_a_stop():
     """A position stream that resumes after more than position_timeout_s (of its own stamps)
     stopped on the bridge, whether or not IMU samples showed it first."""

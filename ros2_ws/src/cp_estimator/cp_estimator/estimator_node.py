@@ -211,8 +211,9 @@ class Estimator(Node):
             fix = parse_fix_cdr(raw)
             self.counts["fix"] += 1
             mine["fix"] += 1
-            # the fixes are this vehicle's position stream (the fit emits the positions)
-            heard["position"] = self.last_message = time.monotonic()
+            # not 'position': the fit's positions come late by design (the segmenter holds the
+            # IMU samples for them), and never between two fixes
+            heard["fix"] = self.last_message = time.monotonic()
             self._publish(vehicle.add_fix(fix.stamp_ns, fix.latitude_deg, fix.longitude_deg, fix.status))
         return callback
 

@@ -46,6 +46,7 @@ class SegmenterConfig:
     sample_rate_hz: float = 0.0
     # IMU samples kept before the entry is known: the position stream may arrive seconds
     # behind the IMU streams under load (as much as the lag tolerated the other way round).
+    # Live, while the position stream is still heard, more is kept when it lags further.
     margin_s: float = 5.0
     # A crossing longer than this is abandoned (bounded memory) and reported invalid.
     max_crossing_s: float = 120.0
@@ -363,6 +364,9 @@ class CrossingSegmenter:
         self.counters: Dict[str, int] = {}
         self.last_position: Optional[Tuple[int, str, float]] = None
         self._margin_ns = int(config.margin_s * 1e9)
+        # off the bridge, IMU this far past the last position may belong to an entry not yet seen
+        self._lag_ns = self._margin_ns - self._pre_ns
+        self._max_crossing_ns = int(config.max_crossing_s * 1e9)
         self._reset_ns = int(config.clock_reset_s * 1e9)
         # Crossings closed while IMU data was being added (position stream stopped, too long):
         # handed out by the next add_position / poll / flush, oldest first.
@@ -388,6 +392,15 @@ class CrossingSegmenter:
         crossing's positions after the vehicle has left the bridge."""
         self._hold_ns = None if since_ns is None else int(since_ns)
 
+    def _margin_behind(self, newest_ns: int, position_ns: int) -> int:
+        """The margin while the last position is further behind the IMU than `margin_s` allows
+        for. Live, a position stream that is late (still heard, see `silence_s`) may yet reveal
+        an entry at any stamp after its last one: keep what that entry would need (at most
+        `max_crossing_s`). Replay, or a silent stream: the margin."""
+        if self._silent(("position",), self.config.position_timeout_s):
+            return self._margin_ns
+        return min(newest_ns - position_ns + self._pre_ns, self._max_crossing_ns)
+
     def _margin_for(self, newest_ns: int) -> int:
         if self._hold_ns is None:
             return self._margin_ns
@@ -404,7 +417,12 @@ class CrossingSegmenter:
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
             if self._hold_ns is None:   # the usual case, spared a call (the live hot path)
-                s.add_rolling(stamp_ns, value, self._margin_ns)
+                lp = self.last_position
+                if lp is None or stamp_ns - lp[0] <= self._lag_ns:
+                    s.add_rolling(stamp_ns, value, self._margin_ns)
+                else:
+                    newest = stamp_ns if s.latest_ns is None else max(stamp_ns, s.latest_ns)
+                    s.add_rolling(stamp_ns, value, self._margin_behind(newest, lp[0]))
             else:
                 newest = stamp_ns if s.latest_ns is None else max(stamp_ns, s.latest_ns)
                 s.add_rolling(stamp_ns, value, self._margin_for(newest))
