@@ -51,7 +51,9 @@ DEFAULT_BRIDGES = {"sim_bridge": 15.0}
 
 # Parameters of the live node only (replay ignores them when it reads the same YAML).
 NODE_PARAMS = {
-    "idle_timeout_s": (2.0, "wall seconds without any message after which an open crossing is closed"),
+    # longer than a reliable writer's heartbeat period (Fast DDS: 3 s): a lost last message
+    # is repaired only at the next heartbeat, and closing before it cut the last crossing short
+    "idle_timeout_s": (5.0, "wall seconds without any message after which an open crossing is closed"),
     "report_jsonl": ("", "if set, append every crossing report and the bridge state after it as "
                          "JSON lines (\"kind\": \"crossing\" / \"bridge_state\") to this file"),
     "state_file": ("", "if set, the fused per-bridge state is written here after every crossing and "
