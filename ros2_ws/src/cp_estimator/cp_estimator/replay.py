@@ -65,7 +65,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     time order itself). ``on_result(report, estimate, state)`` is called per crossing.
     ``state_path``: continue from (and update) a state file of the live node.
     """
-    fleet = Fleet(config.segmenter, config.registry)
+    clock = _LogClock()
+    fleet = Fleet(config.segmenter, config.registry, silence=clock.silence_of)
     monitor = BridgeMonitor.from_config(config, state_path)
     results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
@@ -107,20 +108,24 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 if rows.size:
                     seen.add(route[0].vehicle_id)
                     stamps = block.stamp_ns[rows]
-                    # [segmenter, stream, stamps, xyz, rows before each event, rows fed, running max]
+                    # [segmenter, stream, stamps, xyz, rows before each event, rows fed, running max,
+                    #  log times, the clock's heard-times of this vehicle]
                     runs.append([route[0].segmenter, route[1], stamps, block.xyz[rows], rows, 0,
-                                 np.maximum.accumulate(stamps)])
+                                 np.maximum.accumulate(stamps), block.log_time_ns[rows].astype(np.int64),
+                                 clock.heard_of(route[0].vehicle_id)])
             events = np.flatnonzero(~block.parsed)
             for run in runs:
                 run[4] = np.searchsorted(run[4], events)
             ev_topics = block.topic[events].tolist()
             ev_data = block.data[events].tolist()
+            ev_log = block.log_time_ns[events].astype(np.int64).tolist()
             k = 0
             while k < len(ev_topics):
                 ti, data = ev_topics[k], ev_data[k]
                 for run in runs:
-                    _feed(run, int(run[4][k]))
+                    _feed(run, int(run[4][k]), clock)
                 route = routes[ti]
+                clock.now = max(clock.now, ev_log[k])
                 k += 1
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
@@ -129,6 +134,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     continue
                 vehicle, stream = route
                 seen.add(vehicle.vehicle_id)
+                clock.heard_of(vehicle.vehicle_id)[stream] = ev_log[k - 1]
                 if stream in _IMU_STREAMS:
                     stamp_ns, x, y, z = imu_stamp_xyz(data)   # an irregular message: raises as before
                     vehicle.segmenter.add_imu(stream, stamp_ns, (x, y, z))
@@ -136,7 +142,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     p = parse_position(data)
                     counts["position"] += 1
                     handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
-                    taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id)
+                    taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id, ev_log, clock)
                     counts["position"] += taken
                     k += taken
                 elif stream == "fix":
@@ -144,7 +150,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     counts["fix"] += 1
                     handle(vehicle.add_fix(f.stamp_ns, f.latitude_deg, f.longitude_deg, f.status))
             for run in runs:
-                _feed(run, run[2].size)
+                _feed(run, run[2].size, clock)
         handle(fleet.flush())
         problems = list(bag.problems)
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
@@ -161,7 +167,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
 _RUN_LOOKAHEAD = 512
 
 
-def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
+def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, clock) -> int:
     """Replay's fast path: the events from k on that are positions of the same topic which
     `add_position` would only record (segmenter.quiet_run_length: inside an open crossing, or
     off the bridge) are taken at once, and the vehicle's IMU samples up to the last of them
@@ -204,18 +210,45 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id) -> int:
     if not n:
         return 0
     seg.extend_quiet_run(stamps[:n], xs[:n])
+    last = ev_log[k + n - 1]
+    clock.now = max(clock.now, last)
+    clock.heard_of(vehicle.vehicle_id)["position"] = last
     for run in mine:
-        _feed(run, int(run[4][k + n - 1]))
+        _feed(run, int(run[4][k + n - 1]), clock)
     return n
 
 
-def _feed(run, upto: int) -> None:
+def _feed(run, upto: int, clock) -> None:
     """A stream's parsed IMU rows not fed yet, up to (not including) row ``upto``, as one
     batch (run: see where replay_bag builds it)."""
     a = run[5]
     if upto > a:
+        last = int(run[7][upto - 1])
+        clock.now = max(clock.now, last)
+        run[8][run[1]] = last          # heard before added, as in the live node
         run[0].add_imu_batch(run[1], run[2][a:upto], run[3][a:upto])
         run[5] = upto
+
+
+class _LogClock:
+    """Replay's stand-in for the live node's wall clock in the segmenters' silence rule
+    (segmentation.CrossingSegmenter, silence_s): the bag's log time, when the recorder received
+    each message. A topic the recorder got late is then late in replay too, not stopped."""
+
+    def __init__(self):
+        self.now = 0
+        self.heard = {}                # vehicle_id -> {stream: log time ns of its last message}
+
+    def heard_of(self, vehicle_id):
+        return self.heard.setdefault(vehicle_id, {})
+
+    def silence_of(self, vehicle_id):
+        heard = self.heard_of(vehicle_id)
+
+        def silence_s(stream):
+            t = heard.get(stream)
+            return math.inf if t is None else (self.now - t) * 1e-9
+        return silence_s
 
 
 def report_json(report) -> str:
