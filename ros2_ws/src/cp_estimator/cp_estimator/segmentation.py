@@ -46,7 +46,7 @@ class SegmenterConfig:
     sample_rate_hz: float = 0.0
     # IMU samples kept before the entry is known: the position stream may arrive seconds
     # behind the IMU streams under load (as much as the lag tolerated the other way round).
-    # Live, while the position stream is still heard, more is kept when it lags further.
+    # While the position stream is still heard (see silence_s), more is kept when it lags further.
     margin_s: float = 5.0
     # A crossing longer than this is abandoned (bounded memory) and reported invalid.
     max_crossing_s: float = 120.0
@@ -338,8 +338,9 @@ class CrossingSegmenter:
 
     Whether a stream has stopped is decided from the stamps (the position stream
     `position_timeout_s` behind the IMU, an IMU stream `exit_wait_s` behind the others, ...),
-    so a bag gives the same crossings however fast it is read. Live, `silence_s` (stream name,
-    or 'position', -> seconds since a message of it was last received) adds a second condition
+    so a bag gives the same crossings however fast it is read. `silence_s` (stream name, or
+    'position', -> seconds since a message of it was last received: the live node's wall clock,
+    or replay's bag log time) adds a second condition
     to each such rule: the stream must also have been silent that long. A reliable DDS reader
     delivers in order, so one lost packet holds a topic back until the writer repairs it
     (seconds under load): stamps then run ahead of a stream that is late, not stopped, and
@@ -382,7 +383,8 @@ class CrossingSegmenter:
         return s
 
     def _silent(self, names, seconds: float) -> bool:
-        """Live: nothing received on any of these streams for `seconds`. Replay: True (the
+        """Nothing received on any of these streams for `seconds` (by the clock behind
+        `silence_s`: the live node's wall clock, replay's bag log time); True without one (the
         stamps decide alone)."""
         return self._silence_s is None or all(self._silence_s(n) > seconds for n in names)
 
@@ -396,7 +398,7 @@ class CrossingSegmenter:
         """The margin while the last position is further behind the IMU than `margin_s` allows
         for. Live, a position stream that is late (still heard, see `silence_s`) may yet reveal
         an entry at any stamp after its last one: keep what that entry would need (at most
-        `max_crossing_s`). Replay, or a silent stream: the margin."""
+        `max_crossing_s`). Without `silence_s`, or for a silent stream: the margin."""
         if self._silent(("position",), self.config.position_timeout_s):
             return self._margin_ns
         return min(newest_ns - position_ns + self._pre_ns, self._max_crossing_ns)
