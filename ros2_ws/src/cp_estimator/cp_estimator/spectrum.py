@@ -186,10 +186,15 @@ def _zoom_plan(n: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray]:
 
 def _zoom_rfft(x: np.ndarray, nfft: int, m: int) -> np.ndarray:
     """First m bins of rfft(x, nfft) (x real, len(x) ≤ nfft), by chirp-z."""
+    # scipy.fft's complex transforms: 1.4-3x numpy's here (16 k-123 k points, measured),
+    # equal to round-off; imported where first used (~0.25 s on top of numpy)
+    import scipy.fft
+
     n = x.size
     L, chirp, fb = _zoom_plan(n, nfft, m)
-    a = np.fft.fft(x * chirp[:n], L)
-    return np.fft.ifft(a * fb)[:m] * chirp[:m]
+    a = scipy.fft.fft(x * chirp[:n], L, overwrite_x=True)
+    a *= fb
+    return scipy.fft.ifft(a, overwrite_x=True)[:m] * chirp[:m]
 
 
 def amplitude_spectrum(

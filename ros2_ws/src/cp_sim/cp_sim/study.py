@@ -254,7 +254,10 @@ def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dic
     if est.cp_acc_mps2.size:
         cp = est.cp_acc_mps2
         # control for pooling: the CP itself (no road subtraction) in the method's band
-        band_cp = band_of(amplitude_spectrum(cp, fs, rsc.spectrum), rsc.spectrum)
+        # band_of reads the band plus 2 lines: a spectrum to fs/n (≥ 8 lines) past its top
+        # is enough, and by chirp-z much cheaper than the full grid (same values)
+        band_cp = band_of(amplitude_spectrum(cp, fs, rsc.spectrum, max_hz=rsc.spectrum.band_high_hz + fs / cp.size),
+                          rsc.spectrum)
         if reference is not None:
             em, resid, spec = identify_with_reference(c.x_m[m], cp, v, fs, reference, rsc)
             band = band_of(spec, rsc.spectrum)
@@ -441,6 +444,13 @@ def run_study(cfg: StudyConfig, progress: bool = True, while_pool_runs=None) -> 
         side = while_pool_runs() if while_pool_runs is not None else None
     else:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+        if ctx.get_start_method() == "fork":
+            # forked workers inherit what is imported here: import what they run (and the
+            # figures need anyway) once, not once per worker (~2 s of CPU each: numba,
+            # scipy)
+            import cp_estimator.multi_crossing  # noqa: F401
+            import cp_estimator.pipeline  # noqa: F401
+            import cp_sim.vbi  # noqa: F401
         refs: Dict[int, object] = {}
         waiting = list(batches)
         n_left = [len(batches)]

@@ -64,6 +64,9 @@ def _mark(ax, f1, extra=True, label=True):
 
 def _save(fig, out_dir, name, written):
     path = os.path.join(out_dir, name)
+    # tight_layout leaves a placeholder layout engine, for which savefig draws the figure
+    # once more (unrendered) before it renders: ~0.13 s a figure for nothing
+    fig.set_layout_engine(None)
     # zlib level 1: the same pixels as the default level 6, ~10 % larger files, and
     # ~20 % of savefig's time less
     fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
