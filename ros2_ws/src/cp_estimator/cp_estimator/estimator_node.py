@@ -25,7 +25,6 @@ unpack of three doubles), so a message costs one callback and a struct unpack, o
 executor (cp_msgs_py.rx, measured ~4x less CPU per message than the default executor).
 """
 import json
-import math
 import sys
 import time
 
@@ -50,7 +49,7 @@ from std_msgs.msg import Float64
 from .crossing_analysis import report_line, state_report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
 from .monitor import BridgeMonitor, jsonable, state_json
-from .vehicles import Fleet
+from .vehicles import Fleet, StreamClock
 
 class ParameterError(Exception):
     pass
@@ -85,8 +84,8 @@ class Estimator(Node):
         self.report_path = self.get_parameter("report_jsonl").value
         # per vehicle, stream -> time.monotonic() of its last message: the segmenters take a
         # stream for stopped only once it is also silent (late DDS repairs hold a topic back)
-        self.heard = {}
-        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self._silence_of)
+        self.stream_clock = StreamClock(time.monotonic)
+        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self.stream_clock.silence_of)
         state_path = self.get_parameter("state_file").value
         try:
             self.monitor = BridgeMonitor.from_config(self.config, state_path)
@@ -160,20 +159,12 @@ class Estimator(Node):
     def _vehicle_counts(self, vehicle):
         return self.vehicle_counts.setdefault(vehicle.vehicle_id, {})
 
-    def _silence_of(self, vehicle_id):
-        heard = self.heard.setdefault(vehicle_id, {})
-        monotonic = time.monotonic
-
-        def silence_s(stream):
-            return monotonic() - heard.get(stream, -math.inf)
-        return silence_s
-
     def _imu_callback(self, vehicle, stream):
         add = vehicle.segmenter.add_imu
         counts = self.counts
         mine = self._vehicle_counts(vehicle)
         mine[stream] = 0
-        heard = self.heard.setdefault(vehicle.vehicle_id, {})
+        heard = self.stream_clock.of(vehicle.vehicle_id)
         monotonic = time.monotonic
 
         def callback(raw):
@@ -191,7 +182,7 @@ class Estimator(Node):
     def _position_callback(self, vehicle):
         mine = self._vehicle_counts(vehicle)
         mine["position"] = 0
-        heard = self.heard.setdefault(vehicle.vehicle_id, {})
+        heard = self.stream_clock.of(vehicle.vehicle_id)
 
         def callback(raw):
             t0 = time.perf_counter()
@@ -205,7 +196,7 @@ class Estimator(Node):
     def _fix_callback(self, vehicle):
         mine = self._vehicle_counts(vehicle)
         mine["fix"] = 0
-        heard = self.heard.setdefault(vehicle.vehicle_id, {})
+        heard = self.stream_clock.of(vehicle.vehicle_id)
 
         def callback(raw):
             fix = parse_fix_cdr(raw)

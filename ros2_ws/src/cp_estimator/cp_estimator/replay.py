@@ -40,7 +40,7 @@ from .bag_io import IMU_TOPICS, BagError, open_bag
 from .crossing_analysis import report_line, state_report_line
 from .monitor import BridgeMonitor, jsonable as _jsonable, state_json
 from .estimator_config import NODE_PARAMS, build_configs, load_params_file
-from .vehicles import Fleet
+from .vehicles import Fleet, StreamClock
 
 _IMU_STREAMS = frozenset(topics.IMU_STREAMS)
 
@@ -65,7 +65,12 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     time order itself). ``on_result(report, estimate, state)`` is called per crossing.
     ``state_path``: continue from (and update) a state file of the live node.
     """
-    clock = _LogClock()
+    # The segmenters' silence rule runs on the bag's log time (when the recorder received each
+    # message) as the live node's runs on its monotonic clock: a topic the recorder got late is
+    # then late in replay too, not stopped. now = the newest log time fed so far, ns (a cell
+    # the feeding code advances); heard times = log times of the messages.
+    log_now = [0]
+    clock = StreamClock(lambda: log_now[0], unit_s=1e-9)
     fleet = Fleet(config.segmenter, config.registry, silence=clock.silence_of)
     monitor = BridgeMonitor.from_config(config, state_path)
     results, evidence, states = [], [], []
@@ -112,7 +117,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     #  log times, the clock's heard-times of this vehicle]
                     runs.append([route[0].segmenter, route[1], stamps, block.xyz[rows], rows, 0,
                                  np.maximum.accumulate(stamps), block.log_time_ns[rows].astype(np.int64),
-                                 clock.heard_of(route[0].vehicle_id)])
+                                 clock.of(route[0].vehicle_id)])
             events = np.flatnonzero(~block.parsed)
             for run in runs:
                 run[4] = np.searchsorted(run[4], events)
@@ -123,9 +128,9 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             while k < len(ev_topics):
                 ti, data = ev_topics[k], ev_data[k]
                 for run in runs:
-                    _feed(run, int(run[4][k]), clock)
+                    _feed(run, int(run[4][k]), log_now)
                 route = routes[ti]
-                clock.now = max(clock.now, ev_log[k])
+                log_now[0] = max(log_now[0], ev_log[k])
                 k += 1
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
@@ -134,7 +139,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     continue
                 vehicle, stream = route
                 seen.add(vehicle.vehicle_id)
-                clock.heard_of(vehicle.vehicle_id)[stream] = ev_log[k - 1]
+                clock.of(vehicle.vehicle_id)[stream] = ev_log[k - 1]
                 if stream in _IMU_STREAMS:
                     stamp_ns, x, y, z = imu_stamp_xyz(data)   # an irregular message: raises as before
                     vehicle.segmenter.add_imu(stream, stamp_ns, (x, y, z))
@@ -142,7 +147,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     p = parse_position(data)
                     counts["position"] += 1
                     handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
-                    taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id, ev_log, clock)
+                    taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id, ev_log,
+                                       clock, log_now)
                     counts["position"] += taken
                     k += taken
                 elif stream == "fix":
@@ -150,7 +156,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     counts["fix"] += 1
                     handle(vehicle.add_fix(f.stamp_ns, f.latitude_deg, f.longitude_deg, f.status))
             for run in runs:
-                _feed(run, run[2].size, clock)
+                _feed(run, run[2].size, log_now)
         handle(fleet.flush())
         problems = list(bag.problems)
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
@@ -167,7 +173,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
 _RUN_LOOKAHEAD = 512
 
 
-def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, clock) -> int:
+def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, clock, log_now) -> int:
     """Replay's fast path: the events from k on that are positions of the same topic which
     `add_position` would only record (segmenter.quiet_run_length: inside an open crossing, or
     off the bridge) are taken at once, and the vehicle's IMU samples up to the last of them
@@ -211,44 +217,23 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, cloc
         return 0
     seg.extend_quiet_run(stamps[:n], xs[:n])
     last = ev_log[k + n - 1]
-    clock.now = max(clock.now, last)
-    clock.heard_of(vehicle.vehicle_id)["position"] = last
+    log_now[0] = max(log_now[0], last)
+    clock.of(vehicle.vehicle_id)["position"] = last
     for run in mine:
-        _feed(run, int(run[4][k + n - 1]), clock)
+        _feed(run, int(run[4][k + n - 1]), log_now)
     return n
 
 
-def _feed(run, upto: int, clock) -> None:
+def _feed(run, upto: int, log_now) -> None:
     """A stream's parsed IMU rows not fed yet, up to (not including) row ``upto``, as one
-    batch (run: see where replay_bag builds it)."""
+    batch (run: see where replay_bag builds it); advances the log-time clock cell ``log_now``."""
     a = run[5]
     if upto > a:
         last = int(run[7][upto - 1])
-        clock.now = max(clock.now, last)
+        log_now[0] = max(log_now[0], last)
         run[8][run[1]] = last          # heard before added, as in the live node
         run[0].add_imu_batch(run[1], run[2][a:upto], run[3][a:upto])
         run[5] = upto
-
-
-class _LogClock:
-    """Replay's stand-in for the live node's wall clock in the segmenters' silence rule
-    (segmentation.CrossingSegmenter, silence_s): the bag's log time, when the recorder received
-    each message. A topic the recorder got late is then late in replay too, not stopped."""
-
-    def __init__(self):
-        self.now = 0
-        self.heard = {}                # vehicle_id -> {stream: log time ns of its last message}
-
-    def heard_of(self, vehicle_id):
-        return self.heard.setdefault(vehicle_id, {})
-
-    def silence_of(self, vehicle_id):
-        heard = self.heard_of(vehicle_id)
-
-        def silence_s(stream):
-            t = heard.get(stream)
-            return math.inf if t is None else (self.now - t) * 1e-9
-        return silence_s
 
 
 def report_json(report) -> str:

@@ -340,7 +340,7 @@ class CrossingSegmenter:
     `position_timeout_s` behind the IMU, an IMU stream `exit_wait_s` behind the others, ...),
     so a bag gives the same crossings however fast it is read. `silence_s` (stream name, or
     'position', -> seconds since a message of it was last received: the live node's wall clock,
-    or replay's bag log time) adds a second condition
+    or replay's bag log time; both from vehicles.StreamClock) adds a second condition
     to each such rule: the stream must also have been silent that long. A reliable DDS reader
     delivers in order, so one lost packet holds a topic back until the writer repairs it
     (seconds under load): stamps then run ahead of a stream that is late, not stopped, and

@@ -8,12 +8,43 @@ with their vehicle_id.
 """
 from __future__ import annotations
 
+import math
 from typing import Callable, Dict, List, Optional, Tuple
 
 from cp_msgs_py import topics
 
 from .gnss import FixTracker
 from .segmentation import CrossingSegment, CrossingSegmenter, SegmenterConfig
+
+
+class StreamClock:
+    """When each stream of each vehicle was last received, for the segmenters' silence rule
+    (`CrossingSegmenter` silence_s; `Fleet(silence=clock.silence_of)`). The live node's clock is
+    time.monotonic(); replay's is the bag's log time (when the recorder received each message), so
+    a topic the recorder got late is late in replay too, not stopped.
+
+    `now()` and the times in `of(vehicle_id)` share one unit, `unit_s` seconds (replay keeps the
+    integer log nanoseconds: unit_s=1e-9, no rounding). Whoever receives a message writes its time
+    into `of(vehicle_id)[stream]` directly: a plain dict, as the IMU callbacks run at 4 k msg/s.
+    """
+
+    def __init__(self, now: Callable[[], float], unit_s: float = 1.0):
+        self.now = now
+        self.unit_s = unit_s
+        self.heard: Dict[str, Dict[str, float]] = {}   # vehicle_id -> {stream: time last heard}
+
+    def of(self, vehicle_id: str) -> Dict[str, float]:
+        """The vehicle's stream -> time last heard (created empty; the same dict every call)."""
+        return self.heard.setdefault(vehicle_id, {})
+
+    def silence_of(self, vehicle_id: str) -> Callable[[str], float]:
+        """The vehicle's silence_s: seconds since its stream was last heard (inf: never)."""
+        heard, now, unit_s = self.of(vehicle_id), self.now, self.unit_s
+
+        def silence_s(stream: str) -> float:
+            # never heard: now - (-inf) = inf
+            return (now() - heard.get(stream, -math.inf)) * unit_s
+        return silence_s
 
 
 class Vehicle:
@@ -62,8 +93,8 @@ class Vehicle:
 
 
 class Fleet:
-    """Vehicles by id, created as their topics appear. `silence` (live only): vehicle_id ->
-    that vehicle's `CrossingSegmenter` silence_s."""
+    """Vehicles by id, created as their topics appear. `silence`: vehicle_id -> that vehicle's
+    `CrossingSegmenter` silence_s (`StreamClock.silence_of`; None: the stamps decide alone)."""
 
     def __init__(self, config: SegmenterConfig, registry=None,
                  silence: Optional[Callable[[str], Callable[[str], float]]] = None):
