@@ -623,16 +623,8 @@ class CrossingSegmenter:
     def poll(self, idle: bool = False) -> List[CrossingSegment]:
         """Finalise exited crossings whose IMU data is in (or will not come: `idle`, or waited out)."""
         out = self._take_ready()
-        c = self.crossing
-        if c is not None and self.last_position is not None and not self._late_positions:
-            newest_imu = max((s.latest_ns or 0) for s in self.streams.values())
-            start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
-            timeout = self.config.position_timeout_s
-            if idle or (newest_imu - self.last_position[0] > timeout * 1e9
-                        and self._silent(("position",), timeout)):
-                self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
-            elif newest_imu - start > self.config.max_crossing_s * 1e9:
-                self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
+        if self.crossing is not None and self.last_position is not None and not self._late_positions:
+            self._stop_open_crossing(max((s.latest_ns or 0) for s in self.streams.values()), idle)
         while self.pending:
             c = self.pending[0]
             latest = [s.latest_ns for s in self.streams.values() if s.latest_ns is not None]
@@ -659,9 +651,18 @@ class CrossingSegmenter:
         add_position / poll (one rule for the live node and replay)."""
         if self.last_position is None or self._late_positions:
             return
+        if self._stop_open_crossing(newest_imu_ns) and self.pending:
+            self._ready.extend(self.poll())
+
+    def _stop_open_crossing(self, newest_imu_ns: int, idle: bool = False) -> bool:
+        """The open crossing's stop rules against the newest IMU stamp (for `poll` and
+        `_check_stalled`; `quiet_run_length` is their vectorised form): the position stream
+        has stopped (IMU stamps `position_timeout_s` past the last position and the stream
+        silent that long, or `idle`), or the crossing runs longer than `max_crossing_s`.
+        Abandons it if so; returns whether the position stream has stopped."""
         timeout = self.config.position_timeout_s
-        stalled = (newest_imu_ns - self.last_position[0] > timeout * 1e9
-                   and self._silent(("position",), timeout))
+        stalled = idle or (newest_imu_ns - self.last_position[0] > timeout * 1e9
+                           and self._silent(("position",), timeout))
         c = self.crossing
         if c is not None:
             start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
@@ -669,8 +670,7 @@ class CrossingSegmenter:
                 self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
             elif newest_imu_ns - start > self.config.max_crossing_s * 1e9:
                 self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
-        if stalled and self.pending:
-            self._ready.extend(self.poll())
+        return stalled
 
     def _take_ready(self) -> List[CrossingSegment]:
         ready = list(self._ready)
