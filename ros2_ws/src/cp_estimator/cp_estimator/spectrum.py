@@ -43,11 +43,13 @@ from functools import lru_cache
 
 import numpy as np
 
-# No scipy at import time, and none on the default path (Hann window, peak
-# search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
-# pulls scipy.stats/interpolate/optimize. The FFTs are numpy's pocketfft (the
-# same library scipy.fft wraps); scipy.signal is imported only for windows
-# other than Hann.
+# No scipy at import time, and no scipy.signal on the default path (Hann window,
+# peak search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
+# pulls scipy.stats/interpolate/optimize; it is imported only for windows other
+# than Hann. The chirp-z's complex transforms are scipy.fft's (1.4-3x numpy's
+# here), imported at the first zoomed spectrum: ~0.25 s on top of numpy alone,
+# but the product's processes load scipy anyway (the fusion's splines), and a
+# replay of the test bag as a process took the same time with it (5 runs each).
 _HANN_NAMES = ("hann", "hanning")
 
 
