@@ -48,7 +48,7 @@ Flags override the --config YAML (keys: %s).
 
 _EPILOG = """\
 examples:
-  study --out /tmp/study                       # the default grid (~11 s on 2 idle cores)
+  study --out /tmp/study                       # the default grid (~13 s on 2 idle cores)
   study --out /tmp/s --speeds 1,7 --depths 0,0.2,0.4 --locations 0.5 --seeds 0
   study --out /tmp/s --config $(ros2 pkg prefix cp_sim)/share/cp_sim/config/study.yaml
 """
