@@ -33,7 +33,8 @@ def seeds_arg(text):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--vehicle", default="quarter_car", choices=("quarter_car", "half_car"))
+    p.add_argument("--vehicle", default="quarter_car", choices=("quarter_car", "half_car", "mix"),
+                   help="mix: the quarter car on even crossings, the half car on odd ones, one bridge state")
     p.add_argument("--seeds", type=seeds_arg, default=list(range(20)), help="road seeds, e.g. 0-19")
     p.add_argument("--crack", type=float, default=0.0, help="crack depth fraction after the baseline")
     p.add_argument("--wander", type=float, default=0.0, help="lateral wander std per pass (m)")

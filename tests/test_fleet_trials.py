@@ -26,3 +26,13 @@ def test_config_validation():
         FleetTrialConfig(vehicle="bus")
     with pytest.raises(ValueError, match="speed"):
         FleetTrialConfig(speed_min_mps=5.0, speed_max_mps=2.0)
+
+
+def test_a_mixed_fleet_alternates_the_vehicles_into_one_bridge_state():
+    # quarter car on even crossings, two-axle half car on odd ones: both reach the one state
+    cfg = FleetTrialConfig(vehicle="mix", n_baseline=4, n_after=0, speed_min_mps=8.0, speed_max_mps=10.0)
+    tr = run_trial(cfg, road_seed=1)
+    assert [c["vehicle"] for c in tr["crossings"]] == ["quarter_car", "half_car"] * 2
+    # a two-axle crossing has a road-cancelling delay, the quarter car none
+    assert [c["tau_s"] is not None for c in tr["crossings"]] == [False, True] * 2
+    assert tr["states"][-1]["n_crossings"] == 4

@@ -1,6 +1,8 @@
 """Fleet trials: many crossings of one bridge through the product's estimator code, in process.
 
-One trial = one road (seed) and one vehicle type: ``n_baseline`` crossings of the intact
+One trial = one road (seed) and one vehicle type (or ``mix``: the quarter car on the even
+crossings and the two-axle half car on the odd ones, as two vehicles whose evidence the fusion
+pools into one bridge state): ``n_baseline`` crossings of the intact
 bridge, then ``n_after`` crossings of the bridge in its test state (intact, or with a
 ``Crack``), each at a random speed in [speed_min, speed_max], with its own noise seed, a
 lateral wander N(0, wander_std_m) (``Scenario.road_lateral_offset_m``) and a position
@@ -29,7 +31,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
-VEHICLES = ("quarter_car", "half_car")
+VEHICLES = ("quarter_car", "half_car", "mix")
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,14 @@ class FleetTrialConfig:
                 raise ValueError(f"{name}={v!r}: must be finite and >= 0")
 
 
+def vehicle_of(cfg: FleetTrialConfig, i: int) -> str:
+    """The vehicle (and vehicle_id) of crossing i: the trial's, or for ``mix`` the quarter car
+    on even and the half car on odd crossings."""
+    if cfg.vehicle != "mix":
+        return cfg.vehicle
+    return "quarter_car" if i % 2 == 0 else "half_car"
+
+
 def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     from cp_sim.bridge_fe import BridgeParams
     from cp_sim.damage import Crack
@@ -80,14 +90,15 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     wander = rng.normal(0.0, cfg.wander_std_m, n) if cfg.wander_std_m > 0 else np.zeros(n)
     pos_err = rng.normal(0.0, cfg.position_error_std_m, n) if cfg.position_error_std_m > 0 else np.zeros(n)
     noise_seeds = rng.integers(0, 2**31 - 1, n)
-    veh = QuarterCar() if cfg.vehicle == "quarter_car" else HalfCar()
+    kinds = {"quarter_car": QuarterCar(), "half_car": HalfCar()}
     road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=int(road_seed)) if cfg.gd_n0_m3 > 0 else None
     crack = Crack(location_frac=cfg.crack_location_frac, depth_frac=cfg.crack_depth_frac) \
         if cfg.crack_depth_frac > 0 else None
     scs = []
     for i in range(n):
         scs.append(Scenario(speed_mps=float(speeds[i]), bridge=BridgeParams(damping_ratio=cfg.damping_ratio),
-                            crack=crack if i >= cfg.n_baseline else None, vehicle=veh, road=road,
+                            crack=crack if i >= cfg.n_baseline else None, vehicle=kinds[vehicle_of(cfg, i)],
+                            road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
                             road_lateral_offset_m=float(wander[i])))
     return scs, pos_err
@@ -134,14 +145,14 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     fleet = FleetFusion(fc)
     per, states = [], []
     for i, c in enumerate(crossings):
-        ev, m = crossing_evidence(c, float(pos_err[i]), "b1", cfg.vehicle, i)
+        ev, m = crossing_evidence(c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i)
         st = fleet.add(ev)
         L = c.scenario.bridge.length_m
         on = (c.x_m >= 0) & (c.x_m <= L)
         ce = ceiling_estimate(c, on)
         f_true = f_intact if i < cfg.n_baseline else f_after
         rec = fleet.bridges["b1"].records.get(st.n_crossings, {})
-        per.append(dict(i=i, speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,
+        per.append(dict(i=i, vehicle=vehicle_of(cfg, i), speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,
                         f_residual_hz=_num(st.last_f_residual_hz), residual_valid=bool(st.last_residual_valid),
                         tau_s=_num(st.last_tau_s), shift_m=_num(rec.get("shift", float("nan"))),
                         pos_err_m=round(float(pos_err[i]), 4),
