@@ -30,6 +30,7 @@ grid); a cell that straddles a contact jump smooths the kink over one cell.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -118,28 +119,12 @@ def _disk_chunk(wheel: Wheel, profile, x: np.ndarray, n_newton: int = 5):
     xi = xi0 + sp * np.arange(n_grid)
     r_grid = profile.r(xi, 0)
     K = int(np.floor(2 * R / sp)) + 2
-    j_lo = np.ceil((x - R - xi0) / sp - 1e-12).astype(np.intp)
-    j = j_lo[:, None] + np.arange(K)
-    inside = j < n_grid
-    j = np.minimum(j, n_grid - 1)
-    d_grid = xi[j] - x[:, None]
-    inside &= np.abs(d_grid) <= R
-    F = np.where(inside, r_grid[j] + np.sqrt(np.maximum(R * R - d_grid**2, 0.0)) - R, -np.inf)
-
-    # Candidates: the two highest coarse local maxima (ends count when above their neighbour).
-    pad = np.full((x.size, 1), -np.inf)
-    left = np.concatenate([pad, F[:, :-1]], axis=1)
-    right = np.concatenate([F[:, 1:], pad], axis=1)
-    score = np.where((F >= left) & (F >= right), F, -np.inf)
-    rows = np.arange(x.size)
-    i1 = np.argmax(score, axis=1)
-    score[rows, i1] = -np.inf
-    i2 = np.argmax(score, axis=1)
-    cand = np.stack([i1, i2], axis=1)
-    valid = np.isfinite(np.stack([F[rows, i1], score[rows, i2]], axis=1))
+    # the two highest coarse local maxima per wheel position (compiled: an (n, K) array pass
+    # per step in numpy was most of the envelope's time)
+    dc, Fc, valid = _coarse_candidates(x, xi, r_grid, float(R), float(xi0), float(sp), K)
 
     lim = R * (1.0 - 1e-9)
-    d0 = np.clip(np.take_along_axis(d_grid, cand, axis=1), -lim, lim)
+    d0 = np.clip(dc, -lim, lim)
     lo = np.maximum(d0 - sp, -lim)
     hi = np.minimum(d0 + sp, lim)
     d = d0
@@ -152,11 +137,11 @@ def _disk_chunk(wheel: Wheel, profile, x: np.ndarray, n_newton: int = 5):
         step = np.where(gp < 0, -g / np.where(gp < 0, gp, -1.0), np.sign(g) * 0.25 * sp)
         d = np.clip(d + step, lo, hi)
     Fr = profile.r(xx + d, 0) + np.sqrt(R * R - d * d) - R
-    Fc = np.take_along_axis(F, cand, axis=1)
     use_coarse = Fc > Fr  # polishing must never lose height
     d = np.where(use_coarse, d0, d)
     Fr = np.where(use_coarse, Fc, Fr)
     Fr = np.where(valid, Fr, -np.inf)
+    rows = np.arange(x.size)
     best = np.argmax(Fr, axis=1)
     d_best = d[rows, best]
     h = Fr[rows, best]
@@ -260,3 +245,51 @@ def _hermite5_contact(x, x0, dx, R, hp, dhp, d2hp, h, d1o, d2o, xco):  # pragma:
         d1o[k] = d1
         d2o[k] = d2
         xco[k] = x[k] + R * d1 / np.sqrt(1.0 + d1 * d1)
+
+
+@numba.njit(cache=True)
+def _coarse_candidates(x, xi, r_grid, R, xi0, sp, K):  # pragma: no cover
+    """For each wheel position x[k], F(ξ) = r(ξ) + sqrt(R² − (ξ − x)²) − R on the K grid
+    points ξ = xi[j] from the first one at or above x − R (−inf past the grid or beyond R);
+    the highest local maximum of F (the ends count when not below their one neighbour) and
+    the next highest: their offsets ξ − x, their F, and whether each is finite (no second
+    maximum: the first grid point, −inf). The numpy expressions it replaced, in the same
+    order, so the same bits."""
+    n = x.size
+    n_grid = xi.size
+    dc = np.empty((n, 2))
+    Fc = np.empty((n, 2))
+    valid = np.empty((n, 2), dtype=np.bool_)
+    F = np.empty(K)
+    d = np.empty(K)
+    score = np.empty(K)
+    RR = R * R
+    for k in range(n):
+        j_lo = int(math.ceil((x[k] - R - xi0) / sp - 1e-12))
+        for c in range(K):
+            j = j_lo + c
+            inside = j < n_grid
+            j = min(j, n_grid - 1)
+            d[c] = xi[j] - x[k]
+            if inside and abs(d[c]) <= R:
+                F[c] = r_grid[j] + math.sqrt(max(RR - d[c] * d[c], 0.0)) - R
+            else:
+                F[c] = -np.inf
+        for c in range(K):
+            left = F[c - 1] if c > 0 else -np.inf
+            right = F[c + 1] if c < K - 1 else -np.inf
+            score[c] = F[c] if (F[c] >= left and F[c] >= right) else -np.inf
+        i1 = 0                       # np.argmax: the first of the largest
+        for c in range(1, K):
+            if score[c] > score[i1]:
+                i1 = c
+        score[i1] = -np.inf
+        i2 = 0
+        for c in range(1, K):
+            if score[c] > score[i2]:
+                i2 = c
+        dc[k, 0], dc[k, 1] = d[i1], d[i2]
+        Fc[k, 0], Fc[k, 1] = F[i1], F[i2]
+        valid[k, 0] = np.isfinite(F[i1])
+        valid[k, 1] = np.isfinite(score[i2])
+    return dc, Fc, valid
