@@ -43,13 +43,11 @@ from functools import lru_cache
 
 import numpy as np
 
-# No scipy at import time, and no scipy.signal on the default path (Hann window,
-# peak search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
-# pulls scipy.stats/interpolate/optimize; it is imported only for windows other
-# than Hann. The chirp-z's complex transforms are scipy.fft's (1.4-3x numpy's
-# here), imported at the first zoomed spectrum: ~0.25 s on top of numpy alone,
-# but the product's processes load scipy anyway (the fusion's splines), and a
-# replay of the test bag as a process took the same time with it (5 runs each).
+# No scipy at import time, and none on the default path (Hann window, peak
+# search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
+# pulls scipy.stats/interpolate/optimize. The FFTs are numpy's pocketfft (the
+# same library scipy.fft wraps); scipy.signal is imported only for windows
+# other than Hann.
 _HANN_NAMES = ("hann", "hanning")
 
 
@@ -188,15 +186,10 @@ def _zoom_plan(n: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray]:
 
 def _zoom_rfft(x: np.ndarray, nfft: int, m: int) -> np.ndarray:
     """First m bins of rfft(x, nfft) (x real, len(x) ≤ nfft), by chirp-z."""
-    # scipy.fft's complex transforms: 1.4-3x numpy's here (16 k-123 k points, measured),
-    # equal to round-off; imported where first used (~0.25 s on top of numpy)
-    import scipy.fft
-
     n = x.size
     L, chirp, fb = _zoom_plan(n, nfft, m)
-    a = scipy.fft.fft(x * chirp[:n], L, overwrite_x=True)
-    a *= fb
-    return scipy.fft.ifft(a, overwrite_x=True)[:m] * chirp[:m]
+    a = np.fft.fft(x * chirp[:n], L)
+    return np.fft.ifft(a * fb)[:m] * chirp[:m]
 
 
 def amplitude_spectrum(

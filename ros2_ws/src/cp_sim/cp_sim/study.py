@@ -444,13 +444,6 @@ def run_study(cfg: StudyConfig, progress: bool = True, while_pool_runs=None) -> 
         side = while_pool_runs() if while_pool_runs is not None else None
     else:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-        if ctx.get_start_method() == "fork":
-            # forked workers inherit what is imported here: import what they run (and the
-            # figures need anyway) once, not once per worker (~2 s of CPU each: numba,
-            # scipy)
-            import cp_estimator.multi_crossing  # noqa: F401
-            import cp_estimator.pipeline  # noqa: F401
-            import cp_sim.vbi  # noqa: F401
         refs: Dict[int, object] = {}
         waiting = list(batches)
         n_left = [len(batches)]
