@@ -27,8 +27,9 @@ crossing of the 15 m bridge, and measures:
 ``--ablations`` adds the design-choice comparisons (estimator with rclpy's
 SingleThreadedExecutor instead of the EventsExecutor; with deserialised messages instead
 of raw CDR; a shallow 100-sample KEEP_LAST history instead of 8000; bridge_pass publishing
-every 1 ms / 20 ms instead of batches every 5 ms). The variants run the same node code
-with one thing patched in the process (see VARIANT_BOOT), nothing in the tree changes.
+every 1 ms / 20 ms instead of batches every 5 ms; the estimator with glibc's malloc defaults,
+``heap_reserve_mb:=0``). The variants run the same node code with one thing patched in the
+process (see VARIANT_BOOT) or one parameter changed, nothing in the tree changes.
 
 Prints one JSON document (``headline`` first). Every process is started in its own
 process group and killed with it in ``finally``.
@@ -262,7 +263,7 @@ def node_cmd(package, executable, module, variant: bool, *args):
 
 
 def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, recorder=True,
-              est_env=None, sim_env=None, all_env=None, sim_params=(),
+              est_env=None, sim_env=None, all_env=None, sim_params=(), est_params=(),
               recorder_script=None) -> dict:
     """One crossing through the whole graph; returns counts, losses, latency, CPU."""
     domain = random.SystemRandom().randint(1, 200)
@@ -282,7 +283,7 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
         variant = bool(est_env) or bool(all_env)
         procs['estimator'] = Proc(
             node_cmd('cp_estimator', 'estimator', 'cp_estimator.estimator_node', variant,
-                     '--ros-args', '-p', f'report_jsonl:={report_jsonl}'),
+                     '--ros-args', '-p', f'report_jsonl:={report_jsonl}', *est_params),
             {**env, **(est_env or {})}, rundir, 'estimator')
         if recorder:
             rec_args = ('--ros-args', '-p', f'output_dir:={rundir}', '-p', 'bag_name:=bag')
@@ -510,6 +511,8 @@ def ablations(workdir, runs) -> dict:
         'imu_history_100': dict(all_env={'CP_BENCH_IMU_DEPTH': '100'}),
         'sim_batch_period_1ms': dict(sim_params=('-p', 'batch_period_s:=0.001')),
         'sim_batch_period_20ms': dict(sim_params=('-p', 'batch_period_s:=0.02')),
+        # glibc's malloc defaults: the analysis page-faults on memory freed since the last one
+        'heap_glibc_defaults': dict(est_params=('-p', 'heap_reserve_mb:=0')),
     }
     out = {}
     for name, kw in variants.items():
@@ -531,7 +534,7 @@ def ablations(workdir, runs) -> dict:
 
 def _brief(r):
     keys = ('real_time_factor', 'lossless', 'estimator_lost', 'recorder_lost', 'latency_ms',
-            'cpu_share_while_publishing', 'sim', 'error')
+            'estimator_processing_ms', 'cpu_share_while_publishing', 'sim', 'error')
     return {k: r[k] for k in keys if k in r}
 
 

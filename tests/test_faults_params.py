@@ -210,6 +210,8 @@ def test_estimator_bad_parameters(tmp_path):
     cases += [
         ('negative idle timeout', ['--ros-args', '-p', 'idle_timeout_s:=-1.0'],
          ['idle_timeout_s=-1.0', '> 0']),
+        ('negative heap reserve', ['--ros-args', '-p', 'heap_reserve_mb:=-1'],
+         ['heap_reserve_mb=-1', '[0, 1024]']),
         ('missing bridges file', ['--ros-args', '-p', f'bridges.file:={tmp_path}/b.yaml'],
          ['bridges.file', 'no such file']),
     ]

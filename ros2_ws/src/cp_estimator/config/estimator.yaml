@@ -97,3 +97,4 @@ estimator:
     vehicles:
     - ''
     discover_vehicles: true
+    heap_reserve_mb: 64

@@ -60,6 +60,9 @@ NODE_PARAMS = {
                        "read back at start (a restarted estimator continues)"),
     "vehicles": ([""], "vehicle ids (namespaces without '/', '' = none) subscribed at start"),
     "discover_vehicles": (True, "also take every other vehicle namespace found in the graph"),
+    "heap_reserve_mb": (64, "MB of heap touched at start and kept with freed memory between "
+                            "crossings (glibc), so a crossing's analysis does not page-fault; "
+                            "0 = glibc's defaults (see cp_estimator/resident_heap.py)"),
 }
 DEFAULT_BASELINE_CROSSINGS = 3
 

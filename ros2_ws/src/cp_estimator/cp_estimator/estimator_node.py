@@ -49,6 +49,7 @@ from std_msgs.msg import Float64
 from .crossing_analysis import report_line, state_report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
 from .monitor import BridgeMonitor, jsonable, state_json
+from .resident_heap import keep_heap_resident
 from .vehicles import Fleet, StreamClock
 
 class ParameterError(Exception):
@@ -81,6 +82,10 @@ class Estimator(Node):
         self.idle_timeout_s = float(self.get_parameter("idle_timeout_s").value)
         if not self.idle_timeout_s > 0:
             raise ParameterError(f"idle_timeout_s={self.idle_timeout_s}: must be > 0 s")
+        try:
+            heap = keep_heap_resident(self.get_parameter("heap_reserve_mb").value)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
         self.report_path = self.get_parameter("report_jsonl").value
         # per vehicle, stream -> time.monotonic() of its last message: the segmenters take a
         # stream for stopped only once it is also silent (late DDS repairs hold a topic back)
@@ -119,7 +124,8 @@ class Estimator(Node):
         bridges = ", ".join(f"{k} ({v:g} m)" for k, v in self.config.segmenter.bridge_lengths_m.items())
         self.get_logger().info(f"estimating CP response for bridges: {bridges}; "
                                f"formula {self.config.pipeline.formula}, "
-                               f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz")
+                               f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz; "
+                               f"{heap}")
 
     def _subscribe(self, vehicle_id, stream):
         topic = topics.vehicle_topic(stream, vehicle_id)

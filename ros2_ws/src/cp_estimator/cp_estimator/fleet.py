@@ -352,6 +352,8 @@ def plot_trends(out: Path, records: list[dict], states: list) -> list[str]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc='best')
         fig.tight_layout()
+        # tight_layout leaves a placeholder layout engine, for which savefig draws once more
+        fig.set_layout_engine(None)
         path = out / f'trend_{_safe_name(bridge)}.png'
         fig.savefig(path, dpi=100)
         plt.close(fig)

@@ -296,6 +296,8 @@ def plot_spectra(path, results, modes_per_crossing):
         ax.legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("frequency (Hz)")
     fig.tight_layout()
+    # tight_layout leaves a placeholder layout engine, for which savefig draws once more
+    fig.set_layout_engine(None)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -24,6 +24,7 @@ present, stamps strictly increasing, no duplicates, no gap over `max_gap_s` (or 
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Mapping, Optional, Tuple
@@ -174,7 +175,9 @@ class _Stream:
     thresholds only rise). Counters (out of order, duplicates) are counted at `add`.
     """
 
-    _STAGE = 4096          # staged samples moved into the arrays at a time
+    # staged samples moved into the arrays at a time; at a crossing's exit the cut converts
+    # what is staged (up to this many per stream), so small blocks keep the cut short
+    _STAGE = 1024
     _MIN_CAPACITY = 8192
 
     def __init__(self):
@@ -294,8 +297,10 @@ class _Stream:
 
     def _unstage(self):
         if self._st:
-            stamps = np.array(self._st, dtype=np.int64)
-            values = np.array(self._sv, dtype=np.float64).reshape(-1, 3)
+            n = len(self._st)
+            # fromiter over the flattened tuples: a third of np.array's time on a list of tuples
+            stamps = np.fromiter(self._st, np.int64, n)
+            values = np.fromiter(itertools.chain.from_iterable(self._sv), np.float64, 3 * n).reshape(n, 3)
             self._st, self._sv = [], []
             self._append(stamps, values)
 
@@ -503,7 +508,7 @@ class CrossingSegmenter:
                     c.t_front_exit_ns = _interpolate_crossing_time(c.positions[-2:], c.length_m)
                 c.max_x_m = max(c.max_x_m, x_m)
                 start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
-                if stamp_ns - start > self.config.max_crossing_s * 1e9:
+                if stamp_ns - start > self._max_crossing_ns:
                     self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
         if self.crossing is None and math.isfinite(x_m):
             self._maybe_enter(previous, stamp_ns, bridge_id, float(x_m), out)
@@ -541,10 +546,10 @@ class CrossingSegmenter:
                   & (stamps_ns - previous <= cfg.position_timeout_s * 1e9)
                   & (xs_m >= np.concatenate(([c.max_x_m], reach[:-1])) - cfg.backwards_tolerance_m)
                   & (xs_m < limit)
-                  & (stamps_ns - start <= cfg.max_crossing_s * 1e9)
+                  & (stamps_ns - start <= self._max_crossing_ns)
                   # what IMU samples check (_check_stalled, poll), against the position before
                   & (newest_imu_ns - previous <= cfg.position_timeout_s * 1e9)
-                  & (newest_imu_ns - start <= cfg.max_crossing_s * 1e9))
+                  & (newest_imu_ns - start <= self._max_crossing_ns))
         return int(np.argmin(ok)) if not ok.all() else int(ok.size)
 
     def extend_quiet_run(self, stamps_ns: np.ndarray, xs_m: np.ndarray) -> None:
@@ -668,7 +673,7 @@ class CrossingSegmenter:
             start = c.t_enter_ns if c.t_enter_ns is not None else c.positions[0][0]
             if stalled:
                 self._abandon(c, "crossing cut short: the position stream stopped on the bridge")
-            elif newest_imu_ns - start > self.config.max_crossing_s * 1e9:
+            elif newest_imu_ns - start > self._max_crossing_ns:
                 self._abandon(c, f"crossing longer than max_crossing_s={self.config.max_crossing_s} s")
         return stalled
 
@@ -788,7 +793,8 @@ class CrossingSegmenter:
         stats["grid_rate_hz"] = 1e9 / period if period else math.nan
         if nonfinite:
             problems.append(f"{nonfinite} non-finite (NaN/Inf) samples")
-        positions = np.array(c.positions, dtype=float)
+        positions = np.fromiter(itertools.chain.from_iterable(c.positions), float,
+                                2 * len(c.positions)).reshape(-1, 2)
         speed = float("nan")
         if len(positions) >= 2 and positions[-1, 0] > positions[0, 0]:
             speed = float(np.polyfit(positions[:, 0] * 1e-9, positions[:, 1], 1)[0])

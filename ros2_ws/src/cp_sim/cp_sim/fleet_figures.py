@@ -56,6 +56,17 @@ def _series(trial: dict):
     return np.array(err), np.array(half), np.array(valid), np.array(alarm)
 
 
+def _save(fig, path: str) -> str:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    # tight_layout leaves a placeholder layout engine, for which savefig draws once more
+    fig.set_layout_engine(None)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def make_figures(inputs: list[dict], out_dir: str) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
@@ -93,11 +104,7 @@ def make_figures(inputs: list[dict], out_dir: str) -> list[str]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower left", ncol=2)
     axes[-1, 0].set_xlabel("crossings of the bridge (random speeds 2–10 m/s, class-A road, 2 % noise)")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "fleet_f1_vs_crossings.png")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, os.path.join(out_dir, "fleet_f1_vs_crossings.png")))
 
     fig, ax = plt.subplots(figsize=(9, 4))
     for data, color in zip(inputs, colors):
@@ -116,11 +123,7 @@ def make_figures(inputs: list[dict], out_dir: str) -> list[str]:
     ax.set_title("Success and alarm timelines (a crack after the baseline: the truth moves −5.1 %)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="center right")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "fleet_timelines.png")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, os.path.join(out_dir, "fleet_timelines.png")))
 
     fig, ax = plt.subplots(figsize=(9, 4))
     width = 0.8 / (2 * len(inputs))
@@ -137,11 +140,7 @@ def make_figures(inputs: list[dict], out_dir: str) -> list[str]:
     ax.set_title("One crossing on the class-A road: the road-free evidence vs the spectral-peak ceiling", fontsize=10)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "fleet_single_crossing.png")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, os.path.join(out_dir, "fleet_single_crossing.png")))
     return written
 
 
