@@ -14,7 +14,8 @@ crossing of the 15 m bridge, and measures:
   JSON counts): 1 m/s crossing at real-time factor 1, ``--runs`` times;
 * the highest lossless real-time factor (1, 2, 3, 4, 6, 8; a shorter 1.5 m/s pass, still
   > 2.5 x the 8000-sample reader history per IMU topic so a slow reader does lose);
-* exit-to-report latency, in wall time: from the moment bridge_pass *published* the first
+* exit-to-report latency, in wall time (the first crossing of each run; and of every
+  crossing of one ``--steady-passes`` run, 4 crossings by default: a long-running node): from the moment bridge_pass *published* the first
   /vehicle/position with x >= L (the DDS source timestamp of that message, as seen by the
   probe) to the probe's callback on /cp/crossing_report; also from the probe's *reception*
   of that position message (the two differ by the DDS delivery time of one message);
@@ -264,15 +265,16 @@ def node_cmd(package, executable, module, variant: bool, *args):
 
 def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, recorder=True,
               est_env=None, sim_env=None, all_env=None, sim_params=(), est_params=(),
-              recorder_script=None) -> dict:
-    """One crossing through the whole graph; returns counts, losses, latency, CPU."""
+              recorder_script=None, passes=1) -> dict:
+    """``passes`` crossings (one by default) through the whole graph; returns counts,
+    losses, latency (the first crossing's; every crossing's in latency_per_crossing_ms), CPU."""
     domain = random.SystemRandom().randint(1, 200)
     env = fresh_env(domain)
     env.update(all_env or {})
     rundir = os.path.join(workdir, tag)
     os.makedirs(rundir, exist_ok=True)
     track_s = (approach + BRIDGE_LENGTH_M + runout) / speed
-    budget = 60.0 + track_s / rtf
+    budget = 60.0 + passes * (track_s / rtf + 5.0)
     procs = {}
     sampler = None
     result = {'tag': tag, 'real_time_factor': rtf, 'speed_mps': speed, 'domain_id': domain}
@@ -295,7 +297,8 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
                               if n in procs})
         sampler.start()
         procs['probe'].wait_for(lambda p: '"ready"' in p.read(), 30)
-        params = ['-p', f'speeds_mps:=[{float(speed)}]', '-p', f'real_time_factor:={float(rtf)}',
+        speeds = ','.join([str(float(speed))] * passes)
+        params = ['-p', f'speeds_mps:=[{speeds}]', '-p', f'real_time_factor:={float(rtf)}',
                   '-p', f'approach_m:={float(approach)}', '-p', f'runout_m:={float(runout)}',
                   '-p', f'min_subscribers:={2 if recorder else 1}',
                   '-p', 'wait_for_subscribers_s:=60.0', *sim_params]
@@ -373,6 +376,13 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
                     'to_report_publish': round((rep['src_wall_ns'] - ex['src_wall_ns']) / 1e6, 1),
                     'position_delivery': round((ex['cb_wall_ns'] - ex['src_wall_ns']) / 1e6, 1),
                 }
+            # every crossing: its exit to the first report after it (before the next exit)
+            per = []
+            for i, e in enumerate(pr['exits']):
+                until = pr['exits'][i + 1]['rx_mono'] if i + 1 < len(pr['exits']) else float('inf')
+                reps = [r for r in pr['reports'] if e['rx_mono'] <= r['rx_mono'] < until]
+                per.append(round((reps[0]['cb_wall_ns'] - e['src_wall_ns']) / 1e6, 1) if reps else None)
+            result['latency_per_crossing_ms'] = per
             t0, t1 = pr['first_position_mono'], pr['last_position_mono']
             if t0 and t1:
                 result['cpu_share_while_publishing'] = {
@@ -434,6 +444,8 @@ def main(argv=None) -> int:
     ap.add_argument('--sweep-runs', type=int, default=1, help='repetitions of the RTF sweep')
     ap.add_argument('--factors', default='1,2,3,4,6,8')
     ap.add_argument('--quick', action='store_true', help='shorter passes')
+    ap.add_argument('--steady-passes', type=int, default=4,
+                    help='crossings in the one steady-state run (latency of crossings 2..N)')
     ap.add_argument('--ablations', action='store_true', help='design-choice comparisons')
     ap.add_argument('--only-ablations', action='store_true')
     ap.add_argument('--workdir', default=None)
@@ -460,6 +472,14 @@ def main(argv=None) -> int:
                 progress(r)
                 rt1.append(r)
             out['rtf1'] = rt1
+            # a long-running node: several crossings in one run (the first one of a process
+            # is the slowest: cold caches, first calls)
+            r = graph_run(workdir, 'steady', rtf=1.0, speed=1.0, approach=0.5, runout=1.0,
+                          recorder_script=a.recorder_script, passes=a.steady_passes)
+            progress(r)
+            out['steady'] = {k: r.get(k) for k in ('passes', 'lossless', 'latency_per_crossing_ms',
+                                                    'estimator_processing_ms', 'error')}
+            out['steady']['passes'] = a.steady_passes
             sweep_speed = 3.0 if a.quick else 1.5
             factors = [float(x) for x in a.factors.split(',')]
             sweeps = []
@@ -564,6 +584,13 @@ def headline(out) -> dict:
         h['sweep_latency_ms'] = {
             f"{r['real_time_factor']:g}": r.get('latency_ms', {}).get('from_publish')
             for s in out['sweep']['sweeps'][:1] for r in s['runs']}
+    if 'steady' in out:
+        st = out['steady']
+        later = [v for v in (st.get('latency_per_crossing_ms') or [])[1:] if v is not None]
+        h['steady_latency_ms'] = {'passes': st.get('passes'), 'lossless': st.get('lossless'),
+                                  'per_crossing': st.get('latency_per_crossing_ms'),
+                                  'after_the_first': spread(later),
+                                  'estimator_processing_ms': st.get('estimator_processing_ms')}
     if 'replay' in out:
         h['replay_x_realtime_in_process'] = out['replay']['in_process_x_realtime']
         h['replay_x_realtime_process'] = out['replay']['process_x_realtime']

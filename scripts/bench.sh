@@ -26,7 +26,7 @@ run() {
 
 GRAPH_ARGS=(--runs 2)
 TRANSPORT_ARGS=(--quick --subscriber listener)  # the textbook subscriber: bench_graph --ablations
-if [ "${BENCH_QUICK:-0}" = 1 ]; then GRAPH_ARGS=(--runs 1 --quick); TRANSPORT_ARGS=(--quick --subscriber listener); fi
+if [ "${BENCH_QUICK:-0}" = 1 ]; then GRAPH_ARGS=(--runs 1 --quick --steady-passes 2); TRANSPORT_ARGS=(--quick --subscriber listener); fi
 
 run sim       180  python bench/bench_sim.py --quick
 run study     240  python bench/bench_study.py
@@ -35,7 +35,7 @@ run pipeline   60  python bench/bench_pipeline.py
 run transport 150  python bench/bench_transport.py "${TRANSPORT_ARGS[@]}"
 run recorder  120  python bench/bench_recorder.py --quick
 if [ -f bench/bench_replay.py ]; then run replay 90 python bench/bench_replay.py; fi
-run graph     240  python bench/bench_graph.py "${GRAPH_ARGS[@]}"
+run graph     360  python bench/bench_graph.py "${GRAPH_ARGS[@]}"
 run vehicles  300  python bench/bench_vehicles.py $([ "${BENCH_QUICK:-0}" = 1 ] && echo --quick)
 
 python - "$OUT" <<'PY'
@@ -106,7 +106,9 @@ issue = {
     'exit_to_report_latency_ms': {
         'what': 'exit position published -> crossing report received, live graph at RTF 1 (bench_graph)',
         'target': '<= 30 quiet, <= 100 under load', 'before': '90-99 quiet',
-        'measured': gh.get('exit_to_report_latency_ms')},
+        'measured': gh.get('exit_to_report_latency_ms'),
+        'steady_state': (gh.get('steady_latency_ms') or {}).get('after_the_first'),
+        'steady_state_what': 'the same, crossings 2..N of one run of N (a long-running estimator)'},
     'highest_lossless_rtf': {
         'what': 'highest lossless real-time factor, bridge_pass -> recommended raw subscriber '
                 '(bench_transport sweep 1,2,3,5,8,13,...)',
