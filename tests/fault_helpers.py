@@ -49,10 +49,12 @@ def run(package, executable, *args, timeout=60, cwd=None, env=None, fsize_limit=
 
     A run still going after ``timeout`` s (e.g. a node that accepted a bad parameter and
     runs on) is killed with its process group; its returncode is then None and
-    ``timed_out`` True.
+    ``timed_out`` True. It gets SIGABRT first: with PYTHONFAULTHANDLER set, Python prints
+    where each of its threads was, so the failure message shows where it hung.
     """
     argv, env_add = ros2_run_cmd(package, executable, *args)
     full_env = isolated_env(**env_add)
+    full_env.setdefault('PYTHONFAULTHANDLER', '1')
     if env:
         full_env.update(env)
     def preexec():   # own process group; RLIMIT_FSIZE: writes fail as on a full disk
@@ -69,14 +71,24 @@ def run(package, executable, *args, timeout=60, cwd=None, env=None, fsize_limit=
         out, err = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         timed_out = True
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        out, err = p.communicate()
+        out, err = _stop_hung(p)
     res = subprocess.CompletedProcess(argv, None if timed_out else p.returncode, out, err)
     res.timed_out = timed_out
     return res
+
+
+def _stop_hung(p):
+    """SIGABRT (faulthandler's traceback of every thread), then SIGKILL: (stdout, stderr)."""
+    for sig, wait_s in ((signal.SIGABRT, 5.0), (signal.SIGKILL, None)):
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            return p.communicate(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            continue
+    return p.communicate()
 
 
 def run_many(commands, jobs=3, timeout=60):
