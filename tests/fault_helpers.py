@@ -77,18 +77,21 @@ def run(package, executable, *args, timeout=60, cwd=None, env=None, fsize_limit=
     return res
 
 
+def _signal_group(p, sig):
+    try:
+        os.killpg(p.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
 def _stop_hung(p):
     """SIGABRT (faulthandler's traceback of every thread), then SIGKILL: (stdout, stderr)."""
-    for sig, wait_s in ((signal.SIGABRT, 5.0), (signal.SIGKILL, None)):
-        try:
-            os.killpg(p.pid, sig)
-        except ProcessLookupError:
-            pass
-        try:
-            return p.communicate(timeout=wait_s)
-        except subprocess.TimeoutExpired:
-            continue
-    return p.communicate()
+    _signal_group(p, signal.SIGABRT)
+    try:
+        return p.communicate(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        _signal_group(p, signal.SIGKILL)
+        return p.communicate()
 
 
 def run_many(commands, jobs=3, timeout=60):
