@@ -477,9 +477,9 @@ def main(argv=None) -> int:
             r = graph_run(workdir, 'steady', rtf=1.0, speed=1.0, approach=0.5, runout=1.0,
                           recorder_script=a.recorder_script, passes=a.steady_passes)
             progress(r)
-            out['steady'] = {k: r.get(k) for k in ('passes', 'lossless', 'latency_per_crossing_ms',
-                                                    'estimator_processing_ms', 'error')}
-            out['steady']['passes'] = a.steady_passes
+            out['steady'] = {'passes': a.steady_passes,
+                             **{k: r.get(k) for k in ('lossless', 'latency_per_crossing_ms',
+                                                      'estimator_processing_ms', 'error')}}
             sweep_speed = 3.0 if a.quick else 1.5
             factors = [float(x) for x in a.factors.split(',')]
             sweeps = []
