@@ -166,30 +166,46 @@ def next_fast_len_real(target: int) -> int:
 
 
 @lru_cache(maxsize=8)
-def _zoom_plan(n: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray]:
-    """Bluestein (chirp-z) plan for the first m bins of an nfft-point DFT of n samples.
+def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """Bluestein (chirp-z) plan for the first m bins of an nfft-point DFT of n ≤ n_max samples.
 
     X[k] = Σ x[j] W^{jk}, W = e^{−2πi/nfft}; with jk = (j² + k² − (k−j)²)/2,
     X[k] = c[k] Σ (x[j] c[j]) c*[k−j], c[j] = e^{−iπ j²/nfft}: one circular
     convolution of length L ≥ n + m − 1 instead of an nfft-point transform.
     j² is reduced mod 2·nfft in integers so the chirp phase is exact for any n.
+    The kernel b holds c* at every lag −(n_max−1) … m−1, so one plan serves every
+    record length up to n_max: the caller passes n_max = nfft // zero_pad_factor,
+    and the next crossing, a few samples longer or shorter, is a cache hit.
+    Returns (L, c, rfft(Re b), rfft(Im b)): see `_zoom_rfft` for why two real spectra.
     """
-    big = max(n, m)
+    big = max(n_max, m)
     j = np.arange(big, dtype=np.int64)
     chirp = np.exp((-1j * np.pi / nfft) * ((j * j) % (2 * nfft)))
-    L = next_fast_len_real(n + m - 1)
+    L = next_fast_len_real(n_max + m - 1)
     b = np.zeros(L, dtype=complex)
     b[:m] = np.conj(chirp[:m])
-    b[L - n + 1 :] = np.conj(chirp[1:n][::-1])
-    return L, chirp, np.fft.fft(b)
+    b[L - n_max + 1 :] = np.conj(chirp[1:n_max][::-1])
+    return L, chirp, np.fft.rfft(b.real), np.fft.rfft(b.imag)
 
 
-def _zoom_rfft(x: np.ndarray, nfft: int, m: int) -> np.ndarray:
-    """First m bins of rfft(x, nfft) (x real, len(x) ≤ nfft), by chirp-z."""
+def _zoom_rfft(x: np.ndarray, nfft: int, m: int, n_max: int) -> np.ndarray:
+    """First m bins of rfft(x, nfft) (x real, len(x) ≤ n_max ≤ nfft), by chirp-z.
+
+    The complex circular convolution a ⊛ b (a = x c) in real arithmetic: it is bilinear, so
+        a ⊛ b = (ar ⊛ br − ai ⊛ bi) + i (ar ⊛ bi + ai ⊛ br),
+    and each real ⊛ is irfft(rfft · rfft), summed before inverting: two real forward and two
+    real inverse transforms of length L. numpy's complex transform costs ~3× a real one of
+    the same length (measured at L = 36 000: 1.8 against 0.56 ms), so this is ~1.5× faster
+    than fft / ifft, with the same result to round-off (tests/test_spectrum.py).
+    """
     n = x.size
-    L, chirp, fb = _zoom_plan(n, nfft, m)
-    a = np.fft.fft(x * chirp[:n], L)
-    return np.fft.ifft(a * fb)[:m] * chirp[:m]
+    L, chirp, br, bi = _zoom_plan(n_max, nfft, m)
+    c = chirp[:n]
+    ar = np.fft.rfft(x * c.real, L)
+    ai = np.fft.rfft(x * c.imag, L)
+    re = np.fft.irfft(ar * br - ai * bi, L)[:m]
+    im = np.fft.irfft(ar * bi + ai * br, L)[:m]
+    return (re + 1j * im) * chirp[:m]
 
 
 def amplitude_spectrum(
@@ -219,7 +235,7 @@ def amplitude_spectrum(
     # ones) against one real transform of nfft: take it when 4 (n + m) ≤ nfft
     # (default 8× padding, 20 Hz top: 32 768 vs 240 000 points, 4.3× faster).
     if 4 * (n + m) <= nfft:
-        spec = _zoom_rfft(w * x, nfft, m)
+        spec = _zoom_rfft(w * x, nfft, m, max(n, nfft // config.zero_pad_factor))
     else:
         spec = np.fft.rfft(w * x, nfft)[:m]
     amp = np.abs(spec) * (2.0 / w.sum())
