@@ -85,9 +85,13 @@ class Resampled:
 
 
 def resample_stream(stamps_ns: np.ndarray, values: np.ndarray, grid_ns: np.ndarray,
-                    t0_ns: int, t1_ns: int) -> Resampled:
-    """`values` at sorted, distinct `stamps_ns` (which may extend beyond [t0, t1]) on `grid_ns`."""
-    period = median_period_ns(stamps_ns)
+                    t0_ns: int, t1_ns: int, period_ns: Optional[int] = None) -> Resampled:
+    """`values` at sorted, distinct `stamps_ns` (which may extend beyond [t0, t1]) on `grid_ns`.
+
+    ``period_ns``: the stream's period when the caller has measured it (over the crossing:
+    `median_period_ns` is ~0.7 ms on 33 000 stamps, and the cut is on the report's latency);
+    None: measured here over all of `stamps_ns`."""
+    period = period_ns or median_period_ns(stamps_ns)
     if period is None or grid_ns.size == 0:
         return Resampled(np.full(grid_ns.size, np.nan), 0, 0, 0, float((t1_ns - t0_ns) * 1e-9))
     span = max(0, t1_ns - t0_ns)

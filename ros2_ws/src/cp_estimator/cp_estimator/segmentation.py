@@ -770,7 +770,7 @@ class CrossingSegmenter:
             bad = ~np.isfinite(vertical)
             nonfinite += int(np.count_nonzero(bad & on))
             keep = ~bad
-            r = ingest.resample_stream(stamps[keep], vertical[keep], grid, t0, t1)
+            r = ingest.resample_stream(stamps[keep], vertical[keep], grid, t0, t1, periods[name])
             signals[name] = r.values
             n_expected += r.n_expected
             n_missing += r.n_missing
