@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cp_estimator.estimator_config import build_configs
-from cp_estimator.monitor import BridgeMonitor, analyse_crossing, state_json
+from cp_estimator.monitor import BridgeMonitor, analyse_crossing, state_json, warm_up
 from cp_estimator.segmentation import CrossingSegment
 from cp_sim.road import RoadParams
 from cp_sim.vbi import Scenario, simulate_batch
@@ -52,6 +52,29 @@ def test_two_axle_crossing_report_carries_the_residual(crossings):
     assert out.evidence.residual is not None                           # not recomputed by the fusion
     single = analyse_crossing(_segment(crossings[0], 0, two_axle=False), config.pipeline, config.fusion, 4.0, 15.0)
     assert single.evidence.kind == "single_axle" and "f_residual_hz" not in single.report.extra
+
+
+def test_rear_streams_without_a_wheelbase_are_analysed_on_the_front_axle(crossings):
+    # vehicle.wheelbase_m:=0 with rear IMUs publishing: the segmenter still cuts a two-axle
+    # window; the analysis must not raise (the live node would stop), it uses the front axle
+    config = build_configs({})
+    out = analyse_crossing(_segment(crossings[0], 0), config.pipeline, config.fusion, 0.0, 15.0)
+    assert out.estimate is not None and out.evidence.kind == "single_axle" and out.evidence.valid
+    assert "wheelbase_m is 0" in out.report.extra["residual_reason"]
+    assert math.isnan(out.report.extra["tau_s"])
+
+
+def test_warm_up_runs_the_whole_analysis_of_a_synthetic_crossing():
+    config = build_configs({})
+    seconds, out = warm_up(config.pipeline, config.fusion, 4.0, 2000.0)
+    assert seconds > 0
+    # both axles' CPs and the residual were computed (its delay found), the 5.7 Hz term found
+    assert out.evidence.kind == "two_axle" and out.evidence.valid
+    assert math.isfinite(out.report.extra["tau_s"])
+    assert out.report.valid and out.report.f_cp_hz == pytest.approx(5.7, abs=0.05)
+    # other rates and no wheelbase (the front axle alone) warm up too
+    _, out = warm_up(config.pipeline, config.fusion, 0.0, 400.0)
+    assert out.evidence.kind == "single_axle" and out.report.f_cp_hz == pytest.approx(5.7, abs=0.05)
 
 
 def test_a_restarted_monitor_continues_from_its_state_file(crossings, tmp_path):

@@ -48,7 +48,7 @@ from std_msgs.msg import Float64
 
 from .crossing_analysis import report_line, state_report_line
 from .estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
-from .monitor import BridgeMonitor, jsonable, state_json
+from .monitor import BridgeMonitor, jsonable, state_json, warm_up
 from .resident_heap import keep_heap_resident
 from .vehicles import Fleet, StreamClock
 
@@ -96,6 +96,9 @@ class Estimator(Node):
             self.monitor = BridgeMonitor.from_config(self.config, state_path)
         except ValueError as exc:
             raise ParameterError(f"state_file: {exc}") from None
+        # before subscribing: the first crossing's report should not pay for first calls
+        warm_s, _ = warm_up(self.config.pipeline, self.config.fusion, self.config.segmenter.wheelbase_m,
+                         self.config.segmenter.sample_rate_hz or topics.SAMPLE_RATE_HZ)
         self.counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0,
                        "reports": 0}
         # the same per vehicle ({vehicle_id: {stream: n}}, printed as received["by_vehicle"])
@@ -125,7 +128,7 @@ class Estimator(Node):
         self.get_logger().info(f"estimating CP response for bridges: {bridges}; "
                                f"formula {self.config.pipeline.formula}, "
                                f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz; "
-                               f"{heap}")
+                               f"{heap}; analysis warmed up in {warm_s * 1e3:.0f} ms")
 
     def _subscribe(self, vehicle_id, stream):
         topic = topics.vehicle_topic(stream, vehicle_id)
@@ -219,7 +222,7 @@ class Estimator(Node):
         self._publish(self.fleet.poll(idle=idle))
 
     def _publish(self, segments, t_received=None):
-        """Analyse, then record before publishing: at shutdown (SIGINT) the rclpy context is
+        """Analyse, publish, then record and log; at shutdown (SIGINT) the rclpy context is
         gone, and the crossing cut short by it must still reach report_jsonl and the log.
         The crossing report goes out first, the fused bridge state (slower: a bootstrap) after.
         ``t_received``: perf_counter() when the position message that closed the crossing was
@@ -232,20 +235,24 @@ class Estimator(Node):
             t_analysed = time.perf_counter()
             report = outcome.report
             self.counts["reports"] += 1
-            self._record({"kind": "crossing", **{k: jsonable(v) for k, v in report.to_dict().items()}})
+            line = {"kind": "crossing", **{k: jsonable(v) for k, v in report.to_dict().items()}}
             alive = rclpy.ok()
+            stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
             if not alive:
+                self._record(line)
                 print(f"[estimator] {report_line(report)} (not published: shutting down)", flush=True)
             else:
+                # the report first, then the file and the log line: they went first and the
+                # live 'publish' share was 1-3 ms (json and file: 0.25 ms of it in-process)
+                self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
+                if report.valid:
+                    self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
+                self._record(line)
                 # two call sites: rclpy's logger refuses a second severity at one call site
                 if report.valid:
                     self.get_logger().info(report_line(report))
                 else:
                     self.get_logger().warning(report_line(report))
-                stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
-                self.report_pub.publish(build_crossing_report([report], stamp_ns=stamp_ns))
-                if report.valid:
-                    self.freq_pub.publish(build_bridge_frequency(report.f_cp_hz))
             t_published = time.perf_counter()
             state = self.monitor.fuse(outcome.evidence)
             timing = {"analysis": t_published - t_analyse, "publish": t_published - t_analysed,

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import dataclass
 from typing import List, Optional
 
@@ -75,6 +76,12 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     """Report, estimate and fusion evidence of one crossing (see the module docstring)."""
     report, estimate = analyse_segment(segment, pipeline)
     two_axle = all(name in segment.window for name in TWO_AXLE_STREAMS) and segment.window_t_s.size > 0
+    if two_axle and not wheelbase_m > 0:
+        # rear IMUs, but no distance to delay the front CP by: the front axle alone
+        two_axle = False
+        report.extra.update({"f_residual_hz": math.nan, "residual_valid": False, "tau_s": math.nan,
+                             "residual_reason": "vehicle.wheelbase_m is 0: the rear axle's "
+                                                "streams are not used"})
     kind = "two_axle" if two_axle else "single_axle"
     if not segment.complete or estimate is None:
         return CrossingOutcome(report, estimate, _invalid_evidence(segment, kind, report.reason, length_m))
@@ -104,6 +111,34 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
         report.extra.update({"f_residual_hz": math.nan, "residual_valid": False, "tau_s": math.nan,
                              "residual_reason": evidence.reason})
     return CrossingOutcome(report, estimate, evidence)
+
+
+def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
+            fs_hz: float) -> tuple[float, CrossingOutcome]:
+    """Run `analyse_crossing` once on a synthetic two-axle crossing (4 s at ``fs_hz``, a
+    5.7 Hz bridge term, noise); returns (the seconds it took, its outcome).
+
+    The live node calls it at start: a fresh process's first analysis pays ~10 ms more than
+    the next ones (first calls into numpy, pocketfft's twiddle tables, the filter designs of
+    the nominal rate), and the first crossing's report should not wait for that. Pure: no
+    baseline, fusion or state is touched (the caller's monitor never sees this crossing)."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(0)
+    n = int(round(4.0 * fs_hz))
+    t = np.arange(n) / fs_hz
+    bridge = 0.05 * np.sin(2.0 * np.pi * 5.7 * t)
+    window = {name: 9.81 + (0.5 if "axle" in name else 0.2) * bridge + 0.01 * rng.standard_normal(n)
+              for name in TWO_AXLE_STREAMS}
+    speed = 4.0
+    # the two-axle path (the residual, its band filters) as well; the front axle alone when
+    # there is no wheelbase
+    front = t <= t[-1] - max(wheelbase_m, 0.0) / speed
+    segment = CrossingSegment(bridge_id="warm-up", crossing_index=0, t_enter_s=0.0,
+                              t_exit_s=float(t[front][-1]), speed_mps=speed, t_s=t[front],
+                              body=window["body"][front], axle=window["axle"][front],
+                              window_t_s=t, window=window)
+    outcome = analyse_crossing(segment, pipeline, fusion, wheelbase_m, 15.0)
+    return time.perf_counter() - t0, outcome
 
 
 def bridge_state_of(state) -> BridgeState:
