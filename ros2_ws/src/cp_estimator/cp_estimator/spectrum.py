@@ -165,8 +165,14 @@ def next_fast_len_real(target: int) -> int:
     return best
 
 
+# Transform length from which `_zoom_rfft` convolves in real arithmetic. Below it numpy's
+# complex fft/ifft pair is faster (half the calls; measured crossover at L ≈ 7 800–8 800:
+# 1 500 samples 0.08 against 0.11 ms, 30 000 samples 3.7 against 2.3 ms).
+_REAL_CONVOLUTION_MIN_L = 8192
+
+
 @lru_cache(maxsize=8)
-def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, object]:
     """Bluestein (chirp-z) plan for the first m bins of an nfft-point DFT of n ≤ n_max samples.
 
     X[k] = Σ x[j] W^{jk}, W = e^{−2πi/nfft}; with jk = (j² + k² − (k−j)²)/2,
@@ -176,7 +182,8 @@ def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarr
     The kernel b holds c* at every lag −(n_max−1) … m−1, so one plan serves every
     record length up to n_max: the caller passes n_max = nfft // zero_pad_factor,
     and the next crossing, a few samples longer or shorter, is a cache hit.
-    Returns (L, c, rfft(Re b), rfft(Im b)): see `_zoom_rfft` for why two real spectra.
+    Returns (L, c, the kernel's transform): fft(b), or (rfft(Re b), rfft(Im b)) from
+    _REAL_CONVOLUTION_MIN_L on (see `_zoom_rfft`).
     """
     big = max(n_max, m)
     j = np.arange(big, dtype=np.int64)
@@ -185,22 +192,28 @@ def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, np.ndarr
     b = np.zeros(L, dtype=complex)
     b[:m] = np.conj(chirp[:m])
     b[L - n_max + 1 :] = np.conj(chirp[1:n_max][::-1])
-    return L, chirp, np.fft.rfft(b.real), np.fft.rfft(b.imag)
+    if L >= _REAL_CONVOLUTION_MIN_L:
+        return L, chirp, (np.fft.rfft(b.real), np.fft.rfft(b.imag))
+    return L, chirp, np.fft.fft(b)
 
 
 def _zoom_rfft(x: np.ndarray, nfft: int, m: int, n_max: int) -> np.ndarray:
     """First m bins of rfft(x, nfft) (x real, len(x) ≤ n_max ≤ nfft), by chirp-z.
 
-    The complex circular convolution a ⊛ b (a = x c) in real arithmetic: it is bilinear, so
+    Long records: the complex circular convolution a ⊛ b (a = x c) in real arithmetic. It is
+    bilinear, so
         a ⊛ b = (ar ⊛ br − ai ⊛ bi) + i (ar ⊛ bi + ai ⊛ br),
     and each real ⊛ is irfft(rfft · rfft), summed before inverting: two real forward and two
     real inverse transforms of length L. numpy's complex transform costs ~3× a real one of
-    the same length (measured at L = 36 000: 1.8 against 0.56 ms), so this is ~1.5× faster
-    than fft / ifft, with the same result to round-off (tests/test_spectrum.py).
+    the same length (measured at L = 36 000: 1.8 against 0.56 ms). The same result to
+    round-off either way (tests/test_spectrum.py covers both).
     """
     n = x.size
-    L, chirp, br, bi = _zoom_plan(n_max, nfft, m)
+    L, chirp, kernel = _zoom_plan(n_max, nfft, m)
     c = chirp[:n]
+    if not isinstance(kernel, tuple):
+        return np.fft.ifft(np.fft.fft(x * c, L) * kernel)[:m] * chirp[:m]
+    br, bi = kernel
     ar = np.fft.rfft(x * c.real, L)
     ai = np.fft.rfft(x * c.imag, L)
     re = np.fft.irfft(ar * br - ai * bi, L)[:m]
