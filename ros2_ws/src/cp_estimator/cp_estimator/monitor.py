@@ -118,10 +118,12 @@ def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
     """Run `analyse_crossing` once on a synthetic two-axle crossing (4 s at ``fs_hz``, a
     5.7 Hz bridge term, noise); returns (the seconds it took, its outcome).
 
-    The live node calls it at start: a fresh process's first analysis pays ~10 ms more than
-    the next ones (first calls into numpy, pocketfft's twiddle tables, the filter designs of
-    the nominal rate), and the first crossing's report should not wait for that. Pure: no
-    baseline, fusion or state is touched (the caller's monitor never sees this crossing)."""
+    The live node calls it at start, so that the first crossing's report does not wait for
+    first calls (into numpy, the filter designs at the nominal rate): ~3 ms of the ~10 ms a
+    fresh process's first analysis of the bench crossing takes over the next ones (24 against
+    21 ms, in-process, 5 pairs). The rest is per length (the chirp-z plan and the transforms at
+    the crossing's own size), paid by any crossing of a new length. Pure: no baseline, fusion
+    or state is touched (the caller's monitor never sees this crossing)."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
     n = int(round(4.0 * fs_hz))
