@@ -248,7 +248,8 @@ def amplitude_spectrum(
     # ones) against one real transform of nfft: take it when 4 (n + m) ≤ nfft
     # (default 8× padding, 20 Hz top: 32 768 vs 240 000 points, 4.3× faster).
     if 4 * (n + m) <= nfft:
-        spec = _zoom_rfft(w * x, nfft, m, max(n, nfft // config.zero_pad_factor))
+        # nfft ≥ zero_pad_factor · n, so the plan's n_max is never below n
+        spec = _zoom_rfft(w * x, nfft, m, nfft // config.zero_pad_factor)
     else:
         spec = np.fft.rfft(w * x, nfft)[:m]
     amp = np.abs(spec) * (2.0 / w.sum())
