@@ -306,10 +306,11 @@ def main(args=None):
     node = None
     try:
         # what the analysis and the fusion import when first used (numpy's lazy submodules
-        # ~25 ms, scipy.signal/interpolate ~1 s): a replay saves it where unused, the live
-        # node pays it here, not in the latency of its first crossing
+        # ~25 ms, scipy.linalg for the splines ~0.3 s, scipy.signal for the band-pass ~1.5 s):
+        # a replay saves it where unused, the live node pays it here, not in the latency of
+        # its first crossing
         import numpy.fft, numpy.ma, numpy.polynomial  # noqa: F401,E401
-        import scipy.interpolate  # noqa: F401
+        import scipy.linalg  # noqa: F401
         import scipy.signal  # noqa: F401
         node = Estimator()
         executor = make_executor()

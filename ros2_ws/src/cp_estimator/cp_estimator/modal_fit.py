@@ -50,9 +50,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .band_filters import zero_phase_butter
+from .cubic_spline import CubicSpline
 
-# scipy (signal, interpolate: ~0.5-0.8 s to import) is imported where a fit runs, so that a
-# replay or node that never fits a mode does not pay for it at start-up
+# scipy.signal (~1.5 s to import with scipy 1.17) is imported where a fit first filters, so
+# that a replay or node that never fits a mode does not pay for it at start-up; the spline is
+# cubic_spline's (scipy.linalg, ~0.3 s, instead of scipy.interpolate's ~0.7 s)
 
 GRAVITY_MPS2 = 9.80665
 
@@ -135,7 +137,6 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
     from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
     """
-    from scipy.interpolate import CubicSpline
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cubic_spline import CubicSpline
 from .derivatives import DerivativeConfig, low_pass
 
 
@@ -160,7 +161,6 @@ class RoadLearner:
 
     def _map(self, x_m, cp, speed_mps, shift_m):
         """CP/v² on the grid at positions x + shift; mask 1 inside the record (tapered ends)."""
-        from scipy.interpolate import CubicSpline  # ~0.5 s to import: where used
         xs = np.asarray(x_m, dtype=float) + shift_m
         cs = CubicSpline(xs, np.asarray(cp, dtype=float) / speed_mps**2, extrapolate=False)
         y = cs(self.x_m)
@@ -178,7 +178,6 @@ class RoadLearner:
 
     def align(self, x_m, cp, speed_mps, exclude=None) -> tuple[float, float]:
         """(shift_m, normalised correlation) of a crossing against the current estimate."""
-        from scipy.interpolate import CubicSpline  # ~0.5 s to import: where used
         ref = self.estimate(exclude)
         y, mask = self._map(x_m, cp, speed_mps, 0.0)
         H = self._gains(speed_mps)
@@ -257,7 +256,6 @@ class RoadLearner:
 
     def predicted_road(self, key, x_m, speed_mps: float, fs_hz: float) -> np.ndarray:
         """H[v² ĥ''_{−key}(x + s_key)] at the crossing's own sample positions (m/s²)."""
-        from scipy.interpolate import CubicSpline  # ~0.5 s to import: where used
         rec = self.records.get(key)
         shift = rec["shift"] if rec is not None else 0.0
         est = self.estimate(exclude=key)

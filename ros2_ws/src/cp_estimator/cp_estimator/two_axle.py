@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .band_filters import zero_phase_butter
+from .cubic_spline import CubicSpline
 from .derivatives import DerivativeConfig, low_pass
 from .spectrum import FrequencyEstimate, Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
 
@@ -120,7 +121,6 @@ def comb_gain(f_hz, tau_s: float) -> np.ndarray:
 
 def delay(t_s: np.ndarray, y: np.ndarray, tau_s: float, t_eval: np.ndarray) -> np.ndarray:
     """y(t − τ) at t_eval by a cubic spline through (t_s, y) (NaN outside the record)."""
-    from scipy.interpolate import CubicSpline  # ~0.5 s to import: where used
     cs = CubicSpline(t_s, y, extrapolate=False)
     return cs(np.asarray(t_eval) - tau_s)
 
@@ -156,7 +156,6 @@ def estimate_delay(t_s, cp_front, cp_rear, tau0_s: float, fs_hz: float,
 
     # golden-section refinement of the residual energy on a fixed overlap, on the CPs as
     # given (a filter would add edge transients that differ between the two records)
-    from scipy.interpolate import CubicSpline  # ~0.5 s to import: where used
     cs = CubicSpline(t, np.asarray(cp_front, dtype=float), extrapolate=False)
     m = t >= t[0] + tau_p + 2.0 / fs_hz
     te, re = t[m], np.asarray(cp_rear, dtype=float)[m]
