@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -80,9 +81,19 @@ def main(argv=None) -> int:
     ap.add_argument('--src', action='append', default=[],
                     help='another checkout\'s ros2_ws/src to measure side by side (repeatable)')
     ap.add_argument('--reps', type=int, default=3)
+    ap.add_argument('--workdir', default=None,
+                    help='keep the nodes\' logs here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
+    workdir = a.workdir or tempfile.mkdtemp(prefix='bench_publish_')
+    try:
+        return _measure(a, workdir)
+    finally:
+        if not a.workdir:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _measure(a, workdir) -> int:
     speed = 5.0 if a.quick else 1.0
-    workdir = tempfile.mkdtemp(prefix='bench_publish_')
     srcs = [('this', None)] + [(s, os.path.abspath(s)) for s in a.src]
     res = {name: {'no_subscriber': [], 'raw_subscriber': []} for name, _ in srcs}
     for r in range(a.reps):            # interleaved: every variant sees the same load

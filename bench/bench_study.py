@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -52,8 +53,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--reps', type=int, default=1)
     ap.add_argument('--src', default=None, help="another checkout's ros2_ws/src, measured too")
+    ap.add_argument('--workdir', default=None,
+                    help='keep each run\'s study_out here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
-    tmp = tempfile.mkdtemp(prefix='bench_study_')
+    tmp = a.workdir or tempfile.mkdtemp(prefix='bench_study_')
+    try:
+        return _measure(a, tmp)
+    finally:
+        if not a.workdir:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _measure(a, tmp) -> int:
     variants = [('this', os.path.join(ROOT, 'ros2_ws', 'src'))]
     if a.src:
         variants.append(('other', os.path.abspath(a.src)))

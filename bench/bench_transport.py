@@ -143,10 +143,20 @@ def main(argv=None) -> int:
     ap.add_argument('--subscriber', choices=('listener', 'plain', 'both'), default='both')
     ap.add_argument('--speed', type=float, default=1.0, help='m/s (default 1)')
     ap.add_argument('--quick', action='store_true', help='sweep at 5 m/s instead (shorter)')
-    ap.add_argument('--workdir', default=None)
+    ap.add_argument('--workdir', default=None,
+                    help='keep the nodes\' logs here (default: a temporary folder, removed)')
     args = ap.parse_args(argv)
+    import shutil
     import tempfile
     workdir = args.workdir or tempfile.mkdtemp(prefix='bench_transport_')
+    try:
+        return _measure(args, workdir)
+    finally:
+        if not args.workdir:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _measure(args, workdir) -> int:
     speed = 5.0 if args.quick else args.speed
     factors = [1, 2, 3, 5, 8, 13, 21, 34, 55]
     kinds = ('listener', 'plain') if args.subscriber == 'both' else (args.subscriber,)
