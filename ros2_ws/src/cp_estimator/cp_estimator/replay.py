@@ -322,7 +322,7 @@ def build_parser():
         description="Reprocess a rosbag2 MCAP bag offline with exactly the live estimator's "
                     "segmentation, pipeline and fusion: one line (or JSON object, \"kind\": "
                     "\"crossing\") per crossing, each followed by the fused state of its bridge "
-                    "(\"kind\": \"bridge_state\": f1 with its 95 %% CI, baseline, change, alarm).")
+                    "(\"kind\": \"bridge_state\": f1 with its 95 % CI, baseline, change, alarm).")
     parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or a bare .mcap file")
     parser.add_argument("--json", action="store_true", help="print one JSON object per crossing")
     parser.add_argument("--export", metavar="DIR",

@@ -25,7 +25,7 @@ Table 1 bridge (f1 = 5.659 Hz). Output is one JSON object on stdout.
 _EPILOG = """\
 examples:
   modes                                   # intact Table 1 bridge, 5 modes
-  modes --crack-depth 0.4                 # 40 %% crack at midspan
+  modes --crack-depth 0.4                 # 40 % crack at midspan
   modes --crack-location 0.75 --crack-depth 0.2 --n-modes 3
 """
 
