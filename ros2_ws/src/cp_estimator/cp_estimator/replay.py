@@ -186,6 +186,18 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, cloc
         end += 1
     if end == k:
         return 0
+    mine = [run for run in runs if run[0] is seg]
+    # Most refusals stop at the first position (the crossing waits for its post-exit margin,
+    # or this vehicle's IMU samples are already past the position timeout: a position topic
+    # recorded late). Ask with that one first instead of parsing up to _RUN_LOOKAHEAD of
+    # them for nothing: in the demo bag 740 of 970 runs were refused, 0.3 s of its replay.
+    try:
+        first = parse_position(ev_data[k])
+    except Exception:  # noqa: BLE001 - a bad message raises in its own turn, not here
+        return 0
+    if first.bridge_id != bridge_id or not seg.quiet_run_length(
+            np.array([first.stamp_ns], np.int64), np.array([first.x_m]), _newest_imu(seg, mine, k, 1)):
+        return 0
     alike = parse_position_run(ev_data[k:end])
     if alike is not None:
         stamps, xs, bid = alike
@@ -204,15 +216,7 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, cloc
             return 0
         stamps = np.fromiter((p.stamp_ns for p in parsed[:same]), np.int64, same)
         xs = np.fromiter((p.x_m for p in parsed[:same]), float, same)
-    # the newest IMU stamp of this vehicle added before each of these positions
-    latest = [s.latest_ns for s in seg.streams.values() if s.latest_ns is not None]
-    newest = np.full(same, max(latest, default=np.iinfo(np.int64).min), np.int64)
-    mine = [run for run in runs if run[0] is seg]
-    for run in mine:
-        rows = run[4][k:k + same]      # this stream's samples before each of the positions
-        if run[2].size:
-            newest = np.where(rows > 0, np.maximum(newest, run[6][np.maximum(rows - 1, 0)]), newest)
-    n = seg.quiet_run_length(stamps, xs, newest)
+    n = seg.quiet_run_length(stamps, xs, _newest_imu(seg, mine, k, same))
     if not n:
         return 0
     seg.extend_quiet_run(stamps[:n], xs[:n])
@@ -222,6 +226,18 @@ def _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, bridge_id, ev_log, cloc
     for run in mine:
         _feed(run, int(run[4][k + n - 1]), log_now)
     return n
+
+
+def _newest_imu(seg, mine, k: int, count: int) -> np.ndarray:
+    """The newest IMU stamp of this vehicle (any stream) added before each of the events
+    k .. k + count - 1 (mine: this vehicle's runs, see replay_bag)."""
+    latest = [s.latest_ns for s in seg.streams.values() if s.latest_ns is not None]
+    newest = np.full(count, max(latest, default=np.iinfo(np.int64).min), np.int64)
+    for run in mine:
+        rows = run[4][k:k + count]      # this stream's samples before each of the positions
+        if run[2].size:
+            newest = np.where(rows > 0, np.maximum(newest, run[6][np.maximum(rows - 1, 0)]), newest)
+    return newest
 
 
 def _feed(run, upto: int, log_now) -> None:
