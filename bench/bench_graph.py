@@ -23,7 +23,7 @@ crossing of the 15 m bridge, and measures:
   (``/proc/<pid>/stat`` utime+stime sampled every 0.1 s, over the window between the
   probe's first and last position message; ``ros2 run`` execs, so the pid is the node);
 * replay throughput of the bag recorded at real-time factor 1 (``replay_bag`` in-process
-  and ``ros2 run cp_estimator replay BAG --json`` as a process), x real time.
+  and ``ros2 run cp_estimator replay BAG --json`` as a fresh process, the median of 3), x real time.
 
 ``--ablations`` adds the design-choice comparisons (estimator with rclpy's
 SingleThreadedExecutor instead of the EventsExecutor; with deserialised messages instead
@@ -426,15 +426,23 @@ def replay_throughput(bag, sim_s, repeats=3) -> dict:
         walls.append(time.perf_counter() - t0)
         if results:
             f_cp = results[0][0].f_cp_hz
-    t0 = time.monotonic()
-    cp = subprocess.run(['ros2', 'run', 'cp_estimator', 'replay', bag, '--json'],
-                        capture_output=True, text=True, timeout=300,
-                        start_new_session=True)
-    proc_wall = time.monotonic() - t0
+    # as a user runs it, a fresh process each time; the median of `repeats`: one process's
+    # start-up swings by +-30 % on this shared machine
+    proc_walls, rcs = [], []
+    for _ in range(repeats):
+        t0 = time.monotonic()
+        cp = subprocess.run(['ros2', 'run', 'cp_estimator', 'replay', bag, '--json'],
+                            capture_output=True, text=True, timeout=300,
+                            start_new_session=True)
+        proc_walls.append(time.monotonic() - t0)
+        rcs.append(cp.returncode)
+    proc_wall = statistics.median(proc_walls)
     return {'bag_sim_s': sim_s, 'in_process_wall_s': [round(w, 3) for w in walls],
             'in_process_x_realtime': spread([round(sim_s / w, 1) for w in walls]),
-            'process_wall_s': round(proc_wall, 3),
-            'process_x_realtime': round(sim_s / proc_wall, 1), 'process_rc': cp.returncode,
+            'process_wall_s': [round(w, 3) for w in proc_walls],
+            'process_x_realtime': round(sim_s / proc_wall, 1),
+            'process_x_realtime_spread': spread([round(sim_s / w, 1) for w in proc_walls]),
+            'process_rc': max(rcs, key=abs),
             'f_cp_hz': f_cp, 'counts': info['counts']}
 
 
