@@ -18,9 +18,9 @@ checkout's ``ros2_ws/src`` (``python -m``) for a before/after in the same run. P
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
-import shutil
 import statistics
 import sys
 import tempfile
@@ -84,12 +84,12 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep the nodes\' logs here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
-    workdir = a.workdir or tempfile.mkdtemp(prefix='bench_publish_')
-    try:
+    if a.workdir:
+        os.makedirs(a.workdir, exist_ok=True)
+    # a folder of our own is removed at the end, whatever happens; --workdir is kept
+    with (contextlib.nullcontext(a.workdir) if a.workdir else
+          tempfile.TemporaryDirectory(prefix='bench_publish_', ignore_cleanup_errors=True)) as workdir:
         return _measure(a, workdir)
-    finally:
-        if not a.workdir:
-            shutil.rmtree(workdir, ignore_errors=True)
 
 
 def _measure(a, workdir) -> int:

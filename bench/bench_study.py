@@ -12,10 +12,10 @@ Prints JSON; figures are medians.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
-import shutil
 import statistics
 import subprocess
 import sys
@@ -56,12 +56,12 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep each run\'s study_out here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
-    tmp = a.workdir or tempfile.mkdtemp(prefix='bench_study_')
-    try:
+    if a.workdir:
+        os.makedirs(a.workdir, exist_ok=True)
+    # a folder of our own is removed at the end, whatever happens; --workdir is kept
+    with (contextlib.nullcontext(a.workdir) if a.workdir else
+          tempfile.TemporaryDirectory(prefix='bench_study_', ignore_cleanup_errors=True)) as tmp:
         return _measure(a, tmp)
-    finally:
-        if not a.workdir:
-            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _measure(a, tmp) -> int:

@@ -17,6 +17,7 @@ deserialised Imu messages), i.e. what a straightforward node takes. Prints one J
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -146,14 +147,13 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep the nodes\' logs here (default: a temporary folder, removed)')
     args = ap.parse_args(argv)
-    import shutil
     import tempfile
-    workdir = args.workdir or tempfile.mkdtemp(prefix='bench_transport_')
-    try:
+    if args.workdir:
+        os.makedirs(args.workdir, exist_ok=True)
+    # a folder of our own is removed at the end, whatever happens; --workdir is kept
+    with (contextlib.nullcontext(args.workdir) if args.workdir else
+          tempfile.TemporaryDirectory(prefix='bench_transport_', ignore_cleanup_errors=True)) as workdir:
         return _measure(args, workdir)
-    finally:
-        if not args.workdir:
-            shutil.rmtree(workdir, ignore_errors=True)
 
 
 def _measure(args, workdir) -> int:
