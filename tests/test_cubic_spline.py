@@ -69,3 +69,13 @@ def test_interpolates_and_is_exact_for_cubics():
 def test_bad_input_is_a_clear_error(x, y, match):
     with pytest.raises(ValueError, match=match):
         CubicSpline(x, y)
+
+
+def test_scalar_and_empty_points_are_shaped_as_scipy_shapes_them():
+    x = np.linspace(0.0, 1.0, 11)
+    y = np.cos(3 * x)
+    ours, ref = CubicSpline(x, y), interpolate.CubicSpline(x, y)
+    for xe in (0.37, np.float64(1.0), np.zeros(0), np.array([[0.1, 0.9]])):
+        a, b = ours(xe), ref(xe)
+        assert a.shape == b.shape
+        assert np.array_equal(a, b)
