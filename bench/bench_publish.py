@@ -18,18 +18,16 @@ checkout's ``ros2_ws/src`` (``python -m``) for a before/after in the same run. P
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import statistics
 import sys
-import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, 'tests'))
 
-from ros_helpers import Proc, isolated_env, ros2_run_cmd  # noqa: E402
+from ros_helpers import Proc, isolated_env, ros2_run_cmd, work_folder  # noqa: E402
 
 STREAMS = ('/vehicle/body/imu', '/vehicle/axle/imu', '/vehicle/position')
 
@@ -84,11 +82,7 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep the nodes\' logs here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
-    if a.workdir:
-        os.makedirs(a.workdir, exist_ok=True)
-    # a folder of our own is removed at the end, whatever happens; --workdir is kept
-    with (contextlib.nullcontext(a.workdir) if a.workdir else
-          tempfile.TemporaryDirectory(prefix='bench_publish_', ignore_cleanup_errors=True)) as workdir:
+    with work_folder(a.workdir, 'bench_publish_') as workdir:
         return _measure(a, workdir)
 
 

@@ -12,18 +12,19 @@ Prints JSON; figures are medians.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, 'tests'))
+
+from ros_helpers import work_folder  # noqa: E402
 
 
 def run(src, out):
@@ -56,11 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep each run\'s study_out here (default: a temporary folder, removed)')
     a = ap.parse_args(argv)
-    if a.workdir:
-        os.makedirs(a.workdir, exist_ok=True)
-    # a folder of our own is removed at the end, whatever happens; --workdir is kept
-    with (contextlib.nullcontext(a.workdir) if a.workdir else
-          tempfile.TemporaryDirectory(prefix='bench_study_', ignore_cleanup_errors=True)) as tmp:
+    with work_folder(a.workdir, 'bench_study_') as tmp:
         return _measure(a, tmp)
 
 

@@ -17,7 +17,6 @@ deserialised Imu messages), i.e. what a straightforward node takes. Prints one J
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
@@ -28,7 +27,7 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, 'tests'))
 sys.path.insert(0, os.path.join(ROOT, 'ros2_ws', 'src', 'cp_msgs_py'))
 
-from ros_helpers import Proc, isolated_env, ros2_run_cmd  # noqa: E402
+from ros_helpers import Proc, isolated_env, ros2_run_cmd, work_folder  # noqa: E402
 
 PLAIN_SUBSCRIBER = r'''
 import json, sys, time
@@ -147,12 +146,7 @@ def main(argv=None) -> int:
     ap.add_argument('--workdir', default=None,
                     help='keep the nodes\' logs here (default: a temporary folder, removed)')
     args = ap.parse_args(argv)
-    import tempfile
-    if args.workdir:
-        os.makedirs(args.workdir, exist_ok=True)
-    # a folder of our own is removed at the end, whatever happens; --workdir is kept
-    with (contextlib.nullcontext(args.workdir) if args.workdir else
-          tempfile.TemporaryDirectory(prefix='bench_transport_', ignore_cleanup_errors=True)) as workdir:
+    with work_folder(args.workdir, 'bench_transport_') as workdir:
         return _measure(args, workdir)
 
 

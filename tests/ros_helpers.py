@@ -9,9 +9,12 @@
   tree, except under CI (``CI=true``), where ``ros2 run`` is required.
 * :class:`Proc` - a started process with its stdout/stderr in files (no pipe can fill
   up and stall it), killed with its whole process group at teardown.
+* :func:`work_folder` - the folder for those files (and a bench's outputs): a given one,
+  kept, or a temporary one removed at the end.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -19,6 +22,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -67,6 +71,18 @@ def ros2_run_cmd(package: str, executable: str, *args: str) -> tuple[list, dict]
     old = os.environ.get('PYTHONPATH')
     return [sys.executable, '-m', module, *args], {
         'PYTHONPATH': path + (os.pathsep + old if old else '')}
+
+
+@contextlib.contextmanager
+def work_folder(path, prefix: str):
+    """PATH (created if needed and kept: ``--workdir``), or with None a temporary folder
+    named PREFIX..., removed at the end whatever happens."""
+    if path:
+        os.makedirs(path, exist_ok=True)
+        yield path
+    else:
+        with tempfile.TemporaryDirectory(prefix=prefix, ignore_cleanup_errors=True) as tmp:
+            yield tmp
 
 
 class Proc:
