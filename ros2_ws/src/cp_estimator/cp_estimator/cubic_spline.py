@@ -51,9 +51,9 @@ class CubicSpline:
         self._extrapolate = bool(extrapolate)
         self._x = x
         self._tail = y.shape[1:]
-        s = _slopes(x, dx, y)
         dxr = dx.reshape((dx.size,) + (1,) * (y.ndim - 1))
-        slope = np.diff(y, axis=0) / dxr
+        slope = np.diff(y, axis=0) / dxr      # chord slopes m_i
+        s = _slopes(x, dx, dxr, slope, y.shape)
         t = (s[:-1] + s[1:] - 2 * slope) / dxr
         self._c = (t / dxr, (slope - s[:-1]) / dxr - t, s[:-1], y[:-1])
 
@@ -78,13 +78,13 @@ class CubicSpline:
         return np.moveaxis(out, tuple(range(xn.ndim)), tuple(range(self._axis, self._axis + xn.ndim)))
 
 
-def _slopes(x: np.ndarray, dx: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """dy/dx at the knots of the not-a-knot spline (y: knots along axis 0)."""
+def _slopes(x: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray,
+            shape: tuple) -> np.ndarray:
+    """dy/dx at the knots of the not-a-knot spline, of the given y ``shape`` (knots along
+    axis 0); dxr: dx shaped to broadcast against y, slope: the chord slopes."""
     n = x.size
-    dxr = dx.reshape((dx.size,) + (1,) * (y.ndim - 1))
-    slope = np.diff(y, axis=0) / dxr
     if n == 2:
-        return np.broadcast_to(slope[0], y.shape).copy()
+        return np.broadcast_to(slope[0], shape).copy()
     from scipy import linalg   # ~0.3 s to import: where a spline is first built
     if n == 3:
         A = np.zeros((3, 3))
@@ -95,14 +95,14 @@ def _slopes(x: np.ndarray, dx: np.ndarray, y: np.ndarray) -> np.ndarray:
         A[1, 2] = dx[0]
         A[2, 1] = 1
         A[2, 2] = 1
-        b = np.empty((3,) + y.shape[1:])
+        b = np.empty((3,) + shape[1:])
         b[0] = 2 * slope[0]
         b[1] = 3 * (dxr[0] * slope[1] + dxr[1] * slope[0])
         b[2] = 2 * slope[1]
         return linalg.solve(A, b.reshape(3, -1), overwrite_a=True, overwrite_b=True,
                             check_finite=False).reshape(b.shape)
     A = np.zeros((3, n))   # banded: upper diagonal, diagonal, lower diagonal
-    b = np.empty((n,) + y.shape[1:])
+    b = np.empty((n,) + shape[1:])
     A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
     A[0, 2:] = dx[:-1]
     A[-1, :-2] = dx[1:]
