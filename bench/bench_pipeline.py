@@ -8,6 +8,8 @@ FFT plans) is reported separately.
 
 "default_new_length_each_call": the default config on a crossing a few
 samples shorter each call, as live crossings are (per-length caches miss).
+"default_new_speed_each_call": lengths 0.95-0.6 of it, each never seen before
+(a fleet's crossings at other speeds): the first call against the same again.
 
 "stages_ms" times the steps process_crossing is made of, called the same way
 it calls them (medians over the same repeats, so they add up to about the
@@ -79,7 +81,7 @@ def stage_times(t, body, axle, repeats=REPEATS):
 
     def spectra():
         for x in (cp, ax[0], bd[0]):
-            identify_frequency(x, fs, cfg.spectrum)
+            identify_frequency(x, fs, cfg.spectrum, d.band_limit())
 
     return {
         "input_checks": _median_ms(lambda: (np.count_nonzero(~np.isfinite(t)), np.count_nonzero(~np.isfinite(body)),
@@ -128,6 +130,26 @@ def run(repeats=REPEATS):
         times.append(time.perf_counter() - t0)
     out["default_new_length_each_call"] = {"median_s": round(float(np.median(times)), 4),
                                            "max_s": round(float(np.max(times)), 4)}
+    # A fleet's crossings differ in speed, so in length by more than that: a crossing of a
+    # length not seen before (FFT lengths, the chirp-z plan, the window are new) against the
+    # same crossing again (its caches hit), for lengths 0.95 ... 0.6 of this one
+    first, again = [], []
+    for frac in (0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6):
+        k = int(t.size * frac)
+        t0 = time.perf_counter()
+        process_crossing(t[:k], body[:k], axle[:k], 1.0)
+        first.append(time.perf_counter() - t0)
+        repeat = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            process_crossing(t[:k], body[:k], axle[:k], 1.0)
+            repeat.append(time.perf_counter() - t0)
+        again.append(float(np.median(repeat)))
+    out["default_new_speed_each_call"] = {
+        "what": "lengths 0.95-0.6 of the crossing, each new: first call and the same again (median of 3)",
+        "first_median_s": round(float(np.median(first)), 4),
+        "again_median_s": round(float(np.median(again)), 4),
+        "extra_ms_per_new_length": [round(1e3 * (a - b), 2) for a, b in zip(first, again)]}
     out["stages_ms"] = stage_times(t, body, axle, repeats)
     return out
 

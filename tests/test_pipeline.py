@@ -124,3 +124,24 @@ def test_programmer_errors_raise(crossing):
         PipelineConfig(discontinuity_cutoff_hz=10.0)
     with pytest.raises(ValueError, match="min_samples"):
         PipelineConfig(min_samples=2)
+
+
+def test_the_three_spectra_come_from_every_dth_sample(crossing, monkeypatch):
+    # the CP, axle and body signals are low-passed by the derivative filter, so their lines are
+    # computed from every 4th sample at 2 kHz; the same as the full-rate lines to ~1e-8
+    from cp_estimator import spectrum
+
+    body, axle = crossing
+    fast = process_crossing(T, body, axle, 2.0)
+    steps = []
+    real_step = spectrum.decimation_step
+    monkeypatch.setattr(spectrum, "decimation_step", lambda *a, **k: steps.append(real_step(*a, **k)) or 1)
+    full = process_crossing(T, body, axle, 2.0)
+    assert steps == [4, 4, 4]
+    for name in ("cp", "axle", "body"):
+        a, b = getattr(full, name), getattr(fast, name)
+        assert a.valid == b.valid and abs(a.candidate_hz - b.candidate_hz) < 1e-7
+        sa, sb = getattr(full, f"{name}_spectrum"), getattr(fast, f"{name}_spectrum")
+        assert sa.shape == sb.shape and np.max(np.abs(sa - sb)) < 1e-7
+    assert np.array_equal(full.spectrum_frequencies_hz, fast.spectrum_frequencies_hz)
+    assert np.array_equal(full.cp_acc_mps2, fast.cp_acc_mps2)

@@ -139,3 +139,71 @@ def test_other_windows_still_come_from_scipy():
     assert np.max(np.abs(spec.amplitude - ref[: spec.amplitude.size])) < 1e-13 * ref.max()
     est, _ = identify_frequency(x, FS, cfg)
     assert est.valid and est.frequency_hz == pytest.approx(5.66, abs=0.01)
+
+
+# --- band-limited signals: lines from every D-th sample (spectrum.decimation_step) -------------
+
+def _pipeline_signals(duration_s=15.0, speed=2.0):
+    """The CP, axle and body signals of process_crossing on a quarter-car crossing (Eq. 2 driven
+    by a 5.66 Hz CP and broadband content, +g and 2 % noise): band-limited at 30 Hz."""
+    from qc_ode import quarter_car_response, sines
+
+    from cp_estimator.pipeline import process_crossing
+
+    t = _t(duration_s)
+    ub, _ = sines(t, [5.659], 0.05, seed=1)
+    ur, _ = sines(t, np.linspace(1.2, 18, 30), 0.004, seed=2)
+    body, axle = quarter_car_response(t, ub + ur, x0=np.array([2e-3, 1e-4, 0.0, 0.0]))
+    rng = np.random.default_rng(0)
+    body = body + 9.81 + 0.02 * body.std() * rng.standard_normal(t.size)
+    axle = axle + 9.81 + 0.02 * axle.std() * rng.standard_normal(t.size)
+    est = process_crossing(t, body, axle, speed)
+    return est.cp_acc_mps2, est.axle_acc_mps2, est.body_acc_mps2
+
+
+def test_decimation_step_rule():
+    from cp_estimator.derivatives import DerivativeConfig
+    from cp_estimator.spectrum import BandLimit, decimation_step
+
+    limit = DerivativeConfig().band_limit()
+    assert limit == BandLimit(30.0, 4)
+    assert decimation_step(FS, 240000, 22.0, limit) == 4          # first alias at 478 Hz: 2.4e-10
+    assert decimation_step(FS, 240000, 22.0, None) == 1           # not known to be band-limited
+    assert decimation_step(FS, 3 * 5**7, 22.0, limit) == 3        # D must divide nfft
+    assert decimation_step(FS, 3**11, 22.0, BandLimit(300.0, 4)) == 1  # a wide band: no room
+    assert decimation_step(1000.0, 120000, 22.0, limit) == 2
+    assert decimation_step(FS, 240000, 400.0, BandLimit(10.0, 4)) == 2  # top below the new Nyquist
+    assert DerivativeConfig(method="savgol").band_limit() is None  # side lobes: no bound
+
+
+@pytest.mark.parametrize("duration_s", [1.5, 4.0, 15.0])
+def test_band_limited_lines_from_every_dth_sample_equal_the_full_rate_ones(duration_s):
+    from cp_estimator.derivatives import DerivativeConfig
+    from cp_estimator.spectrum import decimation_step, identify_peak
+
+    limit = DerivativeConfig().band_limit()
+    for x in _pipeline_signals(duration_s):
+        full = amplitude_spectrum(x, FS, max_hz=22.0)
+        fast = amplitude_spectrum(x, FS, max_hz=22.0, band_limit=limit)
+        nfft = int(round(FS / full.frequencies_hz[1]))
+        assert decimation_step(FS, nfft, full.frequencies_hz[-1], limit) > 1
+        assert np.array_equal(fast.frequencies_hz, full.frequencies_hz)
+        assert (fast.resolution_hz, fast.n_samples) == (full.resolution_hz, full.n_samples)
+        # measured: up to 1.4e-8 of the peak, 9e-9 Hz, 2.4e-8 and 7e-8 relative (1.5 s; the
+        # window's leakage over fs/D), 10-100x less at 15 s
+        assert np.max(np.abs(fast.amplitude - full.amplitude)) < 1e-7 * full.amplitude.max()
+        a, b = identify_peak(full), identify_peak(fast)
+        assert a.valid == b.valid and abs(a.candidate_hz - b.candidate_hz) < 1e-7
+        assert b.prominence == pytest.approx(a.prominence, rel=1e-6)
+        assert b.peak_to_median == pytest.approx(a.peak_to_median, rel=1e-6)
+
+
+def test_a_false_band_limit_shows_in_the_lines():
+    # control: white noise is not band-limited; told that it is, its lines are aliased
+    # (the check above would fail by orders of magnitude)
+    from cp_estimator.derivatives import DerivativeConfig
+
+    x = np.sin(2 * np.pi * 5.66 * _t(15.0)) + np.random.default_rng(3).standard_normal(int(15 * FS))
+    full = amplitude_spectrum(x, FS, max_hz=22.0)
+    fast = amplitude_spectrum(x, FS, max_hz=22.0, band_limit=DerivativeConfig().band_limit())
+    assert np.max(np.abs(fast.amplitude - full.amplitude)) > 1e-2 * full.amplitude.max()

@@ -74,7 +74,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .spectrum import next_fast_len_real
+from .spectrum import BandLimit, next_fast_len_real
 
 # No scipy on the default path ('butter', any detrend): ``import scipy.signal``
 # is ~0.5 s of a fresh process (it pulls scipy.stats, interpolate, optimize),
@@ -115,6 +115,14 @@ class DerivativeConfig:
     end_fit_degree: int = 3
     detrend: str = "linear"
     savgol_polyorder: int = 4
+
+    def band_limit(self) -> BandLimit | None:
+        """What the outputs' spectrum is known to be under (their gain above cutoff_hz):
+        the Butterworth forward and backward, for 'butter' and 'spectral' (the same gain).
+        None for 'savgol', whose stopband has side lobes."""
+        if self.method == "savgol":
+            return None
+        return BandLimit(float(self.cutoff_hz), int(self.filter_order))
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.cutoff_hz) and self.cutoff_hz > 0.0):

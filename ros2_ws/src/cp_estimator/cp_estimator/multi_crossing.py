@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .derivatives import DerivativeConfig, low_pass
-from .spectrum import FrequencyEstimate, Spectrum, SpectrumConfig, identify_frequency
+from .spectrum import BandLimit, FrequencyEstimate, Spectrum, SpectrumConfig, identify_frequency
 
 
 def _method_band() -> SpectrumConfig:
@@ -185,11 +185,17 @@ def subtract_road(x_m, cp_acc_mps2, speed_mps: float, fs_hz: float, reference: R
 
 
 def identify_with_reference(x_m, cp_acc_mps2, speed_mps: float, fs_hz: float, reference: RoadReference,
-                            config: RoadSubtractionConfig = RoadSubtractionConfig()
+                            config: RoadSubtractionConfig = RoadSubtractionConfig(),
+                            band_limit: BandLimit | None = None
                             ) -> tuple[FrequencyEstimate, np.ndarray, Spectrum]:
-    """Bridge frequency of one crossing after road subtraction: (estimate, residual, spectrum)."""
+    """Bridge frequency of one crossing after road subtraction: (estimate, residual, spectrum).
+
+    ``band_limit``: the CP's (``PipelineConfig().derivative.band_limit()`` for
+    ``process_crossing``'s); the road share is low-passed by ``config.derivative``, so the
+    residual is known to be band-limited only when the two are the same filter."""
     residual = subtract_road(x_m, cp_acc_mps2, speed_mps, fs_hz, reference, config)
-    est, spec = identify_frequency(residual, fs_hz, config.spectrum)
+    limit = band_limit if band_limit == config.derivative.band_limit() else None
+    est, spec = identify_frequency(residual, fs_hz, config.spectrum, limit)
     return est, residual, spec
 
 

@@ -239,10 +239,11 @@ def process_crossing(
     body_f = body_d[0] if body_d is not None else low_pass(remove_offset(body, dcfg.detrend), fs, dcfg)
 
     # --- identification, the same on all three -----------------------------
-    scfg = config.spectrum
-    est_cp, sp_cp = identify_frequency(cp, fs, scfg)
-    est_ax, sp_ax = identify_frequency(axle_f, fs, scfg)
-    est_bd, sp_bd = identify_frequency(body_f, fs, scfg)
+    # all three are band-limited by dcfg's filter: their lines come from every D-th sample
+    scfg, limit = config.spectrum, dcfg.band_limit()
+    est_cp, sp_cp = identify_frequency(cp, fs, scfg, limit)
+    est_ax, sp_ax = identify_frequency(axle_f, fs, scfg, limit)
+    est_bd, sp_bd = identify_frequency(body_f, fs, scfg, limit)
     fq, a_cp = sp_cp.normalised(scfg.plot_max_hz)
     _, a_ax = sp_ax.normalised(scfg.plot_max_hz)
     _, a_bd = sp_bd.normalised(scfg.plot_max_hz)

@@ -4,7 +4,9 @@ Spectrum: x is windowed (``scipy.signal.get_window`` names, Hann by default),
 zero-padded to ≥ ``zero_pad_factor`` × N samples and transformed:
     A(f) = 2 |FFT(w·x)| / Σw        (single-sided amplitude, window gain undone)
 For identification only the lines up to the band / plot top are computed (a
-chirp-z transform on the padded grid: same lines, 4× cheaper at N = 30 000).
+chirp-z transform on the padded grid: same lines, 4× cheaper at N = 30 000);
+of a signal the caller knows to be band-limited (the pipeline's, low-passed at
+30 Hz) from every D-th sample (`decimation_step`: the same lines to ~1e-8).
 The resolution of one crossing is 1/T = fs/N (v/L: 0.13 Hz at 2 m/s on 15 m);
 zero padding only interpolates the spectrum between those bins, it does not
 resolve closer peaks. The peak is then refined by a parabola through the
@@ -221,8 +223,53 @@ def _zoom_rfft(x: np.ndarray, nfft: int, m: int, n_max: int) -> np.ndarray:
     return (re + 1j * im) * chirp[:m]
 
 
+@dataclass(frozen=True)
+class BandLimit:
+    """What a caller knows of x: the output of a zero-phase Butterworth low-pass (run forward
+    and backward), whose amplitude gain is at most G(f) = 1 / (1 + (f / cutoff_hz)^(2 order))
+    (the analog formula; the bilinear digital filter is below it at every f < fs/2)."""
+
+    cutoff_hz: float
+    order: int
+
+    def gain(self, f_hz: float) -> float:
+        return 1.0 / (1.0 + (f_hz / self.cutoff_hz) ** (2 * self.order))
+
+
+#: Largest gain of the band limit at the first alias of the spectrum's top line for which
+#: `amplitude_spectrum` takes every D-th sample (180 dB; see `decimation_step`).
+MAX_ALIAS_GAIN = 1e-9
+
+
+def decimation_step(fs_hz: float, nfft: int, top_hz: float, limit: BandLimit | None,
+                    max_gain: float = MAX_ALIAS_GAIN) -> int:
+    """Largest D ≤ 8 that divides nfft and keeps the aliases of the lines 0…top_hz at ≤ max_gain.
+
+    Why it is allowed: every D-th sample of x at rate fs/D, zero-padded to nfft/D points, has
+    its lines on the same grid f_k = k fs/nfft, and by the Poisson summation formula
+        X_D(f_k) = (1/D) Σ_l X(f_k − l fs/D),   Σ_j w[Dj] ≈ (1/D) Σ_n w[n],
+    so A = 2|X|/Σw is the full-rate line (l = 0) plus the windowed x's spectrum at
+    |f_k − l fs/D| ≥ fs/D − top_hz (l ≠ 0): for a band-limited x at most G(fs/D − top_hz)
+    times the content there before the band limit, plus the window's leakage of the in-band
+    content that far away (Hann: ~ (fs/D · T)^-3 of it over a record of T s). Measured
+    (tests/test_spectrum.py: the pipeline's 30 Hz CP, axle and body signals at 2 kHz, D = 4):
+    the lines differ from the full-rate ones by ≤ 1.4e-8 of the peak over 1.5 s and ≤ 8e-11
+    over 15 s, the identified frequency by ≤ 9e-9 Hz, prominence and peak-to-median by
+    ≤ 7e-8 (relative). None (a signal not known to be band-limited): 1, every sample."""
+    if limit is None:
+        return 1
+    for d in range(8, 1, -1):
+        image_hz = fs_hz / d - top_hz
+        # d divides nfft (the same grid), the top line below the new Nyquist, aliases small
+        if (nfft % d == 0 and fs_hz / d >= 2.0 * top_hz and image_hz > limit.cutoff_hz
+                and limit.gain(image_hz) <= max_gain):
+            return d
+    return 1
+
+
 def amplitude_spectrum(
-    x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig(), max_hz: float | None = None
+    x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig(), max_hz: float | None = None,
+    band_limit: BandLimit | None = None,
 ) -> Spectrum:
     """A(f) = 2|FFT(w·x)|/Σw on a grid zero-padded to ≥ zero_pad_factor × N.
 
@@ -231,6 +278,11 @@ def amplitude_spectrum(
     context), same f_k = k fs/nfft and, to round-off, the same values: they are
     computed by a chirp-z transform when that is cheaper than the padded rfft
     (at the default 8× padding and a 20 Hz top at 2 kHz: ~7× fewer points).
+
+    band_limit (with max_hz): x is known to be band-limited so; the lines are then computed
+    from every D-th sample (`decimation_step`: D = 4 for the pipeline's 30 Hz signals at
+    2 kHz, the three spectra of a crossing ~3× faster), on the same grid, equal to the
+    full-rate lines to ~1e-8 of the peak (see there).
     """
     if not (np.isfinite(fs_hz) and fs_hz > 0.0):
         raise ValueError(f"fs_hz={fs_hz!r}: must be finite and > 0 Hz")
@@ -242,16 +294,23 @@ def amplitude_spectrum(
     nfft = next_fast_len_real(config.zero_pad_factor * n)
     n_full = nfft // 2 + 1
     m = n_full
+    step = 1
     if max_hz is not None:
         m = min(n_full, int(math.floor(max_hz * nfft / fs_hz)) + 2)
+        step = decimation_step(fs_hz, nfft, (m - 1) * fs_hz / nfft, band_limit)
+    # the transform: nfft points of x, or nfft/step points of every step-th sample (the same
+    # lines: see decimation_step); n_max ≥ the samples, as nfft ≥ zero_pad_factor · n
+    n_t, n_max = nfft, nfft // config.zero_pad_factor
+    if step > 1:
+        w, x = w[::step], x[::step]
+        n_t, n_max = nfft // step, -(-n_max // step)
     # chirp-z costs two complex transforms of length ≈ n + m (about four real
     # ones) against one real transform of nfft: take it when 4 (n + m) ≤ nfft
     # (default 8× padding, 20 Hz top: 32 768 vs 240 000 points, 4.3× faster).
-    if 4 * (n + m) <= nfft:
-        # nfft ≥ zero_pad_factor · n, so the plan's n_max is never below n
-        spec = _zoom_rfft(w * x, nfft, m, nfft // config.zero_pad_factor)
+    if 4 * (x.size + m) <= n_t:
+        spec = _zoom_rfft(w * x, n_t, m, n_max)
     else:
-        spec = np.fft.rfft(w * x, nfft)[:m]
+        spec = np.fft.rfft(w * x, n_t)[:m]
     amp = np.abs(spec) * (2.0 / w.sum())
     f = np.arange(amp.size) * (fs_hz / nfft)
     return Spectrum(frequencies_hz=f, amplitude=amp, resolution_hz=fs_hz / n, n_samples=n)
@@ -361,14 +420,17 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
 
 
 def identify_frequency(
-    x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig()
+    x: np.ndarray, fs_hz: float, config: SpectrumConfig = SpectrumConfig(),
+    band_limit: BandLimit | None = None,
 ) -> tuple[FrequencyEstimate, Spectrum]:
     """Spectrum of x and its dominant in-band peak.
 
     The spectrum covers 0 … max(band_high_hz, plot_max_hz) + 2 resolution
     bins (what the peak search, the plots and ``multi_crossing.band_of`` read),
     not up to fs/2: the search only sees in-band lines plus one either side.
+    ``band_limit``: see `amplitude_spectrum`.
     """
     top = max(config.band_high_hz, config.plot_max_hz)
-    spec = amplitude_spectrum(x, fs_hz, config, max_hz=top + 2.0 * fs_hz / np.asarray(x).size)
+    spec = amplitude_spectrum(x, fs_hz, config, max_hz=top + 2.0 * fs_hz / np.asarray(x).size,
+                              band_limit=band_limit)
     return identify_peak(spec, config), spec

@@ -233,7 +233,7 @@ def _low_passed_profile(c, cache: Optional[dict]):
 def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dict] = None) -> dict:
     """All estimates of one simulated crossing (only the on-bridge samples are used);
     ``profile_cache`` (a dict per batch) shares the filtered road input between cases."""
-    from cp_estimator.derivatives import low_pass
+    from cp_estimator.derivatives import DerivativeConfig, low_pass
     from cp_estimator.multi_crossing import (RoadSubtractionConfig, band_of, identify_with_reference,
                                              speed_aware_spectrum)
     from cp_estimator.pipeline import process_crossing
@@ -242,6 +242,9 @@ def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dic
     v, fs = c.speed_mps, c.fs_hz
     est = process_crossing(c.t_s[m], c.body_acc_meas_mps2[m], c.axle_acc_meas_mps2[m], v)
     rsc = RoadSubtractionConfig()
+    # every spectrum below is of a signal low-passed by the pipeline's default filter (the CP,
+    # the ceilings' low_pass): its lines come from every D-th sample (spectrum.decimation_step)
+    limit = DerivativeConfig().band_limit()
     nan = float("nan")
     band = band_cp = None
     out = dict(f_method_hz=nan, method_valid=False, method_candidate_hz=nan,
@@ -256,21 +259,21 @@ def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dic
         # control for pooling: the CP itself (no road subtraction) in the method's band
         # band_of reads the band plus 2 lines: a spectrum to fs/n (≥ 8 lines) past its top
         # is enough, and by chirp-z much cheaper than the full grid (same values)
-        band_cp = band_of(amplitude_spectrum(cp, fs, rsc.spectrum, max_hz=rsc.spectrum.band_high_hz + fs / cp.size),
-                          rsc.spectrum)
+        band_cp = band_of(amplitude_spectrum(cp, fs, rsc.spectrum, max_hz=rsc.spectrum.band_high_hz + fs / cp.size,
+                                             band_limit=limit), rsc.spectrum)
         if reference is not None:
-            em, resid, spec = identify_with_reference(c.x_m[m], cp, v, fs, reference, rsc)
+            em, resid, spec = identify_with_reference(c.x_m[m], cp, v, fs, reference, rsc, limit)
             band = band_of(spec, rsc.spectrum)
             out.update(f_method_hz=em.frequency_hz, method_valid=em.valid, method_candidate_hz=em.candidate_hz,
                        rms_residual_mps2=float(np.std(resid)))
         sa = speed_aware_spectrum(v)
         if sa is not None:
-            e2, _ = identify_frequency(cp, fs, sa)
+            e2, _ = identify_frequency(cp, fs, sa, limit)
             out.update(f_cp_speed_aware_hz=e2.frequency_hz, cp_speed_aware_valid=e2.valid)
         # Ceilings (use simulator truth, not available in the field): the true bridge
         # acceleration under the tyre, and the measured CP minus the true road share.
-        e3, _ = identify_frequency(low_pass(bridge, fs), fs, rsc.spectrum)
-        e4, _ = identify_frequency(cp - prof, fs, rsc.spectrum)
+        e3, _ = identify_frequency(low_pass(bridge, fs), fs, rsc.spectrum, limit)
+        e4, _ = identify_frequency(cp - prof, fs, rsc.spectrum, limit)
         out.update(f_ceiling_bridge_truth_hz=e3.frequency_hz, ceiling_bridge_truth_valid=e3.valid,
                    f_ceiling_road_removed_hz=e4.frequency_hz, ceiling_road_removed_valid=e4.valid)
     sc = c.scenario
