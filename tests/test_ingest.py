@@ -45,6 +45,43 @@ def test_resample_on_the_grid_is_the_identity_and_edges_are_gaps():
     assert r.largest_gap_s == pytest.approx(0.02) and r.n_missing == 40
 
 
+def test_a_stream_on_the_grid_is_taken_as_np_interp_would_give_it(monkeypatch):
+    # the on-grid shortcut (a slice) against np.interp itself, on streams that extend past the
+    # crossing at both ends, with and without a lost sample, and one off the grid's phase
+    period = 500_000
+    rng = np.random.default_rng(1)
+    stamps = np.arange(0, 3 * NS, period, dtype=np.int64)
+    values = rng.standard_normal(stamps.size)
+    t0, t1 = NS + 123, 2 * NS - 77
+    grid = ingest.analysis_grid(t0, t1, period, int(stamps[np.searchsorted(stamps, t0)]))
+    cases = {"on": (stamps, values), "lost": (np.delete(stamps, 3000), np.delete(values, 3000)),
+             "off": (stamps + 1000, values)}
+    fast = {k: ingest.resample_stream(s, v, grid, t0, t1, period) for k, (s, v) in cases.items()}
+    calls = []
+    real_interp = np.interp
+
+    def interp(*args):
+        calls.append(1)
+        return real_interp(*args)
+
+    monkeypatch.setattr(ingest.np, "interp", interp)
+    fast["lost_again"] = ingest.resample_stream(*cases["lost"], grid, t0, t1, period)
+    assert len(calls) == 1                      # the lost sample: interpolated
+    for k, (s, v) in cases.items():
+        ref = real_interp(grid.astype(np.float64), s.astype(np.float64), v)
+        np.testing.assert_array_equal(fast[k].values, ref)
+    np.testing.assert_array_equal(fast["on"].values, values[np.searchsorted(stamps, grid[0]):][:grid.size])
+    assert fast["on"].n_missing == 0 and fast["lost"].n_missing == 1 and fast["lost"].n_filled == 1
+
+
+def test_median_period_of_even_stamps_and_of_jittered_ones():
+    even = np.arange(0, NS, 500_000, dtype=np.int64)
+    assert ingest.median_period_ns(even) == 500_000
+    assert ingest.median_period_ns(np.delete(even, [10, 11, 500])) == 500_000   # lost samples
+    jitter = even + np.random.default_rng(2).integers(-20_000, 20_000, even.size)
+    assert abs(ingest.median_period_ns(np.sort(jitter)) - 500_000) < 50
+
+
 def test_decimation_is_anti_aliased():
     fs = 2000.0
     t = np.arange(0, 4.0, 1 / fs)

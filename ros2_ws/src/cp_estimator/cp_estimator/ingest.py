@@ -69,6 +69,10 @@ def median_period_ns(stamps_ns: np.ndarray) -> Optional[int]:
     d = d[d > 0]
     if not d.size:
         return None
+    if d.min() == d.max():
+        # evenly stamped (a simulator's, a clean recording): what the rule below gives, without
+        # the median's partition (~0.3 ms of the cut at 33 000 stamps)
+        return int(d[0])
     median = float(np.median(d))
     # jitter makes the median of single steps noisy: the span over the steps it holds is not
     steps = float(np.sum(np.rint(d / median)))
@@ -128,7 +132,13 @@ def resample_stream(stamps_ns: np.ndarray, values: np.ndarray, grid_ns: np.ndarr
     grid_period = int(grid_ns[1] - grid_ns[0]) if grid_ns.size > 1 else period
     if grid_period > DECIMATE_FACTOR * period and stamps_ns.size > 32:
         values = _anti_alias(stamps_ns, values, period, 0.4 * 1e9 / grid_period)
-    out = np.interp(grid_ns.astype(np.float64), stamps_ns.astype(np.float64), values)
+    k = int(np.searchsorted(stamps_ns, grid_ns[0]))
+    if k + grid_ns.size <= stamps_ns.size and np.array_equal(stamps_ns[k:k + grid_ns.size], grid_ns):
+        # the stream is on the grid (analysis_grid locks the grid to the reference stream's
+        # phase): np.interp would return its samples unchanged (at x == xp[j] it takes fp[j])
+        out = values[k:k + grid_ns.size].copy()
+    else:
+        out = np.interp(grid_ns.astype(np.float64), stamps_ns.astype(np.float64), values)
     return Resampled(out, expected, missing, filled, largest * 1e-9)
 
 
