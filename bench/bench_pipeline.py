@@ -37,15 +37,10 @@ REPEATS = 20
 
 def make_crossing(duration_s: float = DURATION_S, fs_hz: float = FS_HZ):
     """(t, body, axle) as measured: quarter-car response + g + 2 % noise."""
-    from qc_ode import quarter_car_response, sines
+    from qc_ode import measured_crossing
 
     t = np.arange(int(duration_s * fs_hz)) / fs_hz
-    ub, _ = sines(t, [5.659], 0.05, seed=1)
-    ur, _ = sines(t, np.linspace(1.2, 18, 30), 0.004, seed=2)
-    body, axle = quarter_car_response(t, ub + ur, x0=np.array([2e-3, 1e-4, 0.0, 0.0]))
-    rng = np.random.default_rng(0)
-    body = body + 9.81 + 0.02 * body.std() * rng.standard_normal(t.size)
-    axle = axle + 9.81 + 0.02 * axle.std() * rng.standard_normal(t.size)
+    body, axle = measured_crossing(t)
     return t, body, axle
 
 

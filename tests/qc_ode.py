@@ -78,3 +78,17 @@ def sprung_mass_response(t, u_cp, mass_kg=1100.0, stiffness_n_per_m=3.5e6):
     sys = ([[0.0, 1.0], [-w2, 0.0]], [[0.0], [w2]], [[-w2, 0.0]], [[w2]])
     _, y, _ = signal.lsim(sys, u_cp, t)
     return y
+
+
+def measured_crossing(t, f_bridge_hz=5.659, noise_ratio=0.02, seed=0):
+    """(body, axle) as measured over a crossing at times t: Eq. 2 driven by a CP of a
+    ``f_bridge_hz`` 'bridge' plus 30 weak lines at 1.2-18 Hz, the vehicle starting off
+    equilibrium, with +g and noise of ``noise_ratio`` x each signal's std (the pipeline
+    bench's crossing, and tests that need the pipeline's own signals)."""
+    ub, _ = sines(t, [f_bridge_hz], 0.05, seed=1)
+    ur, _ = sines(t, np.linspace(1.2, 18, 30), 0.004, seed=2)
+    body, axle = quarter_car_response(t, ub + ur, x0=np.array([2e-3, 1e-4, 0.0, 0.0]))
+    rng = np.random.default_rng(seed)
+    body = body + 9.81 + noise_ratio * body.std() * rng.standard_normal(t.size)
+    axle = axle + 9.81 + noise_ratio * axle.std() * rng.standard_normal(t.size)
+    return body, axle

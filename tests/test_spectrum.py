@@ -146,17 +146,12 @@ def test_other_windows_still_come_from_scipy():
 def _pipeline_signals(duration_s=15.0, speed=2.0):
     """The CP, axle and body signals of process_crossing on a quarter-car crossing (Eq. 2 driven
     by a 5.66 Hz CP and broadband content, +g and 2 % noise): band-limited at 30 Hz."""
-    from qc_ode import quarter_car_response, sines
+    from qc_ode import measured_crossing
 
     from cp_estimator.pipeline import process_crossing
 
     t = _t(duration_s)
-    ub, _ = sines(t, [5.659], 0.05, seed=1)
-    ur, _ = sines(t, np.linspace(1.2, 18, 30), 0.004, seed=2)
-    body, axle = quarter_car_response(t, ub + ur, x0=np.array([2e-3, 1e-4, 0.0, 0.0]))
-    rng = np.random.default_rng(0)
-    body = body + 9.81 + 0.02 * body.std() * rng.standard_normal(t.size)
-    axle = axle + 9.81 + 0.02 * axle.std() * rng.standard_normal(t.size)
+    body, axle = measured_crossing(t)
     est = process_crossing(t, body, axle, speed)
     return est.cp_acc_mps2, est.axle_acc_mps2, est.body_acc_mps2
 
