@@ -281,8 +281,8 @@ def amplitude_spectrum(
 
     band_limit (with max_hz): x is known to be band-limited so; the lines are then computed
     from every D-th sample (`decimation_step`: D = 4 for the pipeline's 30 Hz signals at
-    2 kHz, the three spectra of a crossing ~3× faster), on the same grid, equal to the
-    full-rate lines to ~1e-8 of the peak (see there).
+    2 kHz; the three spectra of a crossing in `bench_pipeline` 1.7 against 4.2–4.5 ms on fast
+    hours), on the same grid, equal to the full-rate lines to ~1e-8 of the peak (see there).
     """
     if not (np.isfinite(fs_hz) and fs_hz > 0.0):
         raise ValueError(f"fs_hz={fs_hz!r}: must be finite and > 0 Hz")
