@@ -108,13 +108,13 @@ def _slopes(x: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray,
     A[-1, :-2] = dx[1:]
     b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
     # not-a-knot: the third derivative is continuous across x_1 and x_{n-2}
-    A[1, 0] = dx[1]
-    A[0, 1] = x[2] - x[0]
     d = x[2] - x[0]
+    A[1, 0] = dx[1]
+    A[0, 1] = d
     b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
-    A[1, -1] = dx[-2]
-    A[-1, -2] = x[-1] - x[-3]
     d = x[-1] - x[-3]
+    A[1, -1] = dx[-2]
+    A[-1, -2] = d
     b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
     return linalg.solve_banded((1, 1), A, b.reshape(n, -1), overwrite_ab=True, overwrite_b=True,
                                check_finite=False).reshape(b.shape)
