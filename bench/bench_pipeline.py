@@ -128,23 +128,17 @@ def run(repeats=REPEATS):
     # A fleet's crossings differ in speed, so in length by more than that: a crossing of a
     # length not seen before (FFT lengths, the chirp-z plan, the window are new) against the
     # same crossing again (its caches hit), for lengths 0.95 ... 0.6 of this one
-    first, again = [], []
+    first, again = [], []       # ms
     for frac in (0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6):
         k = int(t.size * frac)
-        t0 = time.perf_counter()
-        process_crossing(t[:k], body[:k], axle[:k], 1.0)
-        first.append(time.perf_counter() - t0)
-        repeat = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            process_crossing(t[:k], body[:k], axle[:k], 1.0)
-            repeat.append(time.perf_counter() - t0)
-        again.append(float(np.median(repeat)))
+        call = lambda: process_crossing(t[:k], body[:k], axle[:k], 1.0)  # noqa: E731
+        first.append(_median_ms(call, 1))
+        again.append(_median_ms(call, 3))
     out["default_new_speed_each_call"] = {
         "what": "lengths 0.95-0.6 of the crossing, each new: first call and the same again (median of 3)",
-        "first_median_s": round(float(np.median(first)), 4),
-        "again_median_s": round(float(np.median(again)), 4),
-        "extra_ms_per_new_length": [round(1e3 * (a - b), 2) for a, b in zip(first, again)]}
+        "first_median_s": round(float(np.median(first)) * 1e-3, 4),
+        "again_median_s": round(float(np.median(again)) * 1e-3, 4),
+        "extra_ms_per_new_length": [round(a - b, 2) for a, b in zip(first, again)]}
     out["stages_ms"] = stage_times(t, body, axle, repeats)
     return out
 
