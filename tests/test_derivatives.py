@@ -182,3 +182,20 @@ def test_default_analysis_does_not_import_scipy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_end_fit_matrices_are_numpy_polynomials_to_the_bit():
+    """The end padding's Vandermonde matrices come from np.vander (no numpy.polynomial import);
+    they must be polyvander's exactly, and the fit matrix must solve polyfit's problem."""
+    from cp_estimator.derivatives import _end_fit_matrices
+    n_fit, n_pad, degree = 400, 1333, 3
+    fit, v_res, v_ext = _end_fit_matrices(n_fit, n_pad, degree)
+    pv = np.polynomial.polynomial.polyvander
+    assert np.array_equal(v_res, pv(np.arange(n_pad + 1, dtype=float), degree))
+    assert np.array_equal(v_ext, pv(np.arange(-n_pad, 0, dtype=float), degree))
+    y = np.random.default_rng(0).standard_normal(n_fit)
+    k = np.arange(n_fit, dtype=float)
+    want = np.polynomial.polynomial.polyfit(k, y, degree)
+    # the fitted curves, not the coefficients (k**3 reaches 6e7: the coefficients are
+    # ill-conditioned, the fit is not); measured 3e-11 apart on unit-variance data
+    assert np.abs(pv(k, degree) @ (fit @ y) - pv(k, degree) @ want).max() <= 1e-9

@@ -214,8 +214,10 @@ def _end_fit_matrices(n_fit: int, n_pad: int, degree: int) -> tuple[np.ndarray, 
     """Least-squares polynomial fit on k = 0…n_fit−1 as a matrix (the same fit
     ``np.polynomial.polynomial.polyfit`` solves, to round-off) and the
     Vandermonde matrices that evaluate it at the residual and extension points.
-    The same for every crossing, so cached."""
-    vander = np.polynomial.polynomial.polyvander
+    The same for every crossing, so cached. ``np.vander(..., increasing=True)`` is
+    ``polyvander`` to the bit, without importing numpy.polynomial (~5 ms of a replay)."""
+    def vander(k, deg):
+        return np.vander(k, deg + 1, increasing=True)
     fit = np.linalg.pinv(vander(np.arange(n_fit, dtype=float), degree))
     v_res = vander(np.arange(n_pad + 1, dtype=float), degree)
     v_ext = vander(np.arange(-n_pad, 0, dtype=float), degree)

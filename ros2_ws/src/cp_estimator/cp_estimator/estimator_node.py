@@ -306,11 +306,9 @@ def main(args=None):
     node = None
     try:
         # what the analysis and the fusion import when first used (numpy's lazy submodules
-        # ~25 ms, scipy.linalg for the splines ~0.3 s, scipy.signal for the band-pass ~1.5 s):
-        # a replay saves it where unused, the live node pays it here, not in the latency of
-        # its first crossing
-        import numpy.fft, numpy.ma, numpy.polynomial  # noqa: F401,E401
-        import scipy.linalg  # noqa: F401
+        # ~25 ms, scipy.signal for the band-pass ~0.9 s): a replay saves it where unused, the
+        # live node pays it here, not in the latency of its first crossing
+        import numpy.fft, numpy.ma  # noqa: F401,E401
         import scipy.signal  # noqa: F401
         node = Estimator()
         executor = make_executor()

@@ -54,7 +54,7 @@ from .cubic_spline import CubicSpline
 
 # scipy.signal (~1.5 s to import with scipy 1.17) is imported where a fit first filters, so
 # that a replay or node that never fits a mode does not pay for it at start-up; the spline is
-# cubic_spline's (scipy.linalg, ~0.3 s, instead of scipy.interpolate's ~0.7 s)
+# cubic_spline's (numpy only, instead of scipy.interpolate's ~0.7 s)
 
 GRAVITY_MPS2 = 9.80665
 
