@@ -181,6 +181,31 @@ def test_bridge_modes_round_trip_three_kinds():
         assert modes.parse_bridge_modes(kind) == freqs
 
 
+@pytest.mark.parametrize('labels, freqs', [
+    ([], []), (['mode_hz'], [5.659]), (['mode_hz'], [5.659, 22.64, 50.93]),
+    (['a'], [1.0, 2.0]), (['ab', 'abc', ''], [3.5]), (['x' * 7], list(np.linspace(1, 9, 17))),
+])
+def test_bridge_modes_cdr_read_directly_as_the_typestore_reads_it(labels, freqs):
+    """parse_bridge_modes_cdr against rclpy's and rosbags' own deserialisation: label
+    lengths that shift the alignment of data, no dims, no data, both byte orders."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=lab, size=len(freqs), stride=1) for lab in labels]
+    msg.layout.data_offset = 3
+    msg.data = freqs
+    raw = serialize_message(msg)
+    assert modes.parse_bridge_modes_cdr(raw) == list(deserialize_message(raw, Float64MultiArray).data)
+    with pytest.raises(ValueError, match='malformed'):
+        modes.parse_bridge_modes_cdr(raw[:len(raw) - 8])     # the last value (or count) cut
+    if not freqs:
+        return   # rosbags refuses rclpy's padding of an empty array ("size mismatch")
+    store = bag.typestore()
+    big = bytes(store.serialize_cdr(bag.deserialize(raw, topics.BRIDGE_MODES_TYPE),
+                                    topics.BRIDGE_MODES_TYPE, little_endian=False))
+    assert big[:2] == b'\x00\x00'                           # CDR_BE
+    assert modes.parse_bridge_modes_cdr(big) == freqs
+
+
 def test_bridge_frequency_round_trip_three_kinds():
     for f in (5.123, math.nan):
         msg = report.build_bridge_frequency(f)

@@ -134,8 +134,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 k += 1
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
-                        from cp_msgs_py.bag import deserialize
-                        modes = parse_bridge_modes(deserialize(data, topics.BRIDGE_MODES_TYPE))
+                        modes = parse_bridge_modes(data)
                     continue
                 vehicle, stream = route
                 seen.add(vehicle.vehicle_id)
