@@ -13,6 +13,11 @@ Prints JSON:
   dominant        the largest direct imports of cp_estimator.replay
                   (``python -X importtime``, cumulative µs);
   process_crossing  bench_pipeline.run() in a fresh process: medians and per stage.
+  entry_s         (the built workspace only) how a user starts a replay, ``--help`` so that
+                  no bag is read: the console script itself and ``ros2 run cp_estimator
+                  replay``, against ``import cp_estimator.replay``; the differences are the
+                  script's entry-point lookup (``importlib.metadata``) and the ``ros2``
+                  launcher (its own interpreter, then exec).
 
 ``--ref REV`` measures the same for the cp_estimator / cp_msgs_py / cp_sim sources
 of git revision REV, interleaved with the worktree run by run, so load on a shared
@@ -107,6 +112,37 @@ def _dominant(env: dict, mod: str = "cp_estimator.replay", top: int = 8) -> list
     return [{"module": n, "cumulative_ms": round(c / 1e3, 1)} for c, n in rows[:top]]
 
 
+def _entry_points(repeats: int) -> dict | None:
+    """Median wall (s) of fresh processes started as a user starts the replay (module doc),
+    in the sourced workspace; None where there is no ``ros2`` or no installed script."""
+    import shutil
+    ros2 = shutil.which("ros2")
+    prefix = None
+    for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if p and os.path.isfile(os.path.join(p, "share", "ament_index", "resource_index",
+                                             "packages", "cp_estimator")):
+            prefix = p
+            break
+    script = os.path.join(prefix, "lib", "cp_estimator", "replay") if prefix else None
+    if not ros2 or not script or not os.access(script, os.X_OK):
+        return None
+    commands = {"(python -c pass)": [sys.executable, "-c", "pass"],
+                "import cp_estimator.replay": [sys.executable, "-c", "import cp_estimator.replay"],
+                "console script --help": [script, "--help"],
+                "ros2 run cp_estimator replay --help": [ros2, "run", "cp_estimator", "replay", "--help"]}
+    walls = {k: [] for k in commands}
+    for _ in range(repeats):
+        for name, cmd in commands.items():
+            t0 = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, check=True)
+            walls[name].append(time.perf_counter() - t0)
+    med = {k: round(float(np.median(v)), 4) for k, v in walls.items()}
+    med["entry_point_lookup_and_argparse"] = round(
+        med["console script --help"] - med["import cp_estimator.replay"], 4)
+    med["ros2_launcher"] = round(med["ros2 run cp_estimator replay --help"] - med["console script --help"], 4)
+    return med
+
+
 def _extract(rev: str, dest: str) -> str:
     paths = [f"ros2_ws/src/{p}" for p in PACKAGES]
     archive = subprocess.run(["git", "-C", ROOT, "archive", rev, *paths], capture_output=True, check=True)
@@ -187,6 +223,7 @@ def main(argv=None) -> int:
                 a["process_crossing"]["no_discontinuity_removal"]["median_s"]
                 / b["process_crossing"]["no_discontinuity_removal"]["median_s"], 2),
         }
+    out["entry_s"] = _entry_points(args.repeats)
     print(json.dumps(out, indent=1))
     return 0
 

@@ -35,6 +35,7 @@ run pipeline   60  python bench/bench_pipeline.py
 run transport 150  python bench/bench_transport.py "${TRANSPORT_ARGS[@]}"
 run recorder  120  python bench/bench_recorder.py --quick
 if [ -f bench/bench_replay.py ]; then run replay 90 python bench/bench_replay.py; fi
+run startup   120  python bench/bench_startup.py --repeats 5 --pipeline-rounds 1
 run graph     360  python bench/bench_graph.py "${GRAPH_ARGS[@]}"
 run vehicles  300  python bench/bench_vehicles.py $([ "${BENCH_QUICK:-0}" = 1 ] && echo --quick)
 
@@ -42,8 +43,8 @@ python - "$OUT" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 benches, meta = {}, {}
-for name in ('sim', 'study', 'publish', 'pipeline', 'transport', 'recorder', 'replay', 'graph',
-             'vehicles'):
+for name in ('sim', 'study', 'publish', 'pipeline', 'transport', 'recorder', 'replay', 'startup',
+             'graph', 'vehicles'):
     if not os.path.exists(os.path.join(out, name + '.rc')):
         continue
     rc, wall = open(os.path.join(out, name + '.rc')).read().split()
@@ -102,7 +103,10 @@ issue = {
         'what': 'replay of a recorded crossing bag as a fresh process (bench_graph); '
                 'in-process replay_bag (bench_replay)',
         'target': 100, 'before': 24, 'measured': gh.get('replay_x_realtime_process'),
-        'in_process_median': get(benches.get('replay'), 'x_real_time_median')},
+        'in_process_median': get(benches.get('replay'), 'x_real_time_median'),
+        # a replay that reads nothing (--help), as a user starts it: the floor under this figure
+        'process_floor_s': get(benches.get('startup'), 'entry_s', 'ros2 run cp_estimator replay --help'),
+        'process_floor_parts_s': get(benches.get('startup'), 'entry_s')},
     'exit_to_report_latency_ms': {
         'what': 'exit position published -> crossing report received, live graph at RTF 1 (bench_graph)',
         'target': '<= 30 quiet, <= 100 under load', 'before': '90-99 quiet',
