@@ -650,3 +650,17 @@ def test_vehicles_are_those_with_data(tmp_path):
             w.write(conns[topic], t, data)
     _, info = replay_bag(path, build_configs({}))
     assert info['vehicles'] == ['']
+
+
+def test_replay_stops_quietly_when_its_reader_goes(tmp_path):
+    """`replay BAG --json | head -1`: stdout closed under it is no traceback (exit 1)."""
+    import subprocess
+    import sys
+    path = str(tmp_path / 'bag')
+    recorder_bag(path, speed=10.0, crossings=2)
+    proc = subprocess.Popen([sys.executable, '-m', 'cp_estimator.replay', path, '--json'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()          # gone before the first line (imports alone take > 0.1 s)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1
+    assert 'Traceback' not in err and 'BrokenPipe' not in err, err

@@ -380,6 +380,11 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     try:
         results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "")
+    except BrokenPipeError:
+        # the reader of stdout has gone (`replay BAG --json | head -2`): stop without a
+        # traceback, and keep Python's exit-time flush from raising again (Python docs, signal)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except BagError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
