@@ -664,3 +664,22 @@ def test_replay_stops_quietly_when_its_reader_goes(tmp_path):
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 1
     assert 'Traceback' not in err and 'BrokenPipe' not in err, err
+
+
+def test_a_damaged_bridge_modes_message_is_named_not_fatal(tmp_path):
+    """A truncated /sim/bridge_modes message: the replay goes on, names it among the problems
+    and keeps the modes of the last good message."""
+    from cp_msgs_py import bag as cp_bag
+    store = cp_bag.typestore()
+    good = cp_bag.serialize(store.types[topics.BRIDGE_MODES_TYPE](
+        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+        data=np.array([5.659, 21.9])), topics.BRIDGE_MODES_TYPE)
+    path = str(tmp_path / 'bag')
+    recorder_bag(path, speed=10.0, writer='rosbags',
+                 extra=[(topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 10**9, good),
+                        (topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 2 * 10**9,
+                         good[:-8])])
+    results, info = replay_bag(path, build_configs({}))
+    assert results and results[0][0].valid
+    assert info['bridge_modes_hz'] == [5.659, 21.9]
+    assert any(p.startswith(topics.BRIDGE_MODES_TOPIC) and 'malformed' in p for p in info['problems'])

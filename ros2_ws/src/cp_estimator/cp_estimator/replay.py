@@ -76,6 +76,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes = []
+    data_problems = []   # messages that could not be read (the bag's own damage: bag.problems)
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
     seen = set()  # vehicles with data (a recorder also lists the topics of silent ones)
 
@@ -134,7 +135,10 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 k += 1
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
-                        modes = parse_bridge_modes(data)
+                        try:
+                            modes = parse_bridge_modes(data)
+                        except ValueError as exc:   # damaged: named, the last good modes kept
+                            data_problems.append(f"{topics.BRIDGE_MODES_TOPIC}: {exc}")
                     continue
                 vehicle, stream = route
                 seen.add(vehicle.vehicle_id)
@@ -157,7 +161,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             for run in runs:
                 _feed(run, run[2].size, log_now)
         handle(fleet.flush())
-        problems = list(bag.problems)
+        problems = list(bag.problems) + data_problems
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
                          if v.tracker is not None for p in v.tracker.problems]
     info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
