@@ -603,12 +603,17 @@ def test_replay_equals_the_per_message_loop_on_a_damaged_bag(crossing_bags, tmp_
     assert info['problems'] and not results[0][0].valid and results[1][0].valid
 
 
-def test_replay_equals_the_per_message_loop_with_bridge_modes(tmp_path):
+def _bridge_modes_cdr(freqs):
+    """CDR of a /sim/bridge_modes message, as rosbags writes it."""
     from cp_msgs_py import bag as cp_bag
     store = cp_bag.typestore()
-    modes_msg = cp_bag.serialize(store.types[topics.BRIDGE_MODES_TYPE](
+    return cp_bag.serialize(store.types[topics.BRIDGE_MODES_TYPE](
         layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-        data=np.array([5.659, 21.9])), topics.BRIDGE_MODES_TYPE)
+        data=np.array(freqs)), topics.BRIDGE_MODES_TYPE)
+
+
+def test_replay_equals_the_per_message_loop_with_bridge_modes(tmp_path):
+    modes_msg = _bridge_modes_cdr([5.659, 21.9])
     path = str(tmp_path / 'bag')
     recorder_bag(path, speed=10.0, writer='rosbags',
                  extra=[(topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 10**9, modes_msg)])
@@ -669,11 +674,7 @@ def test_replay_stops_quietly_when_its_reader_goes(tmp_path):
 def test_a_damaged_bridge_modes_message_is_named_not_fatal(tmp_path):
     """A truncated /sim/bridge_modes message: the replay goes on, names it among the problems
     and keeps the modes of the last good message."""
-    from cp_msgs_py import bag as cp_bag
-    store = cp_bag.typestore()
-    good = cp_bag.serialize(store.types[topics.BRIDGE_MODES_TYPE](
-        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-        data=np.array([5.659, 21.9])), topics.BRIDGE_MODES_TYPE)
+    good = _bridge_modes_cdr([5.659, 21.9])
     path = str(tmp_path / 'bag')
     recorder_bag(path, speed=10.0, writer='rosbags',
                  extra=[(topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 10**9, good),
