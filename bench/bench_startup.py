@@ -117,14 +117,12 @@ def _entry_points(repeats: int) -> dict | None:
     in the sourced workspace; None where there is no ``ros2`` or no installed script."""
     import shutil
     ros2 = shutil.which("ros2")
-    prefix = None
-    for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if p and os.path.isfile(os.path.join(p, "share", "ament_index", "resource_index",
-                                             "packages", "cp_estimator")):
-            prefix = p
-            break
-    script = os.path.join(prefix, "lib", "cp_estimator", "replay") if prefix else None
-    if not ros2 or not script or not os.access(script, os.X_OK):
+    if not ros2:
+        return None
+    # the package's prefix as ros2 itself resolves it (our launcher or ros2cli)
+    found = subprocess.run([ros2, "pkg", "prefix", "cp_estimator"], capture_output=True, text=True)
+    script = os.path.join(found.stdout.strip(), "lib", "cp_estimator", "replay")
+    if found.returncode != 0 or not os.access(script, os.X_OK):
         return None
     commands = {"(python -c pass)": [sys.executable, "-c", "pass"],
                 "import cp_estimator.replay": [sys.executable, "-c", "import cp_estimator.replay"],
