@@ -103,7 +103,8 @@ def _slopes(x: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray,
         b[2] = 2 * slope[1]
         return np.linalg.solve(A, b.reshape(3, -1)).reshape(b.shape)
     # row i of 1..n-2: dx_i s_{i-1} + 2 (dx_{i-1} + dx_i) s_i + dx_{i-1} s_{i+1} = b_i
-    lower, diag, upper = dx[1:].copy(), 2 * (dx[:-1] + dx[1:]), dx[:-1].copy()
+    # (lower's first and upper's last entry fall outside the reduced system: ignored there)
+    lower, diag, upper = dx[1:], 2 * (dx[:-1] + dx[1:]), dx[:-1]
     b = np.empty((n,) + shape[1:])
     b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
     # not-a-knot: the third derivative is continuous across x_1 and x_{n-2}. Row 0 reads
@@ -114,7 +115,6 @@ def _slopes(x: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray,
     d1 = x[-1] - x[-3]
     b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d1 + dxr[-1]) * dxr[-2] * slope[-1]) / d1
     diag[0], diag[-1] = d0, d1
-    lower[0] = upper[-1] = 0.0
     rhs = b[1:-1].reshape(n - 2, -1).copy()
     rhs[0] -= b[0].reshape(-1)
     rhs[-1] -= b[-1].reshape(-1)
