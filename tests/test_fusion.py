@@ -123,6 +123,7 @@ def test_invalid_evidence_counts_but_is_not_used():
                           None, None, valid=False, reason="front: too few samples")
     st = bf.add(ev)
     assert st.n_crossings == 1 and st.n_used == 0 and not st.valid
+    assert st.reason.endswith("; the last crossing was not used: front: too few samples"), st.reason
     for key in ("bridge_id", "n_crossings", "n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz",
                 "baseline_f1_hz", "change_pct", "alarm", "valid", "reason", "method"):
         assert key in st.to_dict()

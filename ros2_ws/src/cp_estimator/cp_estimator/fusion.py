@@ -599,6 +599,10 @@ class BridgeFusion:
         alarm = bool(self.baseline is not None and valid and z > cfg.z_alarm and drop > cfg.min_change_pct)
         if not self.baseline and valid:
             reason = f"baseline in progress: {len(self.baseline_keys)}/{cfg.baseline_crossings} crossings"
+        elif not valid and not last["used"] and last["reason"]:
+            # why the evidence is short: an unused crossing is pruned with its reason, so name
+            # the newest one here (a single axle on a wandering track: the road alignment)
+            reason = f"{reason}; the last crossing was not used: {last['reason']}"
         kinds = sorted({self.records[k]["kind"] for k in window})
         method = "pooled residual spectra (" + ", ".join(
             {"two_axle": "two-axle road cancellation", "single_axle": "learned road, leave-one-out"}[k]
