@@ -3,7 +3,7 @@
     python bench/bench_fleet.py --vehicle half_car --seeds 0-19 --crack 0.2 --wander 0.2 \
         --pos-err 2 --jobs 2 > out.json
 
-Runs cp_sim.fleet_trials (the product's cut, process_crossing per axle, evidence, fusion)
+Runs cp_sim.study.fleet_trials (the product's cut, process_crossing per axle, evidence, fusion)
 and prints the summary (and wall time) as one JSON object; ``--records`` adds the
 per-trial records.
 """
@@ -17,7 +17,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 for pkg in ("cp_msgs_py", "cp_sim", "cp_estimator"):
     sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", pkg))
 
-from cp_sim.fleet_trials import FleetTrialConfig, run_trials, summarise  # noqa: E402
+from cp_sim.study.fleet_trials import FleetTrialConfig, run_trials, summarise  # noqa: E402
 
 
 def seeds_arg(text):

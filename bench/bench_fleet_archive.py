@@ -39,15 +39,15 @@ def make_archive(root: Path, n_bags: int, crossings: int) -> list[str]:
 
 def make_sim_archive(root: Path, n_bags: int, seed: int = 7, crack_after: int | None = None,
                      compression: str = 'zstd') -> tuple[list[str], list[float]]:
-    """An archive of simulated drives (cp_sim.vbi, the fleet trials' scenarios: class-A road,
+    """An archive of simulated drives (cp_sim.model.vbi, the fleet trials' scenarios: class-A road,
     quarter car, 2-10 m/s, 2 % noise), one crossing per bag, alternating vehicles truck0 /
     truck1 (namespaces), stamps 60 s apart; with crack_after=k the bridge is cracked (40 %
     at midspan) from the k-th drive on. Returns (bags, FE f1 of each drive)."""
     import numpy as np
-    from cp_estimator.bag_writer import writer_class  # noqa: F401 - via write_drive
+    from cp_estimator.bags.writer import writer_class  # noqa: F401 - via write_drive
     from cp_msgs_py import imu, position, topics
-    from cp_sim.fleet_trials import FleetTrialConfig, _scenarios
-    from cp_sim.vbi import simulate_batch
+    from cp_sim.study.fleet_trials import FleetTrialConfig, _scenarios
+    from cp_sim.model.vbi import simulate_batch
     from test_compression import write_drive
     n_after = 0 if crack_after is None else n_bags - crack_after
     cfg = FleetTrialConfig(n_baseline=n_bags - n_after, n_after=n_after,
@@ -78,7 +78,7 @@ def replay_compression(root: Path, repeats: int = 5) -> dict:
     """replay_bag of one simulated drive written with zstd / lz4 / none chunks (the same
     messages): best-of wall time and bag size."""
     from cp_estimator.estimator_config import build_configs
-    from cp_estimator.replay import replay_bag
+    from cp_estimator.commands.replay import replay_bag
     config = build_configs({})
     out = {}
     for comp in ('none', 'zstd', 'lz4'):
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
                     help='simulated drives (cp_sim, class-A road, one crossing per bag) '
                          'instead of the synthetic sine drives')
     a = ap.parse_args(argv)
-    from cp_estimator import fleet
+    from cp_estimator.commands import fleet
     if a.replay_compression:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps({'replay_compression': replay_compression(Path(tmp))}, indent=1))

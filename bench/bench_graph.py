@@ -122,8 +122,8 @@ if depth:
     qos.IMU_DEPTH = int(depth)
     qos.PROFILE_SPECS['imu']['depth'] = int(depth)
 module = sys.argv.pop(1)
-if module == 'cp_estimator.estimator_node':
-    import cp_estimator.estimator_node as m
+if module == 'cp_estimator.nodes.estimator':
+    import cp_estimator.nodes.estimator as m
     if os.environ.get('CP_BENCH_EXECUTOR') == 'single':
         from rclpy.executors import SingleThreadedExecutor
         m.make_executor = lambda: SingleThreadedExecutor()
@@ -284,14 +284,14 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
         report_jsonl = os.path.join(rundir, 'reports.jsonl')
         variant = bool(est_env) or bool(all_env)
         procs['estimator'] = Proc(
-            node_cmd('cp_estimator', 'estimator', 'cp_estimator.estimator_node', variant,
+            node_cmd('cp_estimator', 'estimator', 'cp_estimator.nodes.estimator', variant,
                      '--ros-args', '-p', f'report_jsonl:={report_jsonl}', *est_params),
             {**env, **(est_env or {})}, rundir, 'estimator')
         if recorder:
             rec_args = ('--ros-args', '-p', f'output_dir:={rundir}', '-p', 'bag_name:=bag')
             procs['recorder'] = Proc(
                 [sys.executable, recorder_script, *rec_args] if recorder_script else
-                node_cmd('cp_estimator', 'recorder', 'cp_estimator.recorder_node',
+                node_cmd('cp_estimator', 'recorder', 'cp_estimator.nodes.recorder',
                          bool(all_env), *rec_args), env, rundir, 'recorder')
         sampler = CpuSampler({n: procs[n].pid for n in ('estimator', 'recorder')
                               if n in procs})
@@ -302,7 +302,7 @@ def graph_run(workdir, tag, rtf=1.0, speed=1.0, approach=0.5, runout=1.0, record
                   '-p', f'approach_m:={float(approach)}', '-p', f'runout_m:={float(runout)}',
                   '-p', f'min_subscribers:={2 if recorder else 1}',
                   '-p', 'wait_for_subscribers_s:=60.0', *sim_params]
-        procs['sim'] = Proc(node_cmd('cp_sim', 'bridge_pass', 'cp_sim.bridge_pass_node',
+        procs['sim'] = Proc(node_cmd('cp_sim', 'bridge_pass', 'cp_sim.bridge_pass.node',
                                      bool(all_env), '--ros-args', *params),
                             {**env, **(sim_env or {})}, rundir, 'sim')
         try:
@@ -417,7 +417,7 @@ def spread(values):
 
 def replay_throughput(bag, sim_s, repeats=3) -> dict:
     from cp_estimator.estimator_config import build_configs
-    from cp_estimator.replay import replay_bag
+    from cp_estimator.commands.replay import replay_bag
     config = build_configs({})
     walls, f_cp = [], None
     for _ in range(repeats):

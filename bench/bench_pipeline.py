@@ -55,11 +55,11 @@ def _median_ms(fn, repeats):
 
 def stage_times(t, body, axle, repeats=REPEATS):
     """Median ms of each step of process_crossing (default config)."""
-    from cp_estimator.cp_response import cp_from_derivatives
-    from cp_estimator.derivatives import DerivativeConfig, band_limited_derivatives
-    from cp_estimator.discontinuities import remove_discontinuities
-    from cp_estimator.pipeline import PipelineConfig
-    from cp_estimator.spectrum import identify_frequency
+    from cp_estimator.crossing.cp_response import cp_from_derivatives
+    from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
+    from cp_estimator.signal.discontinuities import remove_discontinuities
+    from cp_estimator.crossing.pipeline import PipelineConfig
+    from cp_estimator.signal.spectrum import identify_frequency
 
     cfg = PipelineConfig()
     fs = 1.0 / float(np.median(np.diff(t)))
@@ -94,7 +94,7 @@ def stage_times(t, body, axle, repeats=REPEATS):
 
 
 def run(repeats=REPEATS):
-    from cp_estimator.pipeline import PipelineConfig, process_crossing
+    from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
 
     t, body, axle = make_crossing()
     out = {"n_samples": int(t.size), "duration_s": DURATION_S, "fs_hz": FS_HZ, "repeats": repeats}

@@ -35,7 +35,7 @@ STREAMS = ('/vehicle/body/imu', '/vehicle/axle/imu', '/vehicle/position')
 def node_cmd(src, executable, *args):
     if src is None:
         return ros2_run_cmd('cp_sim', executable, *args)
-    mod = {'bridge_pass': 'cp_sim.bridge_pass_node', 'pass_listener': 'cp_sim.pass_listener'}
+    mod = {'bridge_pass': 'cp_sim.bridge_pass.node', 'pass_listener': 'cp_sim.bridge_pass.listener'}
     path = os.pathsep.join(os.path.join(src, p) for p in ('cp_msgs_py', 'cp_sim', 'cp_estimator'))
     return [sys.executable, '-m', mod[executable], *args], {'PYTHONPATH': path}
 

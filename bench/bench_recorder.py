@@ -57,7 +57,7 @@ def publish(argv) -> int:
         specs.append(topics.vehicle_spec('position', a.vehicle))
     body_topic, axle_topic, pos_topic = (topics.vehicle_topic(s, a.vehicle)
                                          for s in ('body', 'axle', 'position'))
-    from cp_estimator.recorder_node import message_class
+    from cp_estimator.nodes.recorder import message_class
     pubs = {s.name: node.create_publisher(message_class(s.type_name), s.name,
                                           qos.profile_for(s)) for s in specs}
     if not a.no_modes:
@@ -171,7 +171,7 @@ def run_once(rate: float, duration: float, workdir: str, name: str, params=(),
 def _replay_s(bag: str, repeats: int = 3) -> float:
     """Best wall time of replay_bag over a bag (in-process: the reading + segmentation)."""
     from cp_estimator.estimator_config import build_configs
-    from cp_estimator.replay import replay_bag
+    from cp_estimator.commands.replay import replay_bag
     config = build_configs({})
     best = float('inf')
     for _ in range(repeats):

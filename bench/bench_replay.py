@@ -35,9 +35,9 @@ for pkg in ("cp_msgs_py", "cp_estimator"):
     sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", pkg))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 
-from cp_estimator.bag_io import crc_writer_class  # noqa: E402
+from cp_estimator.bags.reader import crc_writer_class  # noqa: E402
 from cp_estimator.estimator_config import build_configs  # noqa: E402
-from cp_estimator.replay import replay_bag  # noqa: E402
+from cp_estimator.commands.replay import replay_bag  # noqa: E402
 from cp_msgs_py import bag as cp_bag  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402
 
@@ -94,9 +94,9 @@ def synthesise_bag(path: str, speed_mps: float = SPEED_MPS, seed: int = 0) -> di
 def per_message_replay(path, config):
     """The per-message loop replay_bag ran before the columnar path (Bag.messages, one
     imu_stamp_z and one add_imu per IMU message), for comparison."""
-    from cp_estimator.bag_io import open_bag
-    from cp_estimator.crossing_analysis import BaselineTracker, analyse_segment
-    from cp_estimator.segmentation import CrossingSegmenter
+    from cp_estimator.bags.reader import open_bag
+    from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
+    from cp_estimator.crossing.segmentation import CrossingSegmenter
     from cp_msgs_py.imu import imu_stamp_z
     from cp_msgs_py.position import parse_position
     segmenter = CrossingSegmenter(config.segmenter)

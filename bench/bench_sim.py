@@ -4,7 +4,7 @@
 Every figure is a median over repetitions (2 shared cores: single runs are noise), and the
 slow figures are measured interleaved with their yardstick so a load change hits both.
 
-(a) ``first_call`` (fresh process): ``import cp_sim.vbi`` (numpy, scipy, numba), the first
+(a) ``first_call`` (fresh process): ``import cp_sim.model.vbi`` (numpy, scipy, numba), the first
     ``simulate`` of the default crossing (numba's on-disk cache load + modal analysis +
     road/envelope + integration), then a second one of the same scenario;
 (b) ``single``: one default crossing (2 m/s, class-A road, 0.8 m rigid disk, 10 modes,
@@ -13,7 +13,7 @@ slow figures are measured interleaved with their yardstick so a load change hits
     does for a scenario it has never seen; ``warm``: the same scenario again (caches hit);
     ``stages_cold_s``: where the cold call spends its time;
 (c) ``dense_yardstick``: the independent plain dense coupled Newmark solver
-    (``cp_sim.dense_reference.simulate_dense``: full FE DOFs, assemble + ``np.linalg.solve``
+    (``cp_sim.model.dense_reference.simulate_dense``: full FE DOFs, assemble + ``np.linalg.solve``
     every step). It is slow, so it runs a 3 001-step crossing of the same bridge, vehicle,
     road and wheel (10 m/s, no approach / run-out; its cost per step does not depend on the
     speed), all in; its steps/s × the default crossing's 30 001 steps = its time for the
@@ -47,7 +47,7 @@ FIRST_CALL = r"""
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
 t0 = time.perf_counter()
-from cp_sim import vbi
+from cp_sim.model import vbi
 t1 = time.perf_counter()
 vbi.simulate(vbi.Scenario())
 t2 = time.perf_counter()
@@ -130,11 +130,11 @@ def main(argv=None):
              for _ in range(3 if args.quick else 5)]
 
     import numpy as np
-    from cp_sim import vbi
-    from cp_sim.damage import Crack
-    from cp_sim.dense_reference import simulate_dense
-    from cp_sim.vehicle import HalfCar
-    from cp_sim.wheel import Wheel
+    from cp_sim.model import vbi
+    from cp_sim.model.damage import Crack
+    from cp_sim.model.dense_reference import simulate_dense
+    from cp_sim.model.vehicle import HalfCar
+    from cp_sim.model.wheel import Wheel
 
     sc = vbi.Scenario()
     dense_sc = vbi.Scenario(speed_mps=10.0, approach_m=0.0, runout_m=0.0)
@@ -226,7 +226,7 @@ def main(argv=None):
                    "warm_steps_per_s": round(n_single / statistics.median(warm)),
                    "loop_only_steps_per_s": round(n_single / loop_single),
                    "stages_cold_s": stage_medians(stages)},
-        "dense_yardstick": {"solver": "cp_sim.dense_reference.simulate_dense",
+        "dense_yardstick": {"solver": "cp_sim.model.dense_reference.simulate_dense",
                             "measured_on_steps": d.t_s.size, "steps_per_s": round(dense_med),
                             "default_crossing_s_scaled": round(dense_s_default, 3),
                             "ratio_dense_over_simulate_cold": round(dense_s_default / statistics.median(cold), 1),

@@ -5,17 +5,17 @@ Prints JSON:
                   module (the console scripts' modules and the pipeline), and
                   process_s, the wall time of that whole fresh process
                   (interpreter + site + import);
-  first_crossing_s  fresh process: import cp_estimator.replay, then one
+  first_crossing_s  fresh process: import cp_estimator.commands.replay, then one
                   process_crossing on 15 s at 2 kHz: what a replay pays before its
                   first report, lazy imports included;
   heavy           which of scipy / matplotlib / yaml / rosbags / rclpy / numba each
                   import leaves loaded;
-  dominant        the largest direct imports of cp_estimator.replay
+  dominant        the largest direct imports of cp_estimator.commands.replay
                   (``python -X importtime``, cumulative µs);
   process_crossing  bench_pipeline.run() in a fresh process: medians and per stage.
   entry_s         (the built workspace only) how a user starts a replay, ``--help`` so that
                   no bag is read: the console script itself and ``ros2 run cp_estimator
-                  replay``, against ``import cp_estimator.replay``; the differences are the
+                  replay``, against ``import cp_estimator.commands.replay``; the differences are the
                   script's entry-point lookup (``importlib.metadata``) and the ``ros2``
                   launcher (its own interpreter, then exec).
 
@@ -39,8 +39,8 @@ import numpy as np
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 PACKAGES = ("cp_estimator", "cp_msgs_py", "cp_sim")
-MODULES = ("cp_estimator.replay", "cp_estimator.estimator_node", "cp_estimator.recorder_node",
-           "cp_estimator.pipeline", "cp_sim.bridge_pass_node")
+MODULES = ("cp_estimator.commands.replay", "cp_estimator.nodes.estimator", "cp_estimator.nodes.recorder",
+           "cp_estimator.crossing.pipeline", "cp_sim.bridge_pass.node")
 HEAVY = ("scipy", "matplotlib", "yaml", "rosbags", "rclpy", "numba")
 
 _IMPORT_PROBE = """
@@ -56,8 +56,8 @@ _FIRST_CROSSING_PROBE = """
 import json, sys, time
 t0 = time.perf_counter()
 sys.path.insert(0, {bench!r})
-import cp_estimator.replay  # what the replay entry point imports
-from cp_estimator.pipeline import process_crossing
+import cp_estimator.commands.replay  # what the replay entry point imports
+from cp_estimator.crossing.pipeline import process_crossing
 t1 = time.perf_counter()
 import bench_pipeline
 t, body, axle = bench_pipeline.make_crossing()
@@ -92,7 +92,7 @@ def _run_json(code: str, env: dict) -> tuple[dict, float]:
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def _dominant(env: dict, mod: str = "cp_estimator.replay", top: int = 8) -> list:
+def _dominant(env: dict, mod: str = "cp_estimator.commands.replay", top: int = 8) -> list:
     """Largest direct children of ``mod`` (and of the interpreter start) by cumulative µs."""
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {mod}"], env=env,
                          capture_output=True, text=True)
@@ -125,7 +125,7 @@ def _entry_points(repeats: int) -> dict | None:
     if found.returncode != 0 or not os.access(script, os.X_OK):
         return None
     commands = {"(python -c pass)": [sys.executable, "-c", "pass"],
-                "import cp_estimator.replay": [sys.executable, "-c", "import cp_estimator.replay"],
+                "import cp_estimator.commands.replay": [sys.executable, "-c", "import cp_estimator.commands.replay"],
                 "console script --help": [script, "--help"],
                 "ros2 run cp_estimator replay --help": [ros2, "run", "cp_estimator", "replay", "--help"]}
     walls = {k: [] for k in commands}
@@ -136,7 +136,7 @@ def _entry_points(repeats: int) -> dict | None:
             walls[name].append(time.perf_counter() - t0)
     med = {k: round(float(np.median(v)), 4) for k, v in walls.items()}
     med["entry_point_lookup_and_argparse"] = round(
-        med["console script --help"] - med["import cp_estimator.replay"], 4)
+        med["console script --help"] - med["import cp_estimator.commands.replay"], 4)
     med["ros2_launcher"] = round(med["ros2 run cp_estimator replay --help"] - med["console script --help"], 4)
     return med
 

@@ -32,7 +32,7 @@ def run(src, out):
     env = dict(os.environ, PYTHONPATH=path + os.pathsep + os.environ.get('PYTHONPATH', ''))
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
-    subprocess.run([sys.executable, '-m', 'cp_sim.study', '--out', out, '--quiet'], env=env,
+    subprocess.run([sys.executable, '-m', 'cp_sim.study.run', '--out', out, '--quiet'], env=env,
                    check=True, stdout=subprocess.DEVNULL)
     wall = time.monotonic() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -10,7 +10,7 @@ bridge (10 m approach + 5 m run-out = 30 s, 60001 samples per IMU topic):
 2. real-time factors 1, 2, 3, 5, 8, 13, ... until something is lost or the publisher
    cannot keep the pace: the highest lossless factor.
 
-Subscribers: ``listener`` = cp_sim.pass_listener (raw CDR + EventsExecutor, the pattern
+Subscribers: ``listener`` = cp_sim.bridge_pass.listener (raw CDR + EventsExecutor, the pattern
 the contract recommends); ``plain`` = the textbook rclpy subscriber (SingleThreadedExecutor,
 deserialised Imu messages), i.e. what a straightforward node takes. Prints one JSON object.
 """

@@ -2,7 +2,7 @@
 
 Prints JSON: NRMSE of the first and second derivative vs the analytic truth,
 for each scheme and cut-off, with 2 % white noise (mean of 3 seeds).
-The table in cp_estimator/derivatives.py comes from this script.
+The table in cp_estimator/signal/derivatives.py comes from this script.
 """
 import json
 import os
@@ -11,7 +11,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "ros2_ws", "src", "cp_estimator"))
-from cp_estimator.derivatives import DerivativeConfig, band_limited_derivatives  # noqa: E402
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives  # noqa: E402
 
 FS_HZ = 2000.0
 T_S = 15.0

@@ -6,7 +6,7 @@
 * :func:`assert_clean_error` - non-zero exit, no traceback, one line on stderr naming
   the parameter and its value.
 * :func:`crossing_events` / :func:`write_bag` - synthetic drives from the simulator
-  (``cp_sim.vbi``): one good crossing per call, optionally with one fault (NaN, Inf,
+  (``cp_sim.model.vbi``): one good crossing per call, optionally with one fault (NaN, Inf,
   stamps out of order or duplicated, a stream missing, a gap, the position stopping or
   going back, another bridge id) and written as a rosbag2 MCAP bag with CRCs.
 * ``python tests/fault_helpers.py play BAG [--rate-factor F]`` - a paced publisher of a
@@ -119,7 +119,7 @@ def assert_clean_error(res, *needles, one_line=True):
 
 @functools.lru_cache(maxsize=None)
 def _simulated(speed, seed):
-    from cp_sim.vbi import Scenario, simulate
+    from cp_sim.model.vbi import Scenario, simulate
     c = simulate(Scenario(speed_mps=speed, road=None, approach_m=APPROACH_M, runout_m=RUNOUT_M,
                           noise_ratio=0.02, noise_seed=seed))
     return c.x_m.copy(), c.body_acc_meas_mps2.copy(), c.axle_acc_meas_mps2.copy()
@@ -208,7 +208,7 @@ def write_bag(path, events, topics_wanted=None, wrong_type=None):
     ``topics_wanted`` restricts the topics; ``wrong_type`` = a topic whose messages are
     written as std_msgs/msg/Float64 instead.
     """
-    from cp_estimator import bag_io
+    from cp_estimator.bags import reader as bag_io
     from cp_msgs_py import bag as cp_bag
     from rosbags.rosbag2 import StoragePlugin
     store = cp_bag.typestore()
@@ -275,8 +275,8 @@ def play(argv) -> int:
     a = ap.parse_args(argv)
     import rclpy
     from rclpy.duration import Duration
-    from cp_estimator import bag_io
-    from cp_estimator.recorder_node import message_class
+    from cp_estimator.bags import reader as bag_io
+    from cp_estimator.nodes.recorder import message_class
     from cp_msgs_py import qos
     with bag_io.open_bag(a.bag) as bag:
         msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages(

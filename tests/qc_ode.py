@@ -7,7 +7,7 @@ integrated with scipy.signal.lsim (exact for a linearly interpolated input).
 import numpy as np
 from scipy import signal
 
-from cp_estimator.cp_response import QuarterCar
+from cp_estimator.crossing.cp_response import QuarterCar
 
 
 def sines(t, freqs_hz, acc_amp_mps2, seed=0):

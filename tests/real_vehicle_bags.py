@@ -1,6 +1,6 @@
 """Bags as a real vehicle's recorder would write them, from an independent writer and model.
 
-The model: cp_sim.vbi.simulate of the paper's quarter car at 2 m/s on a smooth road (no noise in
+The model: cp_sim.model.vbi.simulate of the paper's quarter car at 2 m/s on a smooth road (no noise in
 the simulation); the IMU signals are then taken as continuous (cubic spline through the 2 kHz
 simulation) and sampled as two separate devices would: their own rate, stamp jitter, a clock
 offset, lost messages, a gap, a tilted mount (the specific-force vector rotated into the sensor
@@ -28,7 +28,7 @@ ANCHOR = (48.137, 11.575)                 # the entry joint; the bridge runs eas
 def truth(speed=SPEED, rear_delay_s=None):
     """The simulated crossing and splines of its true body/axle accelerations (no gravity)."""
     from scipy.interpolate import CubicSpline
-    from cp_sim.vbi import Scenario, simulate
+    from cp_sim.model.vbi import Scenario, simulate
     sc = Scenario(speed_mps=speed, road=None, noise_ratio=0.0, fs_hz=2000.0, approach_m=12.0,
                   runout_m=12.0)
     c = simulate(sc)
@@ -160,7 +160,7 @@ def write_bag(path, *, body_rate=2000.0, axle_rate=2000.0, jitter_s=0.0, axle_of
 def true_cp_rms(crossing, estimate, config):
     """RMS of the true CP acceleration over the estimate's window, band-limited the way the
     pipeline band-limits (offset removal + the derivative low-pass)."""
-    from cp_estimator.derivatives import low_pass, remove_offset
+    from cp_estimator.signal.derivatives import low_pass, remove_offset
     fs = estimate.fs_hz
     t_est = estimate.t_s            # s from the entry
     t_entry = 12.0 / SPEED
@@ -187,7 +187,7 @@ def play(argv) -> int:
     a = ap.parse_args(argv)
     import rclpy
     from rclpy.duration import Duration
-    from cp_estimator import bag_io
+    from cp_estimator.bags import reader as bag_io
     from cp_msgs_py import qos, topics
     with bag_io.open_bag(a.bag, required=()) as bag:
         names = [t for t in bag.topics if topics.parse_vehicle_topic(t)]

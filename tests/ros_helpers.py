@@ -30,8 +30,8 @@ SRC = os.path.join(ROOT, 'ros2_ws', 'src')
 _DOMAIN_ID = None
 
 # executable -> module, for the python -m fallback
-MODULES = {('cp_sim', 'bridge_pass'): 'cp_sim.bridge_pass_node',
-           ('cp_sim', 'pass_listener'): 'cp_sim.pass_listener'}
+MODULES = {('cp_sim', 'bridge_pass'): 'cp_sim.bridge_pass.node',
+           ('cp_sim', 'pass_listener'): 'cp_sim.bridge_pass.listener'}
 
 
 def session_domain_id() -> int:

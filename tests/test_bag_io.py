@@ -14,8 +14,8 @@ import pytest
 pytest.importorskip('rosbags')
 pytest.importorskip('mcap')
 
-from cp_estimator import bag_io  # noqa: E402
-from cp_estimator.bag_io import (BagCorruptError, BagNotFoundError,  # noqa: E402
+from cp_estimator.bags import reader as bag_io  # noqa: E402
+from cp_estimator.bags.reader import (BagCorruptError, BagNotFoundError,  # noqa: E402
                                  MissingTopicsError, NotABagError, TopicTypeError, open_bag)
 from cp_msgs_py import bag as cp_bag  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402

@@ -19,7 +19,7 @@ from ros_helpers import ProcGroup  # noqa: E402
 from test_recorder import start_publisher, start_recorder  # noqa: E402
 
 pytest.importorskip('rclpy')
-from cp_estimator import bag_io  # noqa: E402
+from cp_estimator.bags import reader as bag_io  # noqa: E402
 from cp_msgs_py import imu, topics  # noqa: E402
 
 IMU_TOPICS = (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from cp_estimator.band_filters import zero_phase_butter
+from cp_estimator.signal.filters import zero_phase_butter
 
 
 def scipy_reference(x, fs, band, order=4, axis=-1):

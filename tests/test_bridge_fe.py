@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from cp_sim import bridge_fe as fe
-from cp_sim.bridge_fe import BridgeParams
+from cp_sim.model import bridge_fe as fe
+from cp_sim.model.bridge_fe import BridgeParams
 
 B = BridgeParams()
 

@@ -108,7 +108,7 @@ def test_help_lists_the_parameters(tmp_path):
 
 def test_params_yaml_matches_the_declared_parameters():
     yaml = pytest.importorskip('yaml')
-    from cp_sim.bridge_pass_node import PARAMS
+    from cp_sim.bridge_pass.node import PARAMS
     path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                         'ros2_ws', 'src', 'cp_sim', 'config', 'bridge_pass.yaml')
     with open(path) as f:
@@ -119,18 +119,18 @@ def test_params_yaml_matches_the_declared_parameters():
 
 
 def test_params_yaml_is_generated_from_the_table():
-    from cp_sim.bridge_pass_config import default_params_yaml
+    from cp_sim.bridge_pass.config import default_params_yaml
     path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                         'ros2_ws', 'src', 'cp_sim', 'config', 'bridge_pass.yaml')
     with open(path) as f:
         assert f.read() == default_params_yaml(), (
-            'regenerate: python -m cp_sim.bridge_pass_config > config/bridge_pass.yaml')
+            'regenerate: python -m cp_sim.bridge_pass.config > config/bridge_pass.yaml')
 
 
 # --- the table's cross-parameter rules (no processes) ------------------------------------
 
 def test_per_imu_lists_and_pass_lists():
-    from cp_sim.bridge_pass_config import per_imu, validate
+    from cp_sim.bridge_pass.config import per_imu, validate
     cfg = validate({'imu_rate_hz': [500.0, 1000.0], 'imu_drop_probability': [0.0, 0.1, 0.2, 0.3],
                     'speed_range_mps': [2.0, 8.0], 'n_passes': 5,
                     'crack_depths': [0.0, 0.0, 0.2, 0.3, 0.4]})
@@ -251,8 +251,8 @@ def test_imperfections_reach_the_subscriber(tmp_path):
 
 
 def test_default_plan_is_the_contract_grid_and_pitch_zero_keeps_z_only():
-    from cp_sim import bridge_pass_sim as sim
-    from cp_sim.bridge_pass_config import validate
+    from cp_sim.bridge_pass import sim
+    from cp_sim.bridge_pass.config import validate
     n = 101
     t = np.arange(n) / topics.SAMPLE_RATE_HZ
     acc = np.sin(t * 40.0)
@@ -280,7 +280,7 @@ def test_ctrl_c_under_a_publish_is_an_interruption_not_an_error(monkeypatch, cap
     delivered. That is the user's interruption (exit 130), not a failure with an error line.
     The same exception while the context is alive stays an error (exit 1)."""
     import rclpy
-    from cp_sim import bridge_pass_node
+    from cp_sim.bridge_pass import node as bridge_pass_node
 
     class Interrupted:
         def __init__(self):

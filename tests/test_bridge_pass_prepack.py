@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 from cp_msgs_py import imu, navsat, position, topics  # noqa: E402
-from cp_sim import bridge_pass_node as node  # noqa: E402
+from cp_sim.bridge_pass import node  # noqa: E402
 
 
 def _kinds(n, rng):

@@ -4,8 +4,10 @@ import dataclasses
 
 import numpy as np
 
-from cp_sim import vbi, wheel
-from cp_sim.road import RoadParams, generate_profile
+from cp_sim.model import vbi
+
+from cp_sim.model import wheel
+from cp_sim.model.road import RoadParams, generate_profile
 
 
 def test_envelope_contact_compiled_equals_numpy():

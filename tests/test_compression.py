@@ -24,10 +24,12 @@ pytest.importorskip('mcap')
 
 from test_replay_fast import recorder_bag  # noqa: E402
 
-from cp_estimator import bag_io, bag_repair  # noqa: E402
-from cp_estimator.bag_writer import COMPRESSIONS, writer_class  # noqa: E402
+from cp_estimator.bags import reader as bag_io
+
+from cp_estimator.bags import repair as bag_repair  # noqa: E402
+from cp_estimator.bags.writer import COMPRESSIONS, writer_class  # noqa: E402
 from cp_estimator.estimator_config import build_configs  # noqa: E402
-from cp_estimator.replay import replay_bag, report_json  # noqa: E402
+from cp_estimator.commands.replay import replay_bag, report_json  # noqa: E402
 from cp_msgs_py import bag as cp_bag  # noqa: E402
 from cp_msgs_py import topics  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""The estimation core against the VBI simulator's truth (cp_sim.vbi).
+"""The estimation core against the VBI simulator's truth (cp_sim.model.vbi).
 
 Numbers measured with the default PipelineConfig (2 m/s, 15 m bridge, on-bridge
 samples only, 15001 samples, resolution 1/T = 0.133 Hz):
@@ -16,14 +16,14 @@ samples only, 15001 samples, resolution 1/T = 0.133 Hz):
 import numpy as np
 import pytest
 
-vbi = pytest.importorskip("cp_sim.vbi")
-from cp_sim.bridge_fe import BridgeParams  # noqa: E402
-from cp_sim.vehicle import SprungMass  # noqa: E402
+vbi = pytest.importorskip("cp_sim.model.vbi")
+from cp_sim.model.bridge_fe import BridgeParams  # noqa: E402
+from cp_sim.model.vehicle import SprungMass  # noqa: E402
 from qc_ode import detrend  # noqa: E402
 
-from cp_estimator.cp_response import QuarterCar  # noqa: E402
-from cp_estimator.derivatives import low_pass  # noqa: E402
-from cp_estimator.pipeline import PipelineConfig, process_crossing  # noqa: E402
+from cp_estimator.crossing.cp_response import QuarterCar  # noqa: E402
+from cp_estimator.signal.derivatives import low_pass  # noqa: E402
+from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing  # noqa: E402
 
 G = 9.80665
 

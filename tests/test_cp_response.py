@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from qc_ode import detrend, quarter_car_response, quarter_car_steady_x0, sines, sprung_mass_response
 
-from cp_estimator.cp_response import QuarterCar, cp_eq5, cp_eq6, cp_from_derivatives, cp_summed
-from cp_estimator.derivatives import DerivativeConfig, band_limited_derivatives, low_pass
+from cp_estimator.crossing.cp_response import QuarterCar, cp_eq5, cp_eq6, cp_from_derivatives, cp_summed
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives, low_pass
 
 FS = 2000.0
 T = np.arange(int(15 * FS)) / FS

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import interpolate, linalg
 
-from cp_estimator.cubic_spline import CubicSpline, solve_tridiagonal
+from cp_estimator.signal.cubic_spline import CubicSpline, solve_tridiagonal
 
 # |ours - scipy| / (max|y| + |scipy|) on the grids below: measured <= 8e-16 (far outside, an
 # extrapolated end cubic reaches 1e9); 1e-13 leaves room for other BLAS / numpy builds and

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from cp_sim import bridge_fe as fe
-from cp_sim.bridge_fe import BridgeParams
-from cp_sim.damage import Crack, flexural_rigidity_n_m2, kink_points_m
+from cp_sim.model import bridge_fe as fe
+from cp_sim.model.bridge_fe import BridgeParams
+from cp_sim.model.damage import Crack, flexural_rigidity_n_m2, kink_points_m
 
 B = BridgeParams()
 F0 = fe.natural_frequencies_hz(B, n_modes=1)[0]

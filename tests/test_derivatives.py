@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cp_estimator.derivatives import DerivativeConfig, band_limited_derivatives, low_pass, remove_offset
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives, low_pass, remove_offset
 
 FS = 2000.0
 T = np.arange(int(10 * FS)) / FS
@@ -99,7 +99,7 @@ def _scipy_reference(x, fs, config):
     """The previous implementation: scipy detrend + polyfit end padding + sosfiltfilt."""
     from scipy import signal
 
-    from cp_estimator.derivatives import _pad
+    from cp_estimator.signal.derivatives import _pad
 
     x0 = signal.detrend(x, type=config.detrend)
     sos = signal.butter(config.filter_order, config.cutoff_hz, btype="low", fs=fs, output="sos")
@@ -140,7 +140,7 @@ def test_zero_phase_filter_equals_sosfiltfilt_both_code_paths(n):
     # n < 4·len(h): two passes; longer: one FFT pair + end correction
     from scipy import signal
 
-    from cp_estimator.derivatives import _butter_impulse, _zero_phase
+    from cp_estimator.signal.derivatives import _butter_impulse, _zero_phase
 
     rng = np.random.default_rng(n)
     x = np.cumsum(rng.standard_normal(n)) * 0.01 + rng.standard_normal(n) + 5.0
@@ -173,7 +173,7 @@ def test_default_analysis_does_not_import_scipy():
 
     code = (
         "import sys, numpy as np\n"
-        "from cp_estimator.pipeline import process_crossing\n"
+        "from cp_estimator.crossing.pipeline import process_crossing\n"
         "t = np.arange(6000) / 2000.0\n"
         "x = 9.81 + np.sin(2 * np.pi * 5.66 * t) + 0.01 * np.sin(2 * np.pi * 300 * t)\n"
         "r = process_crossing(t, 0.5 * x, x, 2.0)\n"
@@ -187,7 +187,7 @@ def test_default_analysis_does_not_import_scipy():
 def test_end_fit_matrices_are_numpy_polynomials_to_the_bit():
     """The end padding's Vandermonde matrices come from np.vander (no numpy.polynomial import);
     they must be polyvander's exactly, and the fit matrix must solve polyfit's problem."""
-    from cp_estimator.derivatives import _end_fit_matrices
+    from cp_estimator.signal.derivatives import _end_fit_matrices
     n_fit, n_pad, degree = 400, 1333, 3
     fit, v_res, v_ext = _end_fit_matrices(n_fit, n_pad, degree)
     pv = np.polynomial.polynomial.polyvander

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cp_estimator.discontinuities import remove_discontinuities
+from cp_estimator.signal.discontinuities import remove_discontinuities
 
 FS = 2000.0
 T = np.arange(int(5 * FS)) / FS

@@ -153,7 +153,7 @@ def _replay_json(bag, *args):
 
 
 def _chunks(mcap):
-    from cp_estimator import bag_io
+    from cp_estimator.bags import reader as bag_io
     scan = bag_io.McapScan(bag_io.Path(mcap), full_scan=True)
     out = [(c.offset, c.start, c.end) for c in scan.chunks]
     scan.close()
@@ -358,7 +358,7 @@ def test_no_unsafe_deserialisation_in_the_sources():
 
 def _segmenter():
     from cp_estimator.estimator_config import build_configs
-    from cp_estimator.segmentation import CrossingSegmenter
+    from cp_estimator.crossing.segmentation import CrossingSegmenter
     config = build_configs({})
     return CrossingSegmenter(config.segmenter), config
 
@@ -398,7 +398,7 @@ def test_memory_bounded_over_an_hour_off_the_bridge():
 
 def test_memory_bounded_over_hundreds_of_crossings():
     import tracemalloc
-    from cp_estimator.crossing_analysis import BaselineTracker, analyse_segment
+    from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
     seg, config = _segmenter()
     baseline = BaselineTracker(config.baseline_crossings)
     x, body, axle = fh._simulated(20.0, 0)  # 0.75 s on the bridge, back to back
@@ -474,7 +474,7 @@ def test_memory_bounded_when_the_position_stream_dies_on_the_bridge():
 
 def test_good_crossing_with_the_position_stream_lagging_the_imu():
     """The same good crossing, position messages delivered 1.5 s (stamps) after the IMU."""
-    from cp_estimator.crossing_analysis import analyse_segment
+    from cp_estimator.crossing.analysis import analyse_segment
     seg, config = _segmenter()
     events, _ = fh.drive([(fh.GOOD_SPEED, None)] * 2)
     lag = int(1.5e9)

@@ -182,7 +182,7 @@ def test_recorder_stopped_mid_stream_writes_a_complete_bag(tmp_path, sig):
     """test_recorder stops the recorder after the publisher is done; here the signal
     arrives while 4.2k msg/s are coming in: the bag must still be complete and exact."""
     from ruamel.yaml import YAML
-    from cp_estimator import bag_io
+    from cp_estimator.bags import reader as bag_io
     from cp_msgs_py import imu, topics
     from test_recorder import start_publisher, start_recorder
     with ProcGroup(tmp_path) as group:

@@ -25,9 +25,9 @@ from ros_helpers import ProcGroup  # noqa: E402
 from test_compression import write_drive  # noqa: E402
 from test_replay_fast import recorder_bag  # noqa: E402
 
-from cp_estimator import fleet  # noqa: E402
+from cp_estimator.commands import fleet  # noqa: E402
 from cp_estimator.estimator_config import build_configs  # noqa: E402
-from cp_estimator.replay import replay_bag  # noqa: E402
+from cp_estimator.commands.replay import replay_bag  # noqa: E402
 
 T_DRIVE_S = 60  # s between the drives' clocks, so t_exit orders them
 

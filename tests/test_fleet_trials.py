@@ -1,9 +1,9 @@
-"""Fleet trial harness (cp_sim.fleet_trials): a tiny trial end to end (~10 s)."""
+"""Fleet trial harness (cp_sim.study.fleet_trials): a tiny trial end to end (~10 s)."""
 import json
 
 import pytest
 
-from cp_sim.fleet_trials import FleetTrialConfig, run_trial, summarise
+from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial, summarise
 
 
 def test_tiny_two_axle_trial_runs_and_summarises():

@@ -1,4 +1,4 @@
-"""Fusion over crossings (cp_estimator.fusion): CI coverage, alarm, state round trip.
+"""Fusion over crossings (cp_estimator.fusion.fleet_fusion): CI coverage, alarm, state round trip.
 
 Synthetic two-axle crossings (fast): road h''(x) (the same for every pass) 25–100× the
 bridge, a bridge φ(x)·q(t) ringing at f1 with a random phase and amplitude, white noise.
@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from cp_estimator.fusion import (BridgeFusion, CrossingEvidence, FleetFusion, FusionConfig, pooled_peak)
+from cp_estimator.fusion.fleet_fusion import (BridgeFusion, CrossingEvidence, FleetFusion, FusionConfig, pooled_peak)
 
 FS = 1000.0
 L = 15.0

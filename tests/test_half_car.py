@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from cp_sim.bridge_fe import BridgeParams
-from cp_sim.damage import Crack
-from cp_sim.dense_reference import simulate_dense
-from cp_sim.vbi import Scenario, simulate, simulate_batch
-from cp_sim.vehicle import HalfCar, QuarterCar
+from cp_sim.model.bridge_fe import BridgeParams
+from cp_sim.model.damage import Crack
+from cp_sim.model.dense_reference import simulate_dense
+from cp_sim.model.vbi import Scenario, simulate, simulate_batch
+from cp_sim.model.vehicle import HalfCar, QuarterCar
 
 from qc_ode import detrend
 
@@ -140,9 +140,9 @@ def smooth_pair():
 @pytest.mark.parametrize("which", [0, 1])
 @pytest.mark.parametrize("axle", ["front", "rear"])
 def test_eq5_per_axle_recovers_true_cp(smooth_pair, which, axle):
-    from cp_estimator.cp_response import QuarterCar as EstQC
-    from cp_estimator.derivatives import low_pass
-    from cp_estimator.pipeline import PipelineConfig, process_crossing
+    from cp_estimator.crossing.cp_response import QuarterCar as EstQC
+    from cp_estimator.signal.derivatives import low_pass
+    from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
 
     c = smooth_pair[which]
     pre = "rear_" if axle == "rear" else ""

@@ -1,4 +1,4 @@
-"""Ingest of one IMU stream onto the analysis grid (cp_estimator.ingest, segmentation): gaps
+"""Ingest of one IMU stream onto the analysis grid (cp_estimator.crossing.ingest, segmentation): gaps
 counted and bridged, anti-aliasing when decimating, gravity direction and projection, clock
 offsets, the GNSS fix tracker and the parameters of all this."""
 import math
@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from cp_estimator import ingest
+from cp_estimator.crossing import ingest
 from cp_estimator.estimator_config import build_configs
-from cp_estimator.gnss import FixTracker, parse_registry, robust_line_fit
-from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig
+from cp_estimator.crossing.gnss import FixTracker, parse_registry, robust_line_fit
+from cp_estimator.crossing.segmentation import CrossingSegmenter, SegmenterConfig
 from cp_msgs_py.geo import from_local_m
 
 NS = 1_000_000_000

@@ -1,4 +1,4 @@
-"""Mode-1 output-error profile driven by the tyre force (cp_estimator.modal_fit), synthetic.
+"""Mode-1 output-error profile driven by the tyre force (cp_estimator.fusion.modal_fit), synthetic.
 
 The synthetic bridge is integrated at 2 kHz with scipy's ODE-exact lsim (not the
 module's own bilinear filter), so the test checks the physics model, not the code
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from cp_estimator.derivatives import low_pass
-from cp_estimator.modal_fit import ModalFitConfig, modal_profile, mode_shape, tyre_force
+from cp_estimator.signal.derivatives import low_pass
+from cp_estimator.fusion.modal_fit import ModalFitConfig, modal_profile, mode_shape, tyre_force
 
 L = 15.0
 F1 = 5.66
@@ -77,7 +77,7 @@ def test_tyre_force_static_and_config():
 @pytest.mark.parametrize("f_hz", [3.0, 5.66, 12.0])
 def test_closed_form_bilinear_equals_scipy(fs, f_hz):
     """_sdof_coefficients is signal.bilinear of the prewarped SDOF, in closed form."""
-    from cp_estimator.modal_fit import _sdof_coefficients
+    from cp_estimator.fusion.modal_fit import _sdof_coefficients
     b, a = _sdof_coefficients(fs, f_hz, ZETA)
     w = 2 * fs * np.tan(np.pi * f_hz / fs)
     b_ref, a_ref = signal.bilinear([1.0], [1.0, 2 * ZETA * w, w * w], fs)

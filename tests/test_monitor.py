@@ -1,4 +1,4 @@
-"""cp_estimator.monitor: the step from a crossing to the report, the evidence and the fused state
+"""cp_estimator.fusion.monitor: the step from a crossing to the report, the evidence and the fused state
 that the live node, replay and the fleet command share - and the state file that lets a
 restarted estimator continue."""
 import math
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from cp_estimator.estimator_config import build_configs
-from cp_estimator.monitor import BridgeMonitor, analyse_crossing, state_json, warm_up
-from cp_estimator.segmentation import CrossingSegment
-from cp_sim.road import RoadParams
-from cp_sim.vbi import Scenario, simulate_batch
-from cp_sim.vehicle import HalfCar
+from cp_estimator.fusion.monitor import BridgeMonitor, analyse_crossing, state_json, warm_up
+from cp_estimator.crossing.segmentation import CrossingSegment
+from cp_sim.model.road import RoadParams
+from cp_sim.model.vbi import Scenario, simulate_batch
+from cp_sim.model.vehicle import HalfCar
 
 
 def _segment(c, index, two_axle=True):

@@ -1,4 +1,4 @@
-"""Road-reference subtraction (cp_estimator.multi_crossing).
+"""Road-reference subtraction (cp_estimator.fusion.multi_crossing).
 
 Synthetic checks (pure numpy) and one small simulator case where the method must beat
 the paper's single-crossing CP processing. Numbers measured when written:
@@ -14,11 +14,11 @@ the paper's single-crossing CP processing. Numbers measured when written:
 import numpy as np
 import pytest
 
-from cp_estimator.multi_crossing import (RoadReference, RoadSubtractionConfig, band_of,
+from cp_estimator.fusion.multi_crossing import (RoadReference, RoadSubtractionConfig, band_of,
                                          identify_with_reference, max_reference_speed_mps,
                                          pooled_estimate, road_reference, spatial_low_pass,
                                          speed_aware_spectrum, subtract_road)
-from cp_estimator.spectrum import SpectrumConfig, amplitude_spectrum, identify_frequency
+from cp_estimator.signal.spectrum import SpectrumConfig, amplitude_spectrum, identify_frequency
 
 FS = 2000.0
 L = 15.0
@@ -113,9 +113,9 @@ def test_pooling_beats_single_noisy_spectra():
 
 def test_method_beats_cp_on_simulated_class_a_crossings():
     """7-10 m/s, intact, three road realisations (one 0.5 m/s survey pass each), 2 % noise."""
-    vbi = pytest.importorskip("cp_sim.vbi")
-    from cp_sim.road import RoadParams
-    from cp_estimator.pipeline import process_crossing
+    vbi = pytest.importorskip("cp_sim.model.vbi")
+    from cp_sim.model.road import RoadParams
+    from cp_estimator.crossing.pipeline import process_crossing
     cfg = RoadSubtractionConfig()
     speeds = (7.0, 8.0, 9.0, 10.0)
     scs = []

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from qc_ode import quarter_car_response, sines
 
-from cp_estimator.cp_response import QuarterCar, cp_from_derivatives
-from cp_estimator.derivatives import band_limited_derivatives
-from cp_estimator.pipeline import CrossingEstimate, PipelineConfig, process_crossing
+from cp_estimator.crossing.cp_response import QuarterCar, cp_from_derivatives
+from cp_estimator.signal.derivatives import band_limited_derivatives
+from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 
 FS = 2000.0
 T = np.arange(int(7.5 * FS)) / FS  # 15 m at 2 m/s
@@ -129,7 +129,7 @@ def test_programmer_errors_raise(crossing):
 def test_the_three_spectra_come_from_every_dth_sample(crossing, monkeypatch):
     # the CP, axle and body signals are low-passed by the derivative filter, so their lines are
     # computed from every 4th sample at 2 kHz; the same as the full-rate lines to ~1e-8
-    from cp_estimator import spectrum
+    from cp_estimator.signal import spectrum
 
     body, axle = crossing
     fast = process_crossing(T, body, axle, 2.0)

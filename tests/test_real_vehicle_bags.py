@@ -2,7 +2,7 @@
 of a real recording, and combinations. Each must give f_cp within 1.5 % of the FE truth
 (5.659 Hz); a tilted mount the true CP amplitude within 5 %; a 50 ms gap stays invalid.
 
-The bags (tests/real_vehicle_bags.py): cp_sim.vbi on a smooth road at 2 m/s, sampled as two
+The bags (tests/real_vehicle_bags.py): cp_sim.model.vbi on a smooth road at 2 m/s, sampled as two
 separate devices would, 1 % noise, written by rosbags' Writer (not our recorder).
 """
 import math
@@ -12,7 +12,7 @@ import pytest
 
 import real_vehicle_bags as rv
 from cp_estimator.estimator_config import build_configs
-from cp_estimator.replay import main as replay_main, replay_bag
+from cp_estimator.commands.replay import main as replay_main, replay_bag
 
 F1_HZ = 5.659
 CASES = {
@@ -154,8 +154,8 @@ def test_namespaced_vehicle_and_cli(bags, capsys):
 
 
 def test_two_axle_vehicle_window(bags):
-    from cp_estimator.segmentation import CrossingSegmenter
-    from cp_estimator.bag_io import open_bag
+    from cp_estimator.crossing.segmentation import CrossingSegmenter
+    from cp_estimator.bags.reader import open_bag
     from cp_msgs_py import topics
     from cp_msgs_py.imu import imu_stamp_xyz
     from cp_msgs_py.position import parse_position

@@ -124,7 +124,7 @@ def test_signal_gives_complete_bag(tmp_path, sig):
 
 def test_log_times_are_receive_times_in_order(tmp_path):
     published, result, _ = record(tmp_path, duration=1.0)
-    from cp_estimator.bag_io import open_bag
+    from cp_estimator.bags.reader import open_bag
     from cp_msgs_py import imu
     with open_bag(result['bag'], strict=True) as bag:
         lags = []
@@ -268,7 +268,7 @@ def test_topics_parameter_records_other_topics_with_their_qos(tmp_path):
         assert rec.wait(timeout=20) == 0, group.report()
         result = rec.last_json()
     assert result['counts'] == {'/chatter': 50, topics.POSITION_TOPIC: 0}
-    from cp_estimator.bag_io import open_bag
+    from cp_estimator.bags.reader import open_bag
     with open_bag(result['bag'], required=()) as bag:
         assert bag.topics['/chatter'].type_name == 'std_msgs/msg/String'
         assert bag.topics['/chatter'].offered_qos_profiles[0]['reliability'] == 'best_effort'
@@ -293,7 +293,7 @@ def test_records_the_simulator_exactly(tmp_path):
         got = rec.last_json()['counts']
     for topic, n in sent.items():
         assert got[topic] == n, (topic, got, sent)
-    from cp_estimator.bag_io import open_bag
+    from cp_estimator.bags.reader import open_bag
     from cp_msgs_py import imu
     with open_bag(tmp_path / 'out' / 'sim', strict=True) as bag:
         stamps = [imu.imu_stamp_z_cdr(m.data)[0] for m in bag.messages([topics.BODY_IMU_TOPIC])]

@@ -25,12 +25,12 @@ from test_bag_io import _mcap_of, _messages, write_bag, write_mcap_lib, write_ro
 from test_segmentation import FS, stream_messages  # noqa: E402
 from test_segmentation import feed as feed_single  # noqa: E402
 
-from cp_estimator import bag_io  # noqa: E402
-from cp_estimator.bag_io import BagCorruptError, imu_stamp_z_columns, open_bag  # noqa: E402
-from cp_estimator.monitor import BridgeMonitor  # noqa: E402
+from cp_estimator.bags import reader as bag_io  # noqa: E402
+from cp_estimator.bags.reader import BagCorruptError, imu_stamp_z_columns, open_bag  # noqa: E402
+from cp_estimator.fusion.monitor import BridgeMonitor  # noqa: E402
 from cp_estimator.estimator_config import build_configs  # noqa: E402
-from cp_estimator.replay import replay_bag  # noqa: E402
-from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig  # noqa: E402
+from cp_estimator.commands.replay import replay_bag  # noqa: E402
+from cp_estimator.crossing.segmentation import CrossingSegmenter, SegmenterConfig  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402
 from cp_msgs_py.imu import imu_stamp_xyz, imu_stamp_z_cdr  # noqa: E402
 from cp_msgs_py.modes import parse_bridge_modes  # noqa: E402
@@ -228,7 +228,7 @@ def test_vectorised_imu_fields_equal_the_parser(frame_id):
 @pytest.mark.parametrize('pad', [0, 3, 8])
 def test_vectorised_imu_vector_equals_the_parser(pad):
     """x, y, z of linear_acceleration (the tilted-mount path), at aligned and unaligned offsets."""
-    from cp_estimator.bag_columns import imu_stamp_xyz_columns
+    from cp_estimator.bags.columns import imu_stamp_xyz_columns
     rng = np.random.default_rng(pad)
     w = imu.ImuCdrWriter('vehicle_axle_imu')
     vec = rng.standard_normal((200, 3)) * 9.81
@@ -663,7 +663,7 @@ def test_replay_stops_quietly_when_its_reader_goes(tmp_path):
     import sys
     path = str(tmp_path / 'bag')
     recorder_bag(path, speed=10.0, crossings=2)
-    proc = subprocess.Popen([sys.executable, '-m', 'cp_estimator.replay', path, '--json'],
+    proc = subprocess.Popen([sys.executable, '-m', 'cp_estimator.commands.replay', path, '--json'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()          # gone before the first line (imports alone take > 0.1 s)
     err = proc.stderr.read().decode()

@@ -22,7 +22,7 @@ from test_bag_io import write_bag  # noqa: E402
 from test_replay_fast import T0, recorder_bag  # noqa: E402
 
 from cp_estimator.estimator_config import build_configs  # noqa: E402
-from cp_estimator.replay import replay_bag  # noqa: E402
+from cp_estimator.commands.replay import replay_bag  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402
 
 RTF = 4            # stamp seconds per log second

@@ -11,10 +11,10 @@ import sys
 
 import pytest
 
-from cp_estimator import resident_heap
+from cp_estimator.nodes import resident_heap
 
 CODE = ("import resource, numpy as np\n"
-        "from cp_estimator.resident_heap import keep_heap_resident\n"
+        "from cp_estimator.nodes.resident_heap import keep_heap_resident\n"
         "print(keep_heap_resident({mb}))\n"
         "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
         "arrays = [np.ones(1 << 17) for _ in range(24)]\n"

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from cp_sim.road import (ISO8608_GEOMETRIC_MEAN_GD_N0_M3, ROUGHNESS_CLASS_GD_N0_M3, RoadParams,
+from cp_sim.model.road import (ISO8608_GEOMETRIC_MEAN_GD_N0_M3, ROUGHNESS_CLASS_GD_N0_M3, RoadParams,
                          generate_profile)
 
 
@@ -103,7 +103,7 @@ def test_offset_zero_is_the_reference_track_bit_for_bit():
 
 
 def test_offset_profile_deterministic_window_independent_and_different():
-    from cp_sim.road import lateral_coherence
+    from cp_sim.model.road import lateral_coherence
     rp = RoadParams(seed=2)
     a = generate_profile(rp, -11, 21, lateral_offset_m=0.4)
     b = generate_profile(rp, -4.2, 40, lateral_offset_m=0.4)
@@ -125,7 +125,7 @@ def test_offset_profile_deterministic_window_independent_and_different():
 def test_cross_spectrum_between_tracks_matches_zK1z(y1, y2):
     from scipy.signal import csd
 
-    from cp_sim.road import lateral_coherence
+    from cp_sim.model.road import lateral_coherence
     G12, G11, G22 = 0.0, 0.0, 0.0
     for seed in range(8):
         rp = RoadParams(seed=seed)
@@ -151,7 +151,7 @@ def test_cross_spectrum_between_tracks_matches_zK1z(y1, y2):
 
 
 def test_scenario_lateral_offset_moves_the_wheel_path():
-    from cp_sim.vbi import Scenario, kinematics
+    from cp_sim.model.vbi import Scenario, kinematics
     base = kinematics(Scenario(speed_mps=5.0, approach_m=1.0))
     same = kinematics(Scenario(speed_mps=5.0, approach_m=1.0, road_lateral_offset_m=0.0))
     off = kinematics(Scenario(speed_mps=5.0, approach_m=1.0, road_lateral_offset_m=0.3))

@@ -1,9 +1,9 @@
-"""Road learned from the crossings themselves (cp_estimator.road_learning), synthetic."""
+"""Road learned from the crossings themselves (cp_estimator.fusion.road_learning), synthetic."""
 import numpy as np
 import pytest
 
-from cp_estimator.derivatives import low_pass
-from cp_estimator.road_learning import RoadLearner, RoadLearningConfig
+from cp_estimator.signal.derivatives import low_pass
+from cp_estimator.fusion.road_learning import RoadLearner, RoadLearningConfig
 
 FS = 2000.0
 L = 15.0

@@ -3,7 +3,7 @@ is flagged rather than analysed."""
 import numpy as np
 import pytest
 
-from cp_estimator.segmentation import CrossingSegmenter, SegmenterConfig
+from cp_estimator.crossing.segmentation import CrossingSegmenter, SegmenterConfig
 
 FS = 2000.0
 L = 15.0

@@ -1,11 +1,11 @@
-"""cp_sim.sensor_model: the sensor imperfections bridge_pass applies (pure numpy, no ROS)."""
+"""cp_sim.model.sensor_model: the sensor imperfections bridge_pass applies (pure numpy, no ROS)."""
 import math
 
 import numpy as np
 import pytest
 
 from cp_msgs_py import geo
-from cp_sim import sensor_model as sm
+from cp_sim.model import sensor_model as sm
 
 FS = 2000.0
 

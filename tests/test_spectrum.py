@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cp_estimator.spectrum import SpectrumConfig, amplitude_spectrum, identify_frequency
+from cp_estimator.signal.spectrum import SpectrumConfig, amplitude_spectrum, identify_frequency
 
 FS = 2000.0
 
@@ -73,7 +73,7 @@ def test_bad_config(kw):
 def test_next_fast_len_matches_scipy():
     from scipy import fft as sp_fft
 
-    from cp_estimator.spectrum import next_fast_len_real
+    from cp_estimator.signal.spectrum import next_fast_len_real
 
     targets = list(range(1, 2000)) + [8 * 30000, 8 * 30001, 8 * 29999, 1234567, 10**7 + 1]
     for n in targets:
@@ -83,7 +83,7 @@ def test_next_fast_len_matches_scipy():
 def test_local_maxima_match_scipy_find_peaks_with_plateaus():
     from scipy import signal
 
-    from cp_estimator.spectrum import _local_maxima
+    from cp_estimator.signal.spectrum import _local_maxima
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 4, 17, 1000):
@@ -95,7 +95,7 @@ def test_local_maxima_match_scipy_find_peaks_with_plateaus():
 def test_hann_window_matches_scipy():
     from scipy import signal
 
-    from cp_estimator.spectrum import _window
+    from cp_estimator.signal.spectrum import _window
 
     for n in (1, 2, 8, 30000):
         assert np.allclose(_window("hann", n), signal.get_window("hann", n, fftbins=False), rtol=0, atol=1e-15)
@@ -148,7 +148,7 @@ def _pipeline_signals(duration_s=15.0, speed=2.0):
     by a 5.66 Hz CP and broadband content, +g and 2 % noise): band-limited at 30 Hz."""
     from qc_ode import measured_crossing
 
-    from cp_estimator.pipeline import process_crossing
+    from cp_estimator.crossing.pipeline import process_crossing
 
     t = _t(duration_s)
     body, axle = measured_crossing(t)
@@ -157,8 +157,8 @@ def _pipeline_signals(duration_s=15.0, speed=2.0):
 
 
 def test_decimation_step_rule():
-    from cp_estimator.derivatives import DerivativeConfig
-    from cp_estimator.spectrum import BandLimit, decimation_step
+    from cp_estimator.signal.derivatives import DerivativeConfig
+    from cp_estimator.signal.spectrum import BandLimit, decimation_step
 
     limit = DerivativeConfig().band_limit()
     assert limit == BandLimit(30.0, 4)
@@ -173,8 +173,8 @@ def test_decimation_step_rule():
 
 @pytest.mark.parametrize("duration_s", [1.5, 4.0, 15.0])
 def test_band_limited_lines_from_every_dth_sample_equal_the_full_rate_ones(duration_s):
-    from cp_estimator.derivatives import DerivativeConfig
-    from cp_estimator.spectrum import decimation_step, identify_peak
+    from cp_estimator.signal.derivatives import DerivativeConfig
+    from cp_estimator.signal.spectrum import decimation_step, identify_peak
 
     limit = DerivativeConfig().band_limit()
     for x in _pipeline_signals(duration_s):
@@ -196,7 +196,7 @@ def test_band_limited_lines_from_every_dth_sample_equal_the_full_rate_ones(durat
 def test_a_false_band_limit_shows_in_the_lines():
     # control: white noise is not band-limited; told that it is, its lines are aliased
     # (the check above would fail by orders of magnitude)
-    from cp_estimator.derivatives import DerivativeConfig
+    from cp_estimator.signal.derivatives import DerivativeConfig
 
     x = np.sin(2 * np.pi * 5.66 * _t(15.0)) + np.random.default_rng(3).standard_normal(int(15 * FS))
     full = amplitude_spectrum(x, FS, max_hz=22.0)

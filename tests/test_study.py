@@ -10,7 +10,7 @@ import os
 import pytest
 
 pytest.importorskip("matplotlib")
-from cp_sim import study  # noqa: E402
+from cp_sim.study import run as study  # noqa: E402
 
 REQUIRED = {"speed_mps", "damage_location", "damage_depth", "seed", "f1_true_hz", "f_cp_hz",
             "f_axle_hz", "f_body_hz", "cp_valid", "axle_valid", "f_method_hz", "method_valid"}

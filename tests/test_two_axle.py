@@ -1,8 +1,8 @@
-"""Two-axle road cancellation (cp_estimator.two_axle): synthetic and simulator truth."""
+"""Two-axle road cancellation (cp_estimator.crossing.two_axle): synthetic and simulator truth."""
 import numpy as np
 import pytest
 
-from cp_estimator.two_axle import TwoAxleConfig, comb_gain, estimate_delay, two_axle_residual
+from cp_estimator.crossing.two_axle import TwoAxleConfig, comb_gain, estimate_delay, two_axle_residual
 
 FS = 2000.0
 L = 15.0
@@ -81,11 +81,11 @@ def test_simulator_truth_road_share_reduced():
     """HalfCar on the class-A road: the residual of the TRUE CPs minus the residual of the
     TRUE bridge accelerations under the tyres (= what is left of the road) is ≥ 30× smaller
     than the road share of one axle's CP (measured ~1e2–1e4×)."""
-    vbi = pytest.importorskip("cp_sim.vbi")
-    from cp_sim.vehicle import HalfCar
-    from cp_sim.road import RoadParams
-    from cp_estimator.derivatives import low_pass
-    from cp_estimator.two_axle import _band_pass, delay
+    vbi = pytest.importorskip("cp_sim.model.vbi")
+    from cp_sim.model.vehicle import HalfCar
+    from cp_sim.model.road import RoadParams
+    from cp_estimator.signal.derivatives import low_pass
+    from cp_estimator.crossing.two_axle import _band_pass, delay
     ratios = []
     for v in (3.0, 8.0):
         c = vbi.simulate(vbi.Scenario(speed_mps=v, vehicle=HalfCar(), road=RoadParams(seed=2)))

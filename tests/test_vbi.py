@@ -4,13 +4,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cp_sim.bridge_fe import BridgeParams
-from cp_sim.damage import Crack
-from cp_sim.road import RoadParams
-from cp_sim.dense_reference import simulate_dense
-from cp_sim.vbi import Scenario, simulate, simulate_batch
-from cp_sim.vehicle import MovingForce, QuarterCar, SprungMass
-from cp_sim.wheel import Wheel
+from cp_sim.model.bridge_fe import BridgeParams
+from cp_sim.model.damage import Crack
+from cp_sim.model.road import RoadParams
+from cp_sim.model.dense_reference import simulate_dense
+from cp_sim.model.vbi import Scenario, simulate, simulate_batch
+from cp_sim.model.vehicle import MovingForce, QuarterCar, SprungMass
+from cp_sim.model.wheel import Wheel
 
 B = BridgeParams()
 B0 = BridgeParams(damping_ratio=0.0)

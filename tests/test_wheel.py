@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from cp_sim.road import RoadParams, generate_profile
-from cp_sim.wheel import Wheel, contact
+from cp_sim.model.road import RoadParams, generate_profile
+from cp_sim.model.wheel import Wheel, contact
 
 PROFILE = generate_profile(RoadParams(roughness_class="C"), -2.0, 12.0)  # rough: disk bridges dips
 X = np.arange(0.0, 10.0, 0.001)
@@ -116,7 +116,7 @@ def test_validation(kw, needle):
 def test_disk_envelope_table_matches_direct_evaluation(speed):
     """The speed-independent table + quintic Hermite vs the disk evaluated at every sample:
     the profile acceleration (2nd difference at 2 kHz) far below a 2 % noise level."""
-    from cp_sim.wheel import disk_envelope
+    from cp_sim.model.wheel import disk_envelope
     w = Wheel("disk")
     env = disk_envelope(w, PROFILE, -1.0, 11.0)
     x = np.arange(0.0, 10.0, speed / 2000.0)

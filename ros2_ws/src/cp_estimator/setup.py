@@ -1,13 +1,13 @@
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "cp_estimator"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -21,11 +21,11 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "estimator = cp_estimator.estimator_node:main",
-            "recorder = cp_estimator.recorder_node:main",
-            "replay = cp_estimator.replay:main",
-            "bag_repair = cp_estimator.bag_repair:main",
-            "fleet = cp_estimator.fleet:main",
+            "estimator = cp_estimator.nodes.estimator:main",
+            "recorder = cp_estimator.nodes.recorder:main",
+            "replay = cp_estimator.commands.replay:main",
+            "bag_repair = cp_estimator.bags.repair:main",
+            "fleet = cp_estimator.commands.fleet:main",
         ],
     },
 )

@@ -1,13 +1,13 @@
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "cp_sim"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -21,10 +21,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "bridge_pass = cp_sim.bridge_pass_node:main",
+            "bridge_pass = cp_sim.bridge_pass.node:main",
             "modes = cp_sim.modes_cli:main",
-            "study = cp_sim.study:main",
-            "pass_listener = cp_sim.pass_listener:main",
+            "study = cp_sim.study.run:main",
+            "pass_listener = cp_sim.bridge_pass.listener:main",
         ],
     },
 )

@@ -1,4 +1,4 @@
-# Parameters of `ros2 run cp_estimator recorder` (cp_estimator/recorder_node.py).
+# Parameters of `ros2 run cp_estimator recorder` (cp_estimator/nodes/recorder.py).
 #   ros2 run cp_estimator recorder --ros-args --params-file \
 #     $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/recorder.yaml
 recorder:

@@ -24,12 +24,12 @@ import yaml
 from cp_msgs_py import topics
 from cp_msgs_py.cli import read_yaml
 
-from .cp_response import QuarterCar
-from .derivatives import DerivativeConfig
-from .fusion import FusionConfig
-from .pipeline import PipelineConfig
-from .segmentation import SegmenterConfig
-from .spectrum import SpectrumConfig
+from cp_estimator.crossing.cp_response import QuarterCar
+from cp_estimator.signal.derivatives import DerivativeConfig
+from cp_estimator.fusion.fleet_fusion import FusionConfig
+from cp_estimator.crossing.pipeline import PipelineConfig
+from cp_estimator.crossing.segmentation import SegmenterConfig
+from cp_estimator.signal.spectrum import SpectrumConfig
 
 NODE_NAME = "estimator"
 
@@ -62,7 +62,7 @@ NODE_PARAMS = {
     "discover_vehicles": (True, "also take every other vehicle namespace found in the graph"),
     "heap_reserve_mb": (64, "MB of heap touched at start and kept with freed memory between "
                             "crossings (glibc), so a crossing's analysis does not page-fault; "
-                            "0 = glibc's defaults (see cp_estimator/resident_heap.py)"),
+                            "0 = glibc's defaults (see cp_estimator/nodes/resident_heap.py)"),
 }
 DEFAULT_BASELINE_CROSSINGS = 3
 
@@ -175,7 +175,7 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     bridges = bridge_lengths(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
     registry = {}
     if merged["gnss.registry_file"]:
-        from .gnss import load_registry
+        from cp_estimator.crossing.gnss import load_registry
         registry = load_registry(merged["gnss.registry_file"])
         # the registry's spans are the lengths of its bridges
         bridges.update({bridge_id: site.span_m for bridge_id, site in registry.items()})

@@ -3,8 +3,8 @@
 #       $(ros2 pkg prefix cp_sim)/share/cp_sim/config/bridge_pass.yaml
 # (or this file's path in the source tree); override any entry with -p NAME:=VALUE.
 # `ros2 run cp_sim bridge_pass --help` lists the same table.
-# Generated from cp_sim/bridge_pass_config.py (the one table):
-#   python -m cp_sim.bridge_pass_config > config/bridge_pass.yaml
+# Generated from cp_sim/bridge_pass/config.py (the one table):
+#   python -m cp_sim.bridge_pass.config > config/bridge_pass.yaml
 bridge_pass:
   ros__parameters:
     # identity and passes
@@ -46,7 +46,7 @@ bridge_pass:
     # half_car: pitch inertia J / (M a b) (1 = each end is a quarter car); in (0, 10]
     pitch_dynamic_index: 1.0
     # road: ISO 8608 class A with Gd(n0) = 32e-6 m^3 as the paper states
-    # (cp_sim.road: a class letter means the upper bound of its ISO range)
+    # (cp_sim.model.road: a class letter means the upper bound of its ISO range)
     # ISO 8608 class (A = 32e-6 m^3, as the paper); one of A, B, C, D, E, F, G, H, smooth
     roughness_class: "A"
     gd_n0_m3: 0.0  # Gd(n0) at n0 = 0.1 cycles/m, m^3; 0 = from roughness_class; in [0, 1]

@@ -1,5 +1,5 @@
 # Parametric study of the seed paper (ros2 run cp_sim study --out DIR --config study.yaml).
-# Keys are the StudyConfig fields (cp_sim/study_config.py); command-line flags override them.
+# Keys are the StudyConfig fields (cp_sim/study/config.py); command-line flags override them.
 # These are the defaults: the paper's grid.
 study:
   speeds_mps: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]     # m/s, each in [0.1, 40]

@@ -11,8 +11,8 @@ import json
 import sys
 from typing import Optional, Sequence
 
-from cp_sim.bridge_fe import BridgeParams, analytic_frequencies_hz, natural_frequencies_hz
-from cp_sim.damage import Crack, half_width_m
+from cp_sim.model.bridge_fe import BridgeParams, analytic_frequencies_hz, natural_frequencies_hz
+from cp_sim.model.damage import Crack, half_width_m
 
 _DESCRIPTION = """\
 Natural frequencies of the simply supported Euler-Bernoulli FE bridge (Hermite elements,

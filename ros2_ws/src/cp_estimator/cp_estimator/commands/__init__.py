@@ -1,0 +1,2 @@
+"""Offline command lines over bags: ``replay`` (one bag, the live node's pipeline) and
+``fleet`` (an archive of bags on Dask, then the fused bridge states)."""

@@ -1,0 +1,196 @@
+"""Mode-1 output-error fit driven by the vehicle's own tyre force (per crossing profile).
+
+Why: once the road is removed (two_axle.py, road_learning.py) what is left of the CP is
+the bridge under the tyre(s). Its spectrum peak scatters ±2–9 % from crossing to crossing
+(short record, the moving contact's modulation, the forced response to the road-driven
+tyre force) — pooled over 20 crossings the spectral peak still scatters ±1.2 % (noise-free
+truth, class A) and ±1.1–1.5 % (the product's residuals). But the vehicle measures the
+force it puts on the bridge: Newton on the quarter car (body + axle) gives
+
+    P(t) = (M_b + M_w) g + M_b ÿ_b(t) + M_w ÿ_w(t)
+
+(the band-limited, offset-free accelerations of ``process_crossing``; for a two-axle
+vehicle at dynamic index 1 the same per axle). Mode 1 of the span (φ(x) = sin(πx/L),
+unit modal mass, damping ζ from the bridge table) then follows
+
+    q̈ + 2ζω q̇ + ω² q = Σ_a φ(x_a(t)) P_a(t),   starting at rest at the entry,
+
+and the bridge's share of the CP under axle a is g_a(t) = d²/dt² [φ(x_a(t)) q(t)]
+(convective terms included). For a candidate f = ω/2π the model of the residual is
+
+    single axle:  s(t) = g(t)                       (r = CP − learned road)
+    two axles:    s(t) = g_r(t) − g_f(t − τ)        (r = c_r(t) − c_f(t − τ))
+
+and the fraction of the residual's energy it explains with the best scale a (the modal
+mass and the sign are unknown),
+
+    FE(f) = (s_b · r_b)² / (|s_b|² |r_b|²)          (b: zero-phase band-pass, ``band_hz``),
+
+is the crossing's evidence. Summed over crossings (fusion.py) its peak is f1: the
+forcing, the modulation and the comb are in the model, not in the noise.
+
+Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
+the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
+low).
+
+Measured (fleet trials, cp_sim/study/fleet_trials.py: 20 class-A roads, 2–10 m/s, 800 mm
+disk, 2 % noise; fused over the first 20 crossings, FE truth 5.659 Hz):
+quarter car (learned road, exact position) +0.05 % ± 0.14 % (max 0.36 %); two-axle with
+0.2 m wander and 2 m position error +0.19 % ± 0.34 % (max 0.93 %), without them
++0.06 % ± 0.08 % (10 roads). The pooled amplitude spectrum of the same residuals
+(method 'spectrum') gave −0.70 % ± 1.56 % and −0.42 % ± 2.17 % (50 % and 30 % of the
+trials within 1 %), and the noise-free bridge acceleration under the tyre pooled that way
+scatters ±1.2 %: the gain comes from the model (the measured force), not cleaner data.
+One crossing within 2 %: 74–93 % at 2–3 m/s, falling to ~0 at 8–10 m/s (docs/fleet_trials.md).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cp_estimator.signal.filters import zero_phase_butter
+from cp_estimator.signal.cubic_spline import CubicSpline
+
+# scipy.signal (~1.5 s to import with scipy 1.17) is imported where a fit first filters, so
+# that a replay or node that never fits a mode does not pay for it at start-up; the spline is
+# cubic_spline's (numpy only, instead of scipy.interpolate's ~0.7 s)
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class ModalFitConfig:
+    """Settings of the mode-1 output-error profile.
+
+    band_hz: zero-phase band-pass applied to residual and model before comparing.
+    damping_ratio: ζ of mode 1 (bridge table; 2 % for the paper's bridge).
+    position_search_m, position_step_m, coarse_step_hz: the reported position may be off
+        by metres (GNSS); ``best_offset`` searches an offset δ in ±position_search_m
+        (maximising the best explained fraction on a coarse frequency grid) and the fine
+        profile is then taken at x + δ. 0 (default) disables the search: tried with ±6 m,
+        it did not help (two-axle, 2 m position error, road 1: +1.39 % vs +1.33 % without;
+        road 4: invalid vs +1.79 %) — δ trades off against f within one crossing.
+    """
+
+    band_hz: tuple = (3.0, 12.0)
+    damping_ratio: float = 0.02
+    position_search_m: float = 0.0
+    position_step_m: float = 0.5
+    coarse_step_hz: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
+            raise ValueError(f"position_search_m={self.position_search_m!r}: must be in [0, 50] m")
+        if not (np.isfinite(self.position_step_m) and 0 < self.position_step_m <= 5):
+            raise ValueError(f"position_step_m={self.position_step_m!r}: must be in (0, 5] m")
+        if not (np.isfinite(self.coarse_step_hz) and 0 < self.coarse_step_hz <= 1):
+            raise ValueError(f"coarse_step_hz={self.coarse_step_hz!r}: must be in (0, 1] Hz")
+        lo, hi = self.band_hz
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"band_hz={self.band_hz!r}: must be (low, high) with 0 < low < high Hz")
+        if not (np.isfinite(self.damping_ratio) and 0 <= self.damping_ratio < 0.5):
+            raise ValueError(f"damping_ratio={self.damping_ratio!r}: must be in [0, 0.5)")
+
+
+def tyre_force(body_acc_mps2, axle_acc_mps2, body_mass_kg: float, axle_mass_kg: float,
+               gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:
+    """P = (M_b + M_w) g + M_b ÿ_b + M_w ÿ_w (N, compression > 0)."""
+    return ((body_mass_kg + axle_mass_kg) * gravity_mps2 + body_mass_kg * np.asarray(body_acc_mps2, dtype=float)
+            + axle_mass_kg * np.asarray(axle_acc_mps2, dtype=float))
+
+
+def mode_shape(x_m, length_m: float) -> np.ndarray:
+    x = np.asarray(x_m, dtype=float)
+    return np.where((x >= 0) & (x <= length_m), np.sin(np.pi * np.clip(x, 0, length_m) / length_m), 0.0)
+
+
+def _sdof_coefficients(fs: float, f_hz: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of ``signal.bilinear([1], [1, 2ζw, w²], fs)`` in closed form: with s = K(1 − z⁻¹)/
+    (1 + z⁻¹), K = 2 fs, 1/(s² + 2ζws + w²) = (1 + z⁻¹)² / (K² (1 − z⁻¹)² + 2ζwK (1 − z⁻²) +
+    w² (1 + z⁻¹)²). scipy's general polynomial route cost 2.3 ms a call, 2/3 of a profile;
+    tests/test_modal_fit.py checks the two agree."""
+    w = 2 * np.pi * fs / np.pi * np.tan(np.pi * f_hz / fs)   # prewarped analogue frequency
+    k = 2.0 * fs
+    a0 = k * k + 2 * zeta * w * k + w * w
+    b = np.array([1.0, 2.0, 1.0]) / a0
+    a = np.array([1.0, (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0])
+    return b, a
+
+
+def _sdof(p: np.ndarray, fs: float, f_hz: float, zeta: float) -> np.ndarray:
+    from scipy import signal
+    b, a = _sdof_coefficients(fs, f_hz, zeta)
+    return signal.lfilter(b, a, p)
+
+
+#: candidate frequencies per block in `modal_profile` (bounds memory: a few (block, n) arrays)
+_BLOCK = 32
+
+
+def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
+                  tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig()) -> np.ndarray:
+    """FE(f) of one crossing (module docstring), on ``f_grid``.
+
+    t_s: uniform time base of the window (front-axle entry onwards); x_axles, forces:
+    per axle (front first) positions past the entry and tyre forces on t_s;
+    residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
+    from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
+    """
+    t = np.asarray(t_s, dtype=float)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    tr = np.asarray(residual_t_s, dtype=float)
+    r = np.asarray(residual, dtype=float)
+    rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
+    er = float(rb @ rb)
+    phis = [mode_shape(x, length_m) for x in x_axles]
+    p = np.zeros_like(t)
+    for ph, P in zip(phis, forces):
+        p += ph * np.asarray(P, dtype=float)
+    # the products φ(x_a) q are formed on the residual's own time grid (q is smooth, so it
+    # interpolates well; φ(x_a) q has a kink where an axle enters a vibrating bridge, and
+    # its second derivative must be taken on the grid it is compared on, not interpolated)
+    dtr = float(np.median(np.diff(tr)))
+    if tau_s is None:
+        ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[0], dtype=float)), length_m)
+    else:
+        ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[1], dtype=float)), length_m)
+        ph_f = mode_shape(np.interp(tr - tau_s, t, np.asarray(x_axles[0], dtype=float)), length_m)
+    on_own_grid = tau_s is None and tr.size == t.size and np.array_equal(tr, t)
+    f_grid = np.asarray(f_grid, dtype=float)
+    num = np.empty(f_grid.size)
+    den = np.empty(f_grid.size)
+    # blocks of candidates: one spline solve and one filtering pass per block, not per f
+    for lo in range(0, f_grid.size, _BLOCK):
+        fb = f_grid[lo:lo + _BLOCK]
+        Q = np.array([_sdof(p, fs, float(f), config.damping_ratio) for f in fb])
+        if on_own_grid:
+            U = ph_r * Q                       # the spline through q, at its own knots, is q
+        else:
+            qs = CubicSpline(t, Q, axis=1)
+            U = ph_r * qs(tr)
+            if tau_s is not None:
+                U -= ph_f * qs(tr - tau_s)
+        S = np.gradient(np.gradient(U, dtr, axis=1), dtr, axis=1)
+        S -= S.mean(axis=1, keepdims=True)
+        Sb = zero_phase_butter(S, fs, config.band_hz, axis=1)
+        num[lo:lo + fb.size] = (Sb @ rb) ** 2
+        den[lo:lo + fb.size] = np.einsum("ij,ij->i", Sb, Sb) * er
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def best_offset(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
+                tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig()) -> float:
+    """Position offset δ (m, added to the reported positions) that lets mode 1 explain the
+    most of the residual, searched on a coarse frequency grid over ``f_grid``'s range."""
+    if config.position_search_m <= 0:
+        return 0.0
+    fc = np.arange(float(f_grid[0]), float(f_grid[-1]) + 1e-9, config.coarse_step_hz)
+    offs = np.arange(-config.position_search_m, config.position_search_m + 1e-9, config.position_step_m)
+    best, best_d = -1.0, 0.0
+    for d in offs:
+        fe = modal_profile(t_s, [np.asarray(x, dtype=float) + d for x in x_axles], forces, residual_t_s, residual,
+                           fc, length_m, tau_s, config)
+        if fe.max() > best:
+            best, best_d = float(fe.max()), float(d)
+    return best_d

@@ -1,0 +1,242 @@
+"""From a crossing to what the product says about the bridge: the step the live node, replay and
+the fleet command share.
+
+    CrossingSegment ─ analyse_crossing ─> CrossingReport + CrossingEstimate + CrossingEvidence
+                                          (per crossing: no other crossing is needed)
+    CrossingEvidence ─ BridgeMonitor.fuse ─> fused BridgeState (all crossings of all vehicles)
+
+Per crossing (`analyse_crossing`):
+
+* the front axle over the bridge through `crossing_analysis.analyse_segment` (the paper's CP, as
+  before: f_cp, f_axle, f_body and their validity);
+* a two-axle vehicle (the segment carries the window from the front axle's entry to the rear
+  axle's exit, all four IMU streams): the CP of each axle over that window, then the rear-minus-
+  delayed-front residual (`two_axle.two_axle_residual`: the road cancels, the bridge stays with
+  the factor 2|sin(pi f tau)|). Its `f_residual_hz`, `residual_valid` and `tau_s` go into the
+  crossing report; the residual rides along in the evidence so the fusion does not redo it;
+* a single-axle vehicle: the front CP on the bridge with its positions (x = v t since the
+  entry: the fusion aligns it along the bridge by the road's own signature, so a per-pass
+  position bias of metres is found there, not trusted here);
+* both: the tyre force of each axle from its own accelerations (the fusion's mode-1 fit is
+  driven by it: `modal_fit`).
+
+`BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`) and, when given a state file,
+writes it after every crossing (atomically) and reads it back at start: a restarted estimator
+continues with the baseline and the window it had.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import List, Optional
+
+import numpy as np
+
+from cp_msgs_py.report import BridgeState, CrossingReport
+
+from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
+from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
+from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
+from cp_estimator.crossing.segmentation import CrossingSegment
+from cp_estimator.crossing.two_axle import two_axle_residual
+
+TWO_AXLE_STREAMS = ("body", "axle", "rear_body", "rear_axle")
+STATE_VERSION = 1
+
+
+@dataclass
+class CrossingOutcome:
+    """One crossing: its report (contract keys + extras), the front-axle estimate (None when the
+    data were rejected) and the evidence it gives the fusion."""
+
+    report: CrossingReport
+    estimate: Optional[CrossingEstimate]
+    evidence: CrossingEvidence
+
+
+def _invalid_evidence(segment: CrossingSegment, kind: str, reason: str, length_m: float) -> CrossingEvidence:
+    empty = np.zeros(0)
+    return CrossingEvidence(
+        bridge_id=segment.bridge_id, vehicle_id=segment.vehicle_id, crossing_index=segment.crossing_index,
+        t_exit_s=float(segment.t_exit_s), speed_mps=float(segment.speed_mps), kind=kind, fs_hz=math.nan,
+        t_s=empty, cp_front=empty, valid=False, reason=reason, length_m=length_m)
+
+
+def _axle_masses(pipeline: PipelineConfig) -> dict:
+    """The quarter car of each axle (the pipeline's vehicle): the tyre force the modal fit is
+    driven by, P - W = Mv yV'' + Mw yW'', uses its masses."""
+    return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg}
+
+
+def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
+                     wheelbase_m: float, length_m: float) -> CrossingOutcome:
+    """Report, estimate and fusion evidence of one crossing (see the module docstring)."""
+    report, estimate = analyse_segment(segment, pipeline)
+    two_axle = all(name in segment.window for name in TWO_AXLE_STREAMS) and segment.window_t_s.size > 0
+    if two_axle and not wheelbase_m > 0:
+        # rear IMUs, but no distance to delay the front CP by: the front axle alone
+        two_axle = False
+        report.extra.update({"f_residual_hz": math.nan, "residual_valid": False, "tau_s": math.nan,
+                             "residual_reason": "vehicle.wheelbase_m is 0: the rear axle's "
+                                                "streams are not used"})
+    kind = "two_axle" if two_axle else "single_axle"
+    if not segment.complete or estimate is None:
+        return CrossingOutcome(report, estimate, _invalid_evidence(segment, kind, report.reason, length_m))
+    if not two_axle:
+        evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
+                                           estimate, None, x_m=segment.speed_mps * estimate.t_s,
+                                           length_m=length_m, **_axle_masses(pipeline))
+        evidence.t_exit_s = float(segment.t_exit_s)
+        return CrossingOutcome(report, estimate, evidence)
+    # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
+    t, w, v = segment.window_t_s, segment.window, segment.speed_mps
+    front = process_crossing(t, w["body"], w["axle"], v, pipeline)
+    rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, pipeline)
+    evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
+                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
+                                       **_axle_masses(pipeline))
+    evidence.t_exit_s = float(segment.t_exit_s)
+    if evidence.valid:
+        result = two_axle_residual(evidence.t_s, evidence.cp_front, evidence.cp_rear, v, wheelbase_m,
+                                   evidence.fs_hz, fusion.two_axle)
+        evidence.residual = result
+        report.extra.update({"f_residual_hz": float(result.f_residual_hz),
+                             "residual_valid": bool(result.residual_valid),
+                             "tau_s": float(result.tau_s),
+                             "residual_reason": result.reason})
+    else:
+        report.extra.update({"f_residual_hz": math.nan, "residual_valid": False, "tau_s": math.nan,
+                             "residual_reason": evidence.reason})
+    return CrossingOutcome(report, estimate, evidence)
+
+
+def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
+            fs_hz: float) -> tuple[float, CrossingOutcome]:
+    """Run `analyse_crossing` once on a synthetic two-axle crossing (4 s at ``fs_hz``, a
+    5.7 Hz bridge term, noise); returns (the seconds it took, its outcome).
+
+    The live node calls it at start, so that the first crossing's report does not wait for
+    first calls (into numpy, the filter designs at the nominal rate): ~3 ms of the ~10 ms a
+    fresh process's first analysis of the bench crossing takes over the next ones (24 against
+    21 ms, in-process, 5 pairs). The rest is per length (the chirp-z plan and the transforms at
+    the crossing's own size), paid by any crossing of a new length. Pure: no baseline, fusion
+    or state is touched (the caller's monitor never sees this crossing)."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(0)
+    n = int(round(4.0 * fs_hz))
+    t = np.arange(n) / fs_hz
+    bridge = 0.05 * np.sin(2.0 * np.pi * 5.7 * t)
+    window = {name: 9.81 + (0.5 if "axle" in name else 0.2) * bridge + 0.01 * rng.standard_normal(n)
+              for name in TWO_AXLE_STREAMS}
+    speed = 4.0
+    # the two-axle path (the residual, its band filters) as well; the front axle alone when
+    # there is no wheelbase
+    front = t <= t[-1] - max(wheelbase_m, 0.0) / speed
+    segment = CrossingSegment(bridge_id="warm-up", crossing_index=0, t_enter_s=0.0,
+                              t_exit_s=float(t[front][-1]), speed_mps=speed, t_s=t[front],
+                              body=window["body"][front], axle=window["axle"][front],
+                              window_t_s=t, window=window)
+    outcome = analyse_crossing(segment, pipeline, fusion, wheelbase_m, 15.0)
+    return time.perf_counter() - t0, outcome
+
+
+def bridge_state_of(state) -> BridgeState:
+    """The contract's BridgeState (cp_msgs_py.report) of a fusion.BridgeState."""
+    d = state.to_dict()
+    keys = ("n_crossings", "n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "baseline_f1_hz",
+            "change_pct", "alarm", "valid", "reason", "method")
+    main = {k: d.pop(k) for k in keys}
+    bridge_id = d.pop("bridge_id")
+    for k in ("f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "baseline_f1_hz", "change_pct"):
+        main[k] = math.nan if main[k] is None else float(main[k])
+    level = 0 if main["valid"] and not main["alarm"] else (2 if main["alarm"] else 1)
+    return BridgeState(bridge_id=bridge_id, **main, level=level, hardware_id="cp_estimator",
+                       extra={k: (math.nan if v is None else v) for k, v in d.items()})
+
+
+class BridgeMonitor:
+    """Crossing reports and fused per-bridge states, with the state persisted across restarts.
+
+    `process(segment)` = `analyse_crossing` + `fuse`. `state_path` (optional) is a JSON file
+    holding the fusion and the per-bridge f_cp baselines; it is read at start when it exists
+    and rewritten (write to a temporary file, then rename) after every crossing.
+    """
+
+    def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
+                 wheelbase_m: float, baseline_crossings: int, state_path: str = ""):
+        self.pipeline, self.fusion_config = pipeline, fusion
+        self.lengths = dict(bridge_lengths_m)
+        self.wheelbase_m = float(wheelbase_m)
+        self.baseline = BaselineTracker(baseline_crossings)
+        self.fusion = FleetFusion(fusion, lengths_m=self.lengths)
+        self.state_path = state_path
+        self.restored = False
+        if state_path and os.path.exists(state_path):
+            self._load(state_path)
+
+    @classmethod
+    def from_config(cls, config, state_path: str = "") -> "BridgeMonitor":
+        """From an estimator_config.EstimatorConfig."""
+        return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
+                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path)
+
+    # ---- per crossing ------------------------------------------------------------------------
+    def analyse(self, segment: CrossingSegment) -> CrossingOutcome:
+        outcome = analyse_crossing(segment, self.pipeline, self.fusion_config, self.wheelbase_m,
+                                   self.lengths.get(segment.bridge_id, 15.0))
+        self.baseline.update(outcome.report)
+        return outcome
+
+    def fuse(self, evidence: CrossingEvidence) -> BridgeState:
+        state = bridge_state_of(self.fusion.add(evidence))
+        if self.state_path:
+            self._save(self.state_path)
+        return state
+
+    def process(self, segment: CrossingSegment):
+        """(CrossingOutcome, the fused BridgeState of the crossing's bridge)."""
+        outcome = self.analyse(segment)
+        return outcome, self.fuse(outcome.evidence)
+
+    def states(self) -> List[BridgeState]:
+        """The latest fused state of every bridge seen (the /cp/bridge_state message)."""
+        return [bridge_state_of(s) for s in self.fusion.states().values() if s is not None]
+
+    # ---- persistence -------------------------------------------------------------------------
+    def _save(self, path: str) -> None:
+        data = {"version": STATE_VERSION, "fusion": self.fusion.to_dict(),
+                "f_cp_baselines": self.baseline._values}
+        tmp = f"{path}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, allow_nan=True)
+        os.replace(tmp, path)
+
+    def _load(self, path: str) -> None:
+        try:
+            with open(path, encoding="utf-8") as fh:
+                data = json.load(fh)
+            if data.get("version") != STATE_VERSION:
+                raise ValueError(f"version {data.get('version')!r}, expected {STATE_VERSION}")
+            self.fusion = FleetFusion.from_dict(data["fusion"], self.fusion_config)
+            self.fusion.lengths_m.update(self.lengths)
+            self.baseline._values = {k: list(v) for k, v in data.get("f_cp_baselines", {}).items()}
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"state file {path!r} cannot be restored: {exc}") from None
+        self.restored = True
+
+
+def jsonable(value):
+    """A report value as JSON has it: NaN/Inf as null, numpy scalars as Python ones."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return jsonable(value.item())
+    return value
+
+
+def state_json(state: BridgeState) -> dict:
+    """The JSON-lines record of a bridge state (NaN as null), "kind": "bridge_state"."""
+    return {"kind": "bridge_state", **{k: jsonable(v) for k, v in state.to_dict().items()}}

@@ -1,0 +1,3 @@
+"""Signal processing of one record, pure numpy/scipy: zero-phase band filters (``filters``),
+band-limited time derivatives (``derivatives``), amplitude spectra and peak identification
+(``spectrum``), removal of the CP's tyre-pavement discontinuities (``discontinuities``)."""

@@ -1,0 +1,2 @@
+"""``ros2 run cp_sim bridge_pass``: ``config`` (its one parameter table), ``sim`` (the model
+run for a pass, ROS-free), ``node`` (the publishing node), ``listener`` (a bench subscriber)."""

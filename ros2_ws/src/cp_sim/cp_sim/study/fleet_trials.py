@@ -1,0 +1,250 @@
+"""Fleet trials: many crossings of one bridge through the product's estimator code, in process.
+
+One trial = one road (seed) and one vehicle type (or ``mix``: the quarter car on the even
+crossings and the two-axle half car on the odd ones, as two vehicles whose evidence the fusion
+pools into one bridge state): ``n_baseline`` crossings of the intact
+bridge, then ``n_after`` crossings of the bridge in its test state (intact, or with a
+``Crack``), each at a random speed in [speed_min, speed_max], with its own noise seed, a
+lateral wander N(0, wander_std_m) (``Scenario.road_lateral_offset_m``) and a position
+error N(0, position_error_std_m) added to the positions the estimator sees.
+
+Per crossing, exactly the product's path:
+
+  cut the on-bridge samples from the (erroneous) position stream — the front axle from
+  x = 0 to x = L (quarter car), to x = L + wheelbase (two-axle: the rear axle exits) —
+  → ``pipeline.process_crossing`` per axle → ``fusion.evidence_from_estimates``
+  → ``fusion.FleetFusion.add``.
+
+Recorded: the fused state after every crossing; per crossing the single-crossing residual
+estimate (f_residual_hz, residual_valid) and the ceiling: the dominant-peak rule on the
+noise-free true bridge acceleration under the (front) tyre
+(``Crossing.bridge_acc_at_contact_mps2``), same 3–12 Hz band.
+
+Simulation: ``cp_sim.model.vbi.simulate_batch`` over all crossings of a trial at once.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+VEHICLES = ("quarter_car", "half_car", "mix")
+
+
+@dataclass(frozen=True)
+class FleetTrialConfig:
+    """One trial's settings (paper's class-A road, 800 mm disk, 2 % noise by default)."""
+
+    vehicle: str = "quarter_car"
+    n_baseline: int = 20
+    n_after: int = 24
+    crack_depth_frac: float = 0.0
+    crack_location_frac: float = 0.5
+    speed_min_mps: float = 2.0
+    speed_max_mps: float = 10.0
+    wander_std_m: float = 0.0
+    position_error_std_m: float = 0.0
+    noise_ratio: float = 0.02
+    damping_ratio: float = 0.02
+    gd_n0_m3: float = 32e-6
+    fs_hz: float = 2000.0
+    success_tol_pct: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in VEHICLES:
+            raise ValueError(f"vehicle={self.vehicle!r}: must be one of {VEHICLES}")
+        for name in ("n_baseline", "n_after"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and 0 <= v <= 10000):
+                raise ValueError(f"{name}={v!r}: must be an integer in [0, 10000]")
+        if not (0 <= self.crack_depth_frac < 1):
+            raise ValueError(f"crack_depth_frac={self.crack_depth_frac!r}: must be in [0, 1)")
+        if not (0.1 <= self.speed_min_mps <= self.speed_max_mps <= 40):
+            raise ValueError(f"speed_min_mps, speed_max_mps=({self.speed_min_mps!r}, {self.speed_max_mps!r}): need 0.1 <= min <= max <= 40")
+        for name in ("wander_std_m", "position_error_std_m", "noise_ratio", "gd_n0_m3"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}={v!r}: must be finite and >= 0")
+
+
+def vehicle_of(cfg: FleetTrialConfig, i: int) -> str:
+    """The vehicle (and vehicle_id) of crossing i: the trial's, or for ``mix`` the quarter car
+    on even and the half car on odd crossings."""
+    if cfg.vehicle != "mix":
+        return cfg.vehicle
+    return "quarter_car" if i % 2 == 0 else "half_car"
+
+
+def _scenarios(cfg: FleetTrialConfig, road_seed: int):
+    from cp_sim.model.bridge_fe import BridgeParams
+    from cp_sim.model.damage import Crack
+    from cp_sim.model.road import RoadParams
+    from cp_sim.model.vbi import Scenario
+    from cp_sim.model.vehicle import HalfCar, QuarterCar
+    rng = np.random.default_rng([int(road_seed), 2026])
+    n = cfg.n_baseline + cfg.n_after
+    speeds = rng.uniform(cfg.speed_min_mps, cfg.speed_max_mps, n)
+    wander = rng.normal(0.0, cfg.wander_std_m, n) if cfg.wander_std_m > 0 else np.zeros(n)
+    pos_err = rng.normal(0.0, cfg.position_error_std_m, n) if cfg.position_error_std_m > 0 else np.zeros(n)
+    noise_seeds = rng.integers(0, 2**31 - 1, n)
+    kinds = {"quarter_car": QuarterCar(), "half_car": HalfCar()}
+    road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=int(road_seed)) if cfg.gd_n0_m3 > 0 else None
+    crack = Crack(location_frac=cfg.crack_location_frac, depth_frac=cfg.crack_depth_frac) \
+        if cfg.crack_depth_frac > 0 else None
+    scs = []
+    for i in range(n):
+        scs.append(Scenario(speed_mps=float(speeds[i]), bridge=BridgeParams(damping_ratio=cfg.damping_ratio),
+                            crack=crack if i >= cfg.n_baseline else None, vehicle=kinds[vehicle_of(cfg, i)],
+                            road=road,
+                            noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
+                            road_lateral_offset_m=float(wander[i])))
+    return scs, pos_err
+
+
+def ceiling_estimate(c, mask, band=(3.0, 12.0)):
+    """Dominant-peak rule on the noise-free bridge acceleration under the front tyre."""
+    from cp_estimator.signal.spectrum import SpectrumConfig, identify_frequency
+    scfg = SpectrumConfig(band_low_hz=band[0], band_high_hz=band[1])
+    est, _ = identify_frequency(c.bridge_acc_at_contact_mps2[mask], c.fs_hz, scfg)
+    return est
+
+
+def crossing_evidence(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int, pipeline_config=None):
+    """Cut the crossing as the product does and build its evidence (also returns the mask)."""
+    from cp_estimator.fusion.fleet_fusion import evidence_from_estimates
+    from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
+    pc = pipeline_config or PipelineConfig()
+    L = c.scenario.bridge.length_m
+    x_seen = c.x_m + pos_err_m
+    two = getattr(c, "rear_axle_acc_meas_mps2", None) is not None
+    d = float(c.wheelbase_m) if two else 0.0
+    m = (x_seen >= 0.0) & (x_seen <= L + d)
+    front = process_crossing(c.t_s[m], c.body_acc_meas_mps2[m], c.axle_acc_meas_mps2[m], c.speed_mps, pc)
+    rear = None
+    if two:
+        rear = process_crossing(c.t_s[m], c.rear_body_acc_meas_mps2[m], c.rear_axle_acc_meas_mps2[m],
+                                c.speed_mps, pc)
+    ev = evidence_from_estimates(bridge_id, vehicle_id, index, front, rear, x_m=x_seen[m],
+                                 wheelbase_m=d if two else None, length_m=L)
+    ev.t_exit_s = float(index)      # crossings are independent passes; order = index
+    return ev, m
+
+
+def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True) -> dict:
+    """Simulate one trial and feed it through the fusion; return its record (JSON-able)."""
+    from cp_estimator.fusion.fleet_fusion import FleetFusion, FusionConfig
+    from cp_sim.model.vbi import simulate_batch
+    fc = fusion_config or FusionConfig()
+    scs, pos_err = _scenarios(cfg, road_seed)
+    crossings = simulate_batch(scs)
+    f_intact = float(crossings[0].frequencies_hz[0])
+    f_after = float(crossings[-1].frequencies_hz[0]) if cfg.n_after else f_intact
+    fleet = FleetFusion(fc)
+    per, states = [], []
+    for i, c in enumerate(crossings):
+        ev, m = crossing_evidence(c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i)
+        st = fleet.add(ev)
+        L = c.scenario.bridge.length_m
+        on = (c.x_m >= 0) & (c.x_m <= L)
+        ce = ceiling_estimate(c, on)
+        f_true = f_intact if i < cfg.n_baseline else f_after
+        rec = fleet.bridges["b1"].records.get(st.n_crossings, {})
+        per.append(dict(i=i, vehicle=vehicle_of(cfg, i), speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,
+                        f_residual_hz=_num(st.last_f_residual_hz), residual_valid=bool(st.last_residual_valid),
+                        tau_s=_num(st.last_tau_s), shift_m=_num(rec.get("shift", float("nan"))),
+                        pos_err_m=round(float(pos_err[i]), 4),
+                        ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid)))
+        s = st.to_dict()
+        s["f_true_hz"] = f_true
+        states.append(s)
+    return dict(road_seed=int(road_seed), f_intact_hz=f_intact, f_after_hz=f_after, crossings=per,
+                states=states if keep_states else [states[-1]], config=asdict(cfg))
+
+
+def _num(x):
+    x = float(x)
+    return round(x, 6) if math.isfinite(x) else None
+
+
+def _job(args):
+    cfg, seed, fc = args
+    return run_trial(cfg, seed, fc)
+
+
+def run_trials(cfg: FleetTrialConfig, seeds: Sequence[int], fusion_config=None, jobs: int = 1) -> List[dict]:
+    """run_trial over road seeds (process pool when jobs > 1)."""
+    args = [(cfg, int(s), fusion_config) for s in seeds]
+    if jobs <= 1:
+        return [_job(a) for a in args]
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        return list(ex.map(_job, args))
+
+
+def summarise(trials: List[dict], cfg: FleetTrialConfig) -> dict:
+    """Success rates against the targets.
+
+    * within_tol_at_baseline: fused f1 within ``success_tol_pct`` of the FE truth after
+      the baseline (crossing n_baseline − 1, ≤ 24 crossings) — the accuracy target;
+    * within_tol_final: same after the last crossing (the test state's truth);
+    * ci_covers_*: the 95 % CI contains the truth;
+    * alarm_detected / first_alarm_after: first alarm at or after the baseline (crack trials);
+    * false_alarms: alarms in intact crossings after the baseline (counted per crossing).
+    * single-crossing residual success per speed bin next to the ceiling.
+    """
+    tol = cfg.success_tol_pct / 100.0
+    nb = cfg.n_baseline
+    out = dict(n_trials=len(trials), config=asdict(cfg))
+    acc, acc_final, cov, cov_final, errs = [], [], [], [], []
+    det, first, fa, fa_n = [], [], 0, 0
+    for t in trials:
+        S = t["states"]
+        k = min(nb, len(S)) - 1
+        s = S[k]
+        e = (s["f1_hz"] - s["f_true_hz"]) / s["f_true_hz"] if s["f1_hz"] else float("nan")
+        errs.append(e)
+        acc.append(bool(s["valid"]) and abs(e) < tol)
+        cov.append(bool(s["valid"]) and s["f1_ci_low_hz"] <= s["f_true_hz"] <= s["f1_ci_high_hz"])
+        sf = S[-1]
+        ef = (sf["f1_hz"] - sf["f_true_hz"]) / sf["f_true_hz"] if sf["f1_hz"] else float("nan")
+        acc_final.append(bool(sf["valid"]) and abs(ef) < tol)
+        cov_final.append(bool(sf["valid"]) and sf["f1_ci_low_hz"] <= sf["f_true_hz"] <= sf["f1_ci_high_hz"])
+        alarms = [j for j in range(nb, len(S)) if S[j]["alarm"]]
+        if cfg.crack_depth_frac > 0:
+            det.append(bool(alarms))
+            first.append(alarms[0] - nb + 1 if alarms else None)
+        else:
+            fa += len(alarms)
+            fa_n += len(S) - nb
+        fa += 0
+    out.update(within_tol_at_baseline=float(np.mean(acc)), within_tol_final=float(np.mean(acc_final)),
+               ci_covers_at_baseline=float(np.mean(cov)), ci_covers_final=float(np.mean(cov_final)),
+               error_pct_at_baseline=[None if not np.isfinite(e) else round(100 * e, 3) for e in errs])
+    if cfg.crack_depth_frac > 0:
+        out.update(alarm_detected=float(np.mean(det)) if det else float("nan"),
+                   first_alarm_after=first)
+    else:
+        out.update(false_alarms=fa, intact_crossings_tested=fa_n)
+    # single-crossing success per speed bin
+    bins = np.arange(math.floor(cfg.speed_min_mps), math.ceil(cfg.speed_max_mps) + 1)
+    rows = []
+    allc = [c for t in trials for c in t["crossings"]]
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        cs = [c for c in allc if lo <= c["speed_mps"] < hi]
+        if not cs:
+            continue
+
+        def ok(c, f, v):
+            return bool(c[v]) and c[f] is not None and abs(c[f] - c["f_true_hz"]) / c["f_true_hz"] < 0.02
+        rows.append(dict(speed_bin=f"{lo:g}-{hi:g}", n=len(cs),
+                         residual_success=round(float(np.mean([ok(c, "f_residual_hz", "residual_valid") for c in cs])), 3),
+                         ceiling_success=round(float(np.mean([ok(c, "ceiling_hz", "ceiling_valid") for c in cs])), 3)))
+    out["single_crossing_per_speed"] = rows
+    return out
+
+
+def default_jobs() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
