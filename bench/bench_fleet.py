@@ -3,7 +3,7 @@
     python bench/bench_fleet.py --vehicle half_car --seeds 0-19 --crack 0.2 --wander 0.2 \
         --pos-err 2 --jobs 2 > out.json
 
-Runs cp_sim.study.fleet_trials (the product's cut, process_crossing per axle, evidence, fusion)
+Runs cp_sim.study.fleet_trials (bridge_pass's messages, the product's segmenter, monitor, fusion)
 and prints the summary (and wall time) as one JSON object; ``--records`` adds the
 per-trial records.
 """

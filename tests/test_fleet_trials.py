@@ -1,9 +1,15 @@
-"""Fleet trial harness (cp_sim.study.fleet_trials): a tiny trial end to end (~10 s)."""
+"""Fleet trial harness (cp_sim.study.fleet_trials): a tiny trial end to end (~10 s), and the
+crossings reaching the estimator as bridge_pass's messages cut by the product's segmenter."""
 import json
 
+import numpy as np
 import pytest
 
-from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial, summarise
+from cp_sim.bridge_pass import config as bridge_pass_config
+from cp_sim.model.vbi import simulate_batch
+from cp_sim.study.fleet_trials import FleetTrialConfig, _scenarios, crossing_segment, run_trial, summarise
+
+G = 9.80665
 
 
 def test_tiny_two_axle_trial_runs_and_summarises():
@@ -26,6 +32,8 @@ def test_config_validation():
         FleetTrialConfig(vehicle="bus")
     with pytest.raises(ValueError, match="speed"):
         FleetTrialConfig(speed_min_mps=5.0, speed_max_mps=2.0)
+    with pytest.raises(ValueError, match="fs_hz"):
+        FleetTrialConfig(fs_hz=1000.0)
 
 
 def test_a_mixed_fleet_alternates_the_vehicles_into_one_bridge_state():
@@ -36,3 +44,28 @@ def test_a_mixed_fleet_alternates_the_vehicles_into_one_bridge_state():
     # a two-axle crossing has a road-cancelling delay, the quarter car none
     assert [c["tau_s"] is not None for c in tr["crossings"]] == [False, True] * 2
     assert tr["states"][-1]["n_crossings"] == 4
+
+
+def test_a_crossing_is_cut_by_the_segmenter_from_the_messages_bridge_pass_sends():
+    cfg = FleetTrialConfig(vehicle="half_car", n_baseline=1, n_after=0, speed_min_mps=8.0, speed_max_mps=10.0)
+    (sc,), _ = _scenarios(cfg, 2)
+    (c,) = simulate_batch([sc])
+    bp = bridge_pass_config.validate({})
+    L, d = sc.bridge.length_m, c.wheelbase_m
+    for err in (0.5, -1.0):
+        seg = crossing_segment(c, err, "b1", "truck", 5, 10**9, bp)
+        assert seg.complete, seg.problems
+        assert seg.crossing_index == 5 and seg.vehicle_id == "truck"
+        assert seg.speed_mps == pytest.approx(c.speed_mps, rel=1e-9)
+        # the samples whose erroneous x is on the bridge (front entry .. rear exit), as sent
+        # (specific force: measured + g), on the segmenter's grid
+        on = np.flatnonzero((c.x_m + err >= 0) & (c.x_m + err <= L + d))
+        assert abs(seg.window_t_s.size - on.size) <= 1
+        k, n = on[0], seg.window_t_s.size      # the grid starts at the first sample past the entry
+        for name, meas in (("body", c.body_acc_meas_mps2), ("rear_axle", c.rear_axle_acc_meas_mps2)):
+            np.testing.assert_allclose(seg.window[name], meas[k:k + n] + G, atol=1e-9)
+        assert seg.t_s.size == pytest.approx(L / c.speed_mps * c.fs_hz, abs=2)   # the front axle's own
+    # a position error beyond the run-out: the rear axle never exits on the position stream, and
+    # the segmenter says so (the crossing is then not used), as the live estimator would
+    seg = crossing_segment(c, -6.0, "b1", "truck", 0, 0, bp)
+    assert not seg.complete and "cut short" in seg.reason

@@ -1,5 +1,6 @@
 """One crossing, from streams to an estimate (no ROS): ``ingest`` (one IMU stream onto the
 analysis grid), ``gnss`` (fixes to along-bridge distance), ``segmentation`` (streams cut into
-crossings), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-6),
+crossings), ``recording`` (a recording at hand all at once through that cut: the fleet
+trials), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-6),
 ``pipeline`` (one crossing's CP spectrum and f1), ``two_axle`` (the road cancelled between two
 axles on one track), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""

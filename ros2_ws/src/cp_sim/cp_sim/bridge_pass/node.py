@@ -239,7 +239,6 @@ class BridgePass(Node):
         origin_ns = time.time_ns() if cfg['stamp_origin'] == 'wall' else 0
         origin_ns += int(round(sim.stamp_floor_s(cfg) * 1e9))
         next_start_ns = 0  # sim-time ns of the next pass's first sample
-        gap_ns = round(cfg['pass_gap_s'] * self.fs) * topics.SAMPLE_PERIOD_NS
         for k, sc in enumerate(self.scenarios):
             t = time.monotonic()
             data = sim.simulate_pass(sc)
@@ -260,7 +259,7 @@ class BridgePass(Node):
                          f'{cfg["crack_depth_per_pass"][k]:g}), f1 = {modes_now[0]:.3f} Hz')
             start_ns = origin_ns + next_start_ns
             self._publish_pass(k, sc, data, start_ns)
-            next_start_ns += len(data.t_s) * topics.SAMPLE_PERIOD_NS + gap_ns
+            next_start_ns = sim.next_pass_start_ns(cfg, next_start_ns, len(data.t_s))
         summary = {
             'node': NODE_NAME, 'done': True, 'namespace': ns,
             'vehicle': {'model': cfg['vehicle_model'],
@@ -322,10 +321,8 @@ class BridgePass(Node):
         return lambda j: pack(s[j], lat[j], lon[j])
 
     def _prepacked(self, st: sim.Stream) -> PrePacked:
-        cols = list(st.values)
-        if st.kind == 'z':   # the writer sends z + g (REP-145 specific force)
-            cols = [np.asarray(cols[0], dtype=np.float64) + topics.STANDARD_GRAVITY]
-        return PrePacked(st.kind, self._packer(st), st.stamps_ns, cols)
+        # the writer sends z + g (REP-145 specific force): the columns as sent
+        return PrePacked(st.kind, self._packer(st), st.stamps_ns, sim.sent_columns(st))
 
     def _publish_pass(self, k: int, sc, data: sim.PassData, start_ns: int) -> None:
         cfg, log = self.cfg, self.get_logger()

@@ -1,9 +1,12 @@
 """bridge_pass's science side as plain functions: parameters -> scenarios -> message plans.
 
 ``build_scenarios(cfg)`` makes the cp_sim.model.vbi Scenarios of a run (one per pass),
-``simulate_pass(scenario)`` the arrays of one crossing, and ``plan_streams(...)`` what each
-vehicle topic carries in that pass: message instants (for pacing), stamps and values, after
-the sensor imperfections of cp_sim.model.sensor_model. No rclpy: the node only packs and publishes.
+``simulate_pass(scenario)`` the arrays of one crossing (``pass_data`` of an already simulated
+one), ``plan_streams(...)`` what each vehicle topic carries in that pass: message instants
+(for pacing), stamps and values, after the sensor imperfections of cp_sim.model.sensor_model;
+``sent_columns`` the values as the messages carry them (gravity included) and
+``next_pass_start_ns`` where the next pass starts on the run's clock. No rclpy: the node only
+packs and publishes; cp_sim.study.fleet_trials feeds the same plans to the estimator in process.
 """
 from __future__ import annotations
 
@@ -133,10 +136,15 @@ def bridge_frequencies_hz(scenario) -> list:
 
 
 def simulate_pass(scenario) -> PassData:
-    """Run one crossing; the only place that knows cp_sim.model.vbi's result fields."""
+    """Run one crossing (`pass_data` of cp_sim.model.vbi.simulate)."""
     from cp_sim.model.vbi import simulate
-    c = simulate(scenario)
-    ratio2 = scenario.noise_ratio ** 2
+    return pass_data(simulate(scenario))
+
+
+def pass_data(c) -> PassData:
+    """The PassData of one simulated cp_sim.model.vbi Crossing (``simulate``, or one of
+    ``simulate_batch``'s); the only place that knows the Crossing's result fields."""
+    ratio2 = c.scenario.noise_ratio ** 2
     fields = {'body': ('body_acc_meas_mps2', 'body_acc_mps2'),
               'axle': ('axle_acc_meas_mps2', 'axle_acc_mps2'),
               'rear_body': ('rear_body_acc_meas_mps2', 'rear_body_acc_mps2'),
@@ -165,6 +173,23 @@ def imu_specs(cfg: dict) -> dict:
 def stamp_floor_s(cfg: dict) -> float:
     """Sim-clock origin shift so that no IMU clock offset makes a stamp negative, s."""
     return max(0.0, -min(cfg['imu_clock_offset_s']))
+
+
+def next_pass_start_ns(cfg: dict, start_ns: int, n_samples: int) -> int:
+    """Sim-clock stamp of the next pass's first sample: after this pass's n_samples,
+    ``pass_gap_s`` later (on the sample grid)."""
+    gap_ns = round(cfg['pass_gap_s'] * topics.SAMPLE_RATE_HZ) * topics.SAMPLE_PERIOD_NS
+    return start_ns + n_samples * topics.SAMPLE_PERIOD_NS + gap_ns
+
+
+def sent_columns(st: Stream) -> list:
+    """The value columns of a stream as its messages carry them: an IMU's planned dynamic z
+    ('z') plus g (REP-145 specific force: what imu.ImuCdrWriter.pack writes), a tilted
+    IMU's vector ('xyz': gravity included already), a position or fix as planned."""
+    cols = list(st.values)
+    if st.kind == 'z':
+        cols = [np.asarray(cols[0], dtype=np.float64) + topics.STANDARD_GRAVITY]
+    return cols
 
 
 def plan_streams(cfg: dict, data: PassData, k: int, start_ns: int,

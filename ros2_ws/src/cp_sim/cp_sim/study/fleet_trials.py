@@ -8,17 +8,22 @@ bridge, then ``n_after`` crossings of the bridge in its test state (intact, or w
 lateral wander N(0, wander_std_m) (``Scenario.road_lateral_offset_m``) and a position
 error N(0, position_error_std_m) added to the positions the estimator sees.
 
-Per crossing, exactly the product's path:
+Per crossing, the live estimator's path from the messages on (one cut, not a copy of it):
 
-  cut the on-bridge samples from the (erroneous) position stream — the front axle from
-  x = 0 to x = L (quarter car), to x = L + wheelbase (two-axle: the rear axle exits) —
-  → ``pipeline.process_crossing`` per axle → ``fusion.evidence_from_estimates``
-  → ``fusion.FleetFusion.add``.
+  the messages bridge_pass would publish for that pass (``bridge_pass.sim``: ``pass_data``,
+  ``plan_streams`` with bridge_pass's default sensors, ``sent_columns``: body, axle and, for
+  two axles, rear_body/rear_axle at 2 kHz as specific force incl. g; the position at 200 Hz
+  with the pass's error; passes one after the other on one clock, ``next_pass_start_ns``)
+  → ``crossing.recording.cut_recording`` (the product's ``CrossingSegmenter``: entry/exit
+  interpolated between the erroneous positions, front x = 0 … L, … L + wheelbase for two
+  axles; gravity projection, gaps, the analysis grid) → ``CrossingSegment``
+  → ``fusion.monitor.BridgeMonitor.process`` (``analyse_crossing``, then ``FleetFusion.add``).
 
 Recorded: the fused state after every crossing; per crossing the single-crossing residual
-estimate (f_residual_hz, residual_valid) and the ceiling: the dominant-peak rule on the
-noise-free true bridge acceleration under the (front) tyre
-(``Crossing.bridge_acc_at_contact_mps2``), same 3–12 Hz band.
+estimate (f_residual_hz, residual_valid) and the ceiling (``ceiling_estimate``): the
+dominant-peak rule on the noise-free true bridge acceleration under the (front) tyre
+(``Crossing.bridge_acc_at_contact_mps2``, true x = 0 … L), same 3–12 Hz band. The ceiling
+is simulator truth, not a product path: no vehicle measures that signal.
 
 Simulation: ``cp_sim.model.vbi.simulate_batch`` over all crossings of a trial at once.
 """
@@ -30,6 +35,8 @@ from dataclasses import asdict, dataclass, field
 from typing import List, Optional, Sequence
 
 import numpy as np
+
+from cp_msgs_py import topics
 
 VEHICLES = ("quarter_car", "half_car", "mix")
 
@@ -64,6 +71,10 @@ class FleetTrialConfig:
             raise ValueError(f"crack_depth_frac={self.crack_depth_frac!r}: must be in [0, 1)")
         if not (0.1 <= self.speed_min_mps <= self.speed_max_mps <= 40):
             raise ValueError(f"speed_min_mps, speed_max_mps=({self.speed_min_mps!r}, {self.speed_max_mps!r}): need 0.1 <= min <= max <= 40")
+        if self.fs_hz != topics.SAMPLE_RATE_HZ:
+            # the crossings reach the estimator as bridge_pass's messages: the contract's rate
+            raise ValueError(f"fs_hz={self.fs_hz!r}: must be {topics.SAMPLE_RATE_HZ:g} "
+                             f"(the IMU rate bridge_pass publishes)")
         for name in ("wander_std_m", "position_error_std_m", "noise_ratio", "gd_n0_m3"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -105,53 +116,76 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
 
 
 def ceiling_estimate(c, mask, band=(3.0, 12.0)):
-    """Dominant-peak rule on the noise-free bridge acceleration under the front tyre."""
+    """The ceiling, not the product: the dominant-peak rule on the noise-free bridge
+    acceleration under the front tyre (simulator truth, which no sensor measures)."""
     from cp_estimator.signal.spectrum import SpectrumConfig, identify_frequency
     scfg = SpectrumConfig(band_low_hz=band[0], band_high_hz=band[1])
     est, _ = identify_frequency(c.bridge_acc_at_contact_mps2[mask], c.fs_hz, scfg)
     return est
 
 
-def crossing_evidence(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int, pipeline_config=None):
-    """Cut the crossing as the product does and build its evidence (also returns the mask)."""
-    from cp_estimator.fusion.fleet_fusion import evidence_from_estimates
-    from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
-    pc = pipeline_config or PipelineConfig()
-    L = c.scenario.bridge.length_m
-    x_seen = c.x_m + pos_err_m
-    two = getattr(c, "rear_axle_acc_meas_mps2", None) is not None
-    d = float(c.wheelbase_m) if two else 0.0
-    m = (x_seen >= 0.0) & (x_seen <= L + d)
-    front = process_crossing(c.t_s[m], c.body_acc_meas_mps2[m], c.axle_acc_meas_mps2[m], c.speed_mps, pc)
-    rear = None
-    if two:
-        rear = process_crossing(c.t_s[m], c.rear_body_acc_meas_mps2[m], c.rear_axle_acc_meas_mps2[m],
-                                c.speed_mps, pc)
-    ev = evidence_from_estimates(bridge_id, vehicle_id, index, front, rear, x_m=x_seen[m],
-                                 wheelbase_m=d if two else None, length_m=L)
-    ev.t_exit_s = float(index)      # crossings are independent passes; order = index
-    return ev, m
+def crossing_segment(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
+                     start_ns: int, bridge_pass_cfg: dict):
+    """The CrossingSegment the estimator cuts from the messages bridge_pass would publish
+    for this crossing (pass ``index``, first sample at ``start_ns``)."""
+    from cp_estimator.crossing.recording import cut_recording
+    from cp_estimator.crossing.segmentation import ALL_STREAMS, SegmenterConfig
+    from cp_sim.bridge_pass import sim
+    plan = {st.key: st for st in sim.plan_streams(bridge_pass_cfg, sim.pass_data(c), index, start_ns,
+                                                  position_bias_m=pos_err_m)}
+    imu = {}
+    for key in ALL_STREAMS:
+        if key in plan:
+            cols = sim.sent_columns(plan[key])
+            imu[key] = (plan[key].stamps_ns, cols[0] if len(cols) == 1 else np.column_stack(cols))
+    config = SegmenterConfig(bridge_lengths_m={bridge_id: c.scenario.bridge.length_m},
+                             wheelbase_m=float(c.wheelbase_m or 0.0))
+    (x_m,) = plan["position"].values
+    segments = cut_recording(config, imu, plan["position"].stamps_ns, bridge_id, x_m, vehicle_id,
+                             first_index=index)
+    if len(segments) != 1:
+        raise RuntimeError(f"crossing {index}: the segmenter cut {len(segments)} crossings from one pass "
+                           f"(position error {pos_err_m:+.2f} m)")
+    return segments[0]
+
+
+def crossing_evidence(monitor, c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
+                      start_ns: int, bridge_pass_cfg: dict):
+    """Cut the crossing as the product does and analyse it as the live node does (the
+    crossing's ``fusion.monitor.CrossingOutcome``; the monitor's fusion not yet fed)."""
+    segment = crossing_segment(c, pos_err_m, bridge_id, vehicle_id, index, start_ns, bridge_pass_cfg)
+    return monitor.analyse(segment)
 
 
 def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True) -> dict:
-    """Simulate one trial and feed it through the fusion; return its record (JSON-able)."""
-    from cp_estimator.fusion.fleet_fusion import FleetFusion, FusionConfig
+    """Simulate one trial and feed it through the estimator; return its record (JSON-able)."""
+    from cp_estimator.crossing.pipeline import PipelineConfig
+    from cp_estimator.fusion.fleet_fusion import FusionConfig
+    from cp_estimator.fusion.monitor import BridgeMonitor
+    from cp_sim.bridge_pass import config as bridge_pass_config, sim
     from cp_sim.model.vbi import simulate_batch
     fc = fusion_config or FusionConfig()
+    bp_cfg = bridge_pass_config.validate({})     # bridge_pass's default sensors and pass gap
     scs, pos_err = _scenarios(cfg, road_seed)
     crossings = simulate_batch(scs)
     f_intact = float(crossings[0].frequencies_hz[0])
     f_after = float(crossings[-1].frequencies_hz[0]) if cfg.n_after else f_intact
-    fleet = FleetFusion(fc)
+    L = crossings[0].scenario.bridge.length_m
+    wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
+    # the live node's monitor: one per estimator, every vehicle's crossings into one fusion
+    monitor = BridgeMonitor(PipelineConfig(), fc, {"b1": L}, wheelbase, baseline_crossings=3)
     per, states = [], []
+    start_ns = 0
     for i, c in enumerate(crossings):
-        ev, m = crossing_evidence(c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i)
-        st = fleet.add(ev)
-        L = c.scenario.bridge.length_m
+        outcome = crossing_evidence(monitor, c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i, start_ns, bp_cfg)
+        start_ns = sim.next_pass_start_ns(bp_cfg, start_ns, c.t_s.size)
+        monitor.fuse(outcome.evidence)
+        fusion = monitor.fusion.bridges["b1"]
+        st = fusion.state
         on = (c.x_m >= 0) & (c.x_m <= L)
         ce = ceiling_estimate(c, on)
         f_true = f_intact if i < cfg.n_baseline else f_after
-        rec = fleet.bridges["b1"].records.get(st.n_crossings, {})
+        rec = fusion.records.get(st.n_crossings, {})
         per.append(dict(i=i, vehicle=vehicle_of(cfg, i), speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,
                         f_residual_hz=_num(st.last_f_residual_hz), residual_valid=bool(st.last_residual_valid),
                         tau_s=_num(st.last_tau_s), shift_m=_num(rec.get("shift", float("nan"))),
