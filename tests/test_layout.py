@@ -151,3 +151,15 @@ def test_every_module_imports(pkg):
 def test_every_package_has_a_map(module, path):
     doc = ast.get_docstring(ast.parse(open(path, encoding="utf-8").read()))
     assert doc and len(doc) > 40, f"{module}: its __init__ docstring is the package's map"
+
+
+@pytest.mark.parametrize("pkg,name,target", ENTRY_POINTS, ids=[f"{p}:{n}" for p, n, _ in ENTRY_POINTS])
+def test_help_into_a_closed_pipe_ends_quietly(pkg, name, target):
+    """`ros2 run PKG EXE --help | head -1` where the reader has gone before the usage is written:
+    no traceback, whatever the command."""
+    import subprocess
+    proc = subprocess.Popen(["ros2", "run", pkg, name, "--help"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()                      # the reader goes away first, so every write fails
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err, err.decode(errors="replace")[-400:]

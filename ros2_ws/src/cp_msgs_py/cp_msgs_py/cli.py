@@ -30,7 +30,7 @@ def check_ros_args(argv: Optional[Sequence[str]], node_name: str, usage: str) ->
             return EXIT_BAD_ARGUMENT
     if extra:
         if extra[0] in ("-h", "--help"):
-            print(usage)
+            print_quietly(usage)
             return 0
         # a bad argument gets the usage (DESIGN.md); the parameter table is behind --help
         print(usage.splitlines()[0], file=sys.stderr)
@@ -38,6 +38,17 @@ def check_ros_args(argv: Optional[Sequence[str]], node_name: str, usage: str) ->
               f"--ros-args, e.g. --ros-args -p name:=value; --help lists them)", file=sys.stderr)
         return EXIT_BAD_ARGUMENT
     return None
+
+
+def print_quietly(text: str) -> None:
+    """Print to stdout; a reader that has gone (`--help | head -2`) ends it without a traceback."""
+    import os
+
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        # keep Python's exit-time flush of stdout from raising again (Python docs, signal)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def read_yaml(path: str):
