@@ -182,3 +182,26 @@ def test_recorder_lz4_sigkill_then_repair(tmp_path):
     from rosbags.highlevel import AnyReader
     with AnyReader([bag_dir]) as reader:
         assert sum(1 for _ in reader.messages()) == result['total']
+
+
+def test_a_chunk_without_messages_is_not_damage(tmp_path):
+    """rosbags closes a chunk that holds only a channel added after the last message, with the
+    empty-chunk times (start INT64_MAX, end 0): a full scan (bag_repair's) reads the bag whole."""
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin
+    from cp_msgs_py import imu as cp_imu
+    stamps = [1_000_000_000 + k * 500_000 for k in range(50)]
+    with writer_class('zstd')(tmp_path / 'late', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        body = w.add_connection(topics.BODY_IMU_TOPIC, topics.IMU_TYPE,
+                                msgdef=cp_bag.msgdef(topics.IMU_TYPE), rihs01=cp_bag.type_hash(topics.IMU_TYPE))
+        for t in stamps:
+            w.write(body, t, serialize_message(cp_imu.build_imu(t, 0.0, 'body')))
+        w.storage.close_chunk()
+        w.add_connection(topics.BRIDGE_STATE_TOPIC, topics.BRIDGE_STATE_TYPE,
+                         msgdef=cp_bag.msgdef(topics.BRIDGE_STATE_TYPE),
+                         rihs01=cp_bag.type_hash(topics.BRIDGE_STATE_TYPE))
+    with bag_io.open_bag(tmp_path / 'late', required=(), full_scan=True) as bag:
+        assert not bag.problems, bag.problems
+        assert [m.log_time_ns for m in bag.messages()] == stamps
+    result = bag_repair.repair(tmp_path / 'late', tmp_path / 'fixed')
+    assert not result['problems'] and result['total'] == len(stamps)

@@ -23,6 +23,7 @@ OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX = 7, 8, 9, 
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 11, 12, 13, 14, 15
 _KNOWN_OPS = set(range(1, 16))
 _CHUNK_HEAD = struct.Struct('<QQQI')   # start, end, uncompressed size, uncompressed crc
+_EMPTY_CHUNK_START = (1 << 63) - 1
 _MSG_HEAD = struct.Struct('<HIQQ')     # channel, sequence, log time, publish time
 _REC_HEAD = struct.Struct('<BQ')
 
@@ -342,7 +343,10 @@ class McapScan:
         if comp not in ('', 'zstd', 'lz4'):
             return None
         (rlen,) = struct.unpack_from('<Q', head, 32 + clen)
-        if 28 + 4 + clen + 8 + rlen != n or start > end or usize > 1 << 36:
+        # a chunk without messages (rosbags closes one holding only a late channel record)
+        # carries start = INT64_MAX, end = 0: a chunk all the same, not damage
+        empty = (start, end) == (_EMPTY_CHUNK_START, 0)
+        if 28 + 4 + clen + 8 + rlen != n or (start > end and not empty) or usize > 1 << 36:
             return None
         if comp == '' and usize != rlen:
             return None
