@@ -33,18 +33,32 @@ bridge_pass:
     # crack depth per pass, fraction of section depth (empty: crack_depth on every pass; else one value per pass); in [0, 1)
     crack_depths: []
     # vehicle: the paper's Table 2 quarter car (1.887 Hz bounce, 11.35 Hz axle hop)
-    # half_car: two such axles under one body (bounce + pitch), wheelbase_m apart
+    # half_car: two such axles under one body (bounce + pitch), wheelbase_m apart; the
+    # unprefixed axle values are the front axle, rear_* the rear (0 = as the front)
     # quarter_car; sprung_mass (axle IMU only: axle_mass_kg on the tyre); half_car (two axles, rear IMUs too); one of quarter_car, sprung_mass, half_car
     vehicle_model: "quarter_car"
-    # body mass Mv, kg (half_car: per axle, the body is 2 x this with the CG midway); in (0, inf]
+    # body mass Mv, kg (half_car: per axle, the body is 2 x this unless half_car_body_mass_kg); in (0, inf]
     body_mass_kg: 8900.0
-    axle_mass_kg: 1100.0  # axle/wheel mass Mw, kg (each axle); in (0, inf]
-    suspension_stiffness_n_per_m: 2000000.0  # kv, N/m; in (0, inf]
-    suspension_damping_n_s_per_m: 40000.0  # cv, N s/m; in [0, inf]
-    tyre_stiffness_n_per_m: 3500000.0  # kT, N/m; in (0, inf]
+    axle_mass_kg: 1100.0  # axle/wheel mass Mw, kg (half_car: front axle); in (0, inf]
+    suspension_stiffness_n_per_m: 2000000.0  # kv, N/m (half_car: front); in (0, inf]
+    suspension_damping_n_s_per_m: 40000.0  # cv, N s/m (half_car: front); in [0, inf]
+    tyre_stiffness_n_per_m: 3500000.0  # kT, N/m (half_car: front); in (0, inf]
     wheelbase_m: 4.0  # half_car: front to rear axle, m; in (0, 50]
     # half_car: pitch inertia J / (M a b) (1 = each end is a quarter car); in (0, 10]
     pitch_dynamic_index: 1.0
+    # half_car: the whole body mass M, kg (0 = 2 x body_mass_kg); in [0, inf]
+    half_car_body_mass_kg: 0.0
+    # half_car: body pitch inertia J about the CG, kg m^2 (0 = pitch_dynamic_index x M a b); in [0, inf]
+    pitch_inertia_kg_m2: 0.0
+    # half_car: front axle to CG a, m (0 = midway; must be < wheelbase_m); in [0, 50]
+    front_axle_to_cg_m: 0.0
+    rear_axle_mass_kg: 0.0  # half_car: rear axle mass, kg (0 = axle_mass_kg); in [0, inf]
+    # half_car: rear kv, N/m (0 = suspension_stiffness_n_per_m); in [0, inf]
+    rear_suspension_stiffness_n_per_m: 0.0
+    # half_car: rear cv, N s/m (-1 = suspension_damping_n_s_per_m); in [-1, inf]
+    rear_suspension_damping_n_s_per_m: -1.0
+    # half_car: rear kT, N/m (0 = tyre_stiffness_n_per_m); in [0, inf]
+    rear_tyre_stiffness_n_per_m: 0.0
     # road: ISO 8608 class A with Gd(n0) = 32e-6 m^3 as the paper states
     # (cp_sim.model.road: a class letter means the upper bound of its ISO range)
     # ISO 8608 class (A = 32e-6 m^3, as the paper); one of A, B, C, D, E, F, G, H, smooth

@@ -81,20 +81,35 @@ SECTIONS = (
               'crack_depth on every pass; else one value per pass)', 0.0, 1.0, open_hi=True),
     )),
     (["vehicle: the paper's Table 2 quarter car (1.887 Hz bounce, 11.35 Hz axle hop)",
-      'half_car: two such axles under one body (bounce + pitch), wheelbase_m apart'], (
+      'half_car: two such axles under one body (bounce + pitch), wheelbase_m apart; the',
+      'unprefixed axle values are the front axle, rear_* the rear (0 = as the front)'], (
         Param('vehicle_model', 'quarter_car', 'quarter_car; sprung_mass (axle IMU only: '
               'axle_mass_kg on the tyre); half_car (two axles, rear IMUs too)',
               choices=('quarter_car', 'sprung_mass', 'half_car')),
         Param('body_mass_kg', 8900.0, 'body mass Mv, kg (half_car: per axle, the body is 2 x '
-              'this with the CG midway)', 0.0, None, open_lo=True),
-        Param('axle_mass_kg', 1100.0, 'axle/wheel mass Mw, kg (each axle)', 0.0, None,
+              'this unless half_car_body_mass_kg)', 0.0, None, open_lo=True),
+        Param('axle_mass_kg', 1100.0, 'axle/wheel mass Mw, kg (half_car: front axle)', 0.0, None,
               open_lo=True),
-        Param('suspension_stiffness_n_per_m', 2e6, 'kv, N/m', 0.0, None, open_lo=True),
-        Param('suspension_damping_n_s_per_m', 4e4, 'cv, N s/m', 0.0, None),
-        Param('tyre_stiffness_n_per_m', 3.5e6, 'kT, N/m', 0.0, None, open_lo=True),
+        Param('suspension_stiffness_n_per_m', 2e6, 'kv, N/m (half_car: front)', 0.0, None, open_lo=True),
+        Param('suspension_damping_n_s_per_m', 4e4, 'cv, N s/m (half_car: front)', 0.0, None),
+        Param('tyre_stiffness_n_per_m', 3.5e6, 'kT, N/m (half_car: front)', 0.0, None, open_lo=True),
         Param('wheelbase_m', 4.0, 'half_car: front to rear axle, m', 0.0, 50.0, open_lo=True),
         Param('pitch_dynamic_index', 1.0, 'half_car: pitch inertia J / (M a b) (1 = each end '
               'is a quarter car)', 0.0, 10.0, open_lo=True),
+        Param('half_car_body_mass_kg', 0.0, 'half_car: the whole body mass M, kg (0 = 2 x '
+              'body_mass_kg)', 0.0, None),
+        Param('pitch_inertia_kg_m2', 0.0, 'half_car: body pitch inertia J about the CG, kg m^2 '
+              '(0 = pitch_dynamic_index x M a b)', 0.0, None),
+        Param('front_axle_to_cg_m', 0.0, 'half_car: front axle to CG a, m (0 = midway; must '
+              'be < wheelbase_m)', 0.0, 50.0),
+        Param('rear_axle_mass_kg', 0.0, 'half_car: rear axle mass, kg (0 = axle_mass_kg)',
+              0.0, None),
+        Param('rear_suspension_stiffness_n_per_m', 0.0, 'half_car: rear kv, N/m (0 = '
+              'suspension_stiffness_n_per_m)', 0.0, None),
+        Param('rear_suspension_damping_n_s_per_m', -1.0, 'half_car: rear cv, N s/m (-1 = '
+              'suspension_damping_n_s_per_m)', -1.0, None),
+        Param('rear_tyre_stiffness_n_per_m', 0.0, 'half_car: rear kT, N/m (0 = '
+              'tyre_stiffness_n_per_m)', 0.0, None),
     )),
     (['road: ISO 8608 class A with Gd(n0) = 32e-6 m^3 as the paper states',
       '(cp_sim.model.road: a class letter means the upper bound of its ISO range)'], (
@@ -299,6 +314,14 @@ def _cross_checks(cfg: dict) -> dict:
         raise ConfigError(f'crack_depths={depths!r}: has {len(depths)} value(s) but the run '
                           f'has {len(speeds)} pass(es) (one depth per pass, or empty)')
     cfg['crack_depth_per_pass'] = list(depths) if depths else [cfg['crack_depth']] * len(speeds)
+    cv = cfg['rear_suspension_damping_n_s_per_m']
+    if cv != -1.0 and cv < 0.0:
+        raise ConfigError(f'rear_suspension_damping_n_s_per_m={cv!r}: must be -1 (as the front) '
+                          'or >= 0 (half_car: rear cv, N s/m)')
+    a = cfg['front_axle_to_cg_m']
+    if a and not a < cfg['wheelbase_m']:
+        raise ConfigError(f'front_axle_to_cg_m={a!r}: must be 0 (midway) or below '
+                          f'wheelbase_m={cfg["wheelbase_m"]!r} ({BY_NAME["front_axle_to_cg_m"].description})')
     return cfg
 
 

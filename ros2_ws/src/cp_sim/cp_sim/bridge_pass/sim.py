@@ -63,9 +63,16 @@ def build_vehicle(cfg: dict):
                              stiffness_n_per_m=cfg['tyre_stiffness_n_per_m'])
     if not hasattr(vm, 'HalfCar'):
         raise ConfigError('vehicle_model=half_car: this build of cp_sim has no HalfCar model')
-    kw['body_mass_kg'] = 2.0 * cfg['body_mass_kg']
-    return vm.HalfCar(**kw, wheelbase_m=cfg['wheelbase_m'],
-                      dynamic_index=cfg['pitch_dynamic_index'])
+    kw['body_mass_kg'] = cfg['half_car_body_mass_kg'] or 2.0 * cfg['body_mass_kg']
+    # the table's "0 = as the front" (-1 for the damping, where 0 is a value) is None here
+    rear = {f'rear_{name}': (cfg[f'rear_{name}'] if cfg[f'rear_{name}'] != unset else None)
+            for name, unset in (('axle_mass_kg', 0.0), ('suspension_stiffness_n_per_m', 0.0),
+                                ('suspension_damping_n_s_per_m', -1.0),
+                                ('tyre_stiffness_n_per_m', 0.0))}
+    return vm.HalfCar(**kw, **rear, wheelbase_m=cfg['wheelbase_m'],
+                      dynamic_index=cfg['pitch_dynamic_index'],
+                      pitch_inertia_kg_m2=cfg['pitch_inertia_kg_m2'] or None,
+                      front_axle_to_cg_m=cfg['front_axle_to_cg_m'] or None)
 
 
 def lateral_offsets_m(cfg: dict) -> list:

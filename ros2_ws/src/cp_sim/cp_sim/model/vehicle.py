@@ -12,8 +12,8 @@ exposes the same small interface to the solver (vbi.py):
 * single-axle models keep ``tyre_stiffness_n_per_m``, ``tyre_damping_n_s_per_m`` (the tyre
   DOF is the last one) and ``gross_weight_n(g)`` (= the one static tyre force).
 
-Half car (``HalfCar``) — two QuarterCar axles under one rigid body in bounce and pitch.
-DOFs y = (yF, yR, wF, wR): the body points above the front and rear axles (where the body
+Half car (``HalfCar``) — two axles (each as a QuarterCar's) under one rigid body in bounce
+and pitch. DOFs y = (yF, yR, wF, wR): the body points above the front and rear axles (where the body
 IMUs sit, so they read them directly) and the two axles. With a = front axle to CG,
 b = CG to rear axle, l = a + b, body CG heave yc = (b yF + a yR)/l and pitch (nose up)
 θ = (yF − yR)/l, the body's kinetic energy ½ M ẏc² + ½ J θ̇² gives the body mass matrix in
@@ -23,13 +23,14 @@ body-point coordinates (``body_mass_matrix()``)
 
 which is diagonal, diag(M b/l, M a/l), exactly when J = M a b (dynamic index r²/(ab) = 1,
 r = radius of gyration): then each end is the paper's quarter car with body mass M b/l
-(8900 kg for the default 17800 kg, CG midway). Suspension and tyre of each axle are the
-Table 2 values (kV, cV between body point and axle; kT between axle and road).
+(8900 kg for the default 17800 kg, CG midway). Each axle j has its own Mw_j, kV_j, cV_j
+(between body point j and axle j) and kT_j (between axle and road); by default both are
+the Table 2 values. Static tyre loads: W_F = M g b/l + Mw_F g, W_R = M g a/l + Mw_R g.
 
 Eq. 5 per axle holds for ANY pitch inertia: it uses only the axle equation
-    Mw ẅj + cV(ẇj − ẏj) + kV(wj − yj) = kT (u_cp,j − wj),
+    Mw_j ẅj + cV_j(ẇj − ẏj) + kV_j(wj − yj) = kT_j (u_cp,j − wj),
 whose suspension force is set by the body point yj above that axle, whatever the body does.
-The "summed" form u_cp,j = wj + (Mw ẅj + (Mb ÿ)_j)/kT needs the body row j of Mb, i.e. the
+The "summed" form u_cp,j = wj + (Mw_j ẅj + (Mb ÿ)_j)/kT_j needs the body row j of Mb, i.e. the
 general force split (Mb ÿ)_j = Mb[j, F] ÿF + Mb[j, R] ÿR — both body IMUs unless the
 dynamic index is 1.
 """
@@ -210,12 +211,20 @@ class MovingForce:
 
 @dataclass(frozen=True)
 class HalfCar:
-    """Two-axle vehicle: rigid body (bounce + pitch) on two Table 2 axles (module docstring).
+    """Two-axle vehicle: rigid body (bounce + pitch) on two axles (module docstring).
 
     DOFs (yF, yR, wF, wR): body points above the front / rear axle, front / rear axle.
     ``front_axle_to_cg_m`` None = CG midway (a = b = wheelbase/2). Pitch inertia: explicit
     ``pitch_inertia_kg_m2``, else J = dynamic_index · M a b (``dynamic_index`` default 1:
     each end is the paper's quarter car, Eq. 5 per axle with the body IMU above that axle).
+
+    Per axle: the unprefixed axle fields are the FRONT axle; each ``rear_*`` field is the
+    rear axle's value, None = the same as the front (so the default is two Table 2 axles,
+    and a real truck — front ≈ 5 t, rear ≈ 12 t on the road — is e.g. ``HalfCar(
+    body_mass_kg=15500, pitch_inertia_kg_m2=51000, front_axle_to_cg_m=2.84, axle_mass_kg=700,
+    rear_axle_mass_kg=1400, ...)``). The per-axle tuples (front, rear) are ``axle_masses_kg``,
+    ``suspension_stiffnesses_n_per_m``, ``suspension_dampings_n_s_per_m`` and
+    ``tyre_stiffnesses_n_per_m``. The tyres are pure springs (the paper's).
     """
 
     body_mass_kg: float = 17800.0
@@ -227,13 +236,19 @@ class HalfCar:
     front_axle_to_cg_m: Optional[float] = None
     pitch_inertia_kg_m2: Optional[float] = None
     dynamic_index: float = 1.0
+    rear_axle_mass_kg: Optional[float] = None
+    rear_suspension_stiffness_n_per_m: Optional[float] = None
+    rear_suspension_damping_n_s_per_m: Optional[float] = None
+    rear_tyre_stiffness_n_per_m: Optional[float] = None
 
     def __post_init__(self):
         _check("body_mass_kg", self.body_mass_kg)
-        _check("axle_mass_kg", self.axle_mass_kg)
-        _check("suspension_stiffness_n_per_m", self.suspension_stiffness_n_per_m)
-        _check("suspension_damping_n_s_per_m", self.suspension_damping_n_s_per_m, allow_zero=True)
-        _check("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m)
+        for name, zero in (("axle_mass_kg", False), ("suspension_stiffness_n_per_m", False),
+                           ("suspension_damping_n_s_per_m", True), ("tyre_stiffness_n_per_m", False)):
+            _check(name, getattr(self, name), allow_zero=zero)
+            rear = getattr(self, "rear_" + name)
+            if rear is not None:  # None: the same as the front axle
+                _check("rear_" + name, rear, allow_zero=zero)
         _check("wheelbase_m", self.wheelbase_m)
         if self.wheelbase_m > 50.0:
             raise ValueError(f"wheelbase_m={self.wheelbase_m!r}: must be in (0, 50] m")
@@ -249,6 +264,23 @@ class HalfCar:
     tyre_damping_n_s_per_m = 0.0  # the paper's tyre is a pure spring
     tyre_dofs = (2, 3)
     body_dofs = (0, 1)
+
+    def _per_axle(self, name: str) -> tuple:
+        """(front, rear) of an axle field: the rear_* value, or the front's when None."""
+        front, rear = getattr(self, name), getattr(self, "rear_" + name)
+        return (float(front), float(front if rear is None else rear))
+
+    @property
+    def axle_masses_kg(self):
+        return self._per_axle("axle_mass_kg")
+
+    @property
+    def suspension_stiffnesses_n_per_m(self):
+        return self._per_axle("suspension_stiffness_n_per_m")
+
+    @property
+    def suspension_dampings_n_s_per_m(self):
+        return self._per_axle("suspension_damping_n_s_per_m")
 
     @property
     def a_m(self) -> float:
@@ -273,7 +305,7 @@ class HalfCar:
 
     @property
     def tyre_stiffnesses_n_per_m(self):
-        return (float(self.tyre_stiffness_n_per_m),) * 2
+        return self._per_axle("tyre_stiffness_n_per_m")
 
     @property
     def tyre_dampings_n_s_per_m(self):
@@ -281,7 +313,8 @@ class HalfCar:
 
     @property
     def total_mass_kg(self) -> float:
-        return self.body_mass_kg + 2 * self.axle_mass_kg
+        mf, mr = self.axle_masses_kg
+        return self.body_mass_kg + mf + mr
 
     def gross_weight_n(self, gravity_mps2: float = 9.80665) -> float:
         return self.total_mass_kg * gravity_mps2
@@ -289,8 +322,9 @@ class HalfCar:
     def static_axle_loads_n(self, gravity_mps2: float = 9.80665):
         """(W_front, W_rear): body weight split by the lever rule, plus each axle's own."""
         l, g = self.wheelbase_m, gravity_mps2
-        return (self.body_mass_kg * g * self.b_m / l + self.axle_mass_kg * g,
-                self.body_mass_kg * g * self.a_m / l + self.axle_mass_kg * g)
+        mf, mr = self.axle_masses_kg
+        return (self.body_mass_kg * g * self.b_m / l + mf * g,
+                self.body_mass_kg * g * self.a_m / l + mr * g)
 
     def body_mass_matrix(self) -> np.ndarray:
         """Mb in body-point coordinates (yF, yR): M/l² [b², ab; ab, a²] + J/l² [1, −1; −1, 1]."""
@@ -302,27 +336,29 @@ class HalfCar:
     def mass_matrix(self) -> np.ndarray:
         Mm = np.zeros((4, 4))
         Mm[:2, :2] = self.body_mass_matrix()
-        Mm[2, 2] = Mm[3, 3] = self.axle_mass_kg
+        Mm[2, 2], Mm[3, 3] = self.axle_masses_kg
         return Mm
 
-    def _suspension(self, k) -> np.ndarray:
-        # kV (cV) between body point j and axle j, j = front, rear
+    @staticmethod
+    def _suspension(ks) -> np.ndarray:
+        # ks[j] (kV or cV of axle j) between body point j and axle j, j = front, rear
         S = np.zeros((4, 4))
-        for i, w in ((0, 2), (1, 3)):
+        for (i, w), k in zip(((0, 2), (1, 3)), ks):
             S[i, i] += k; S[w, w] += k; S[i, w] -= k; S[w, i] -= k  # noqa: E702
         return S
 
     def damping_matrix_without_tyre(self) -> np.ndarray:
-        return self._suspension(self.suspension_damping_n_s_per_m)
+        return self._suspension(self.suspension_dampings_n_s_per_m)
 
     def stiffness_matrix_without_tyre(self) -> np.ndarray:
-        return self._suspension(self.suspension_stiffness_n_per_m)
+        return self._suspension(self.suspension_stiffnesses_n_per_m)
 
     def matrices(self):
         """(M, C, K) on rigid ground, tyres included in K."""
         K = self.stiffness_matrix_without_tyre().copy()
-        K[2, 2] += self.tyre_stiffness_n_per_m
-        K[3, 3] += self.tyre_stiffness_n_per_m
+        kf, kr = self.tyre_stiffnesses_n_per_m
+        K[2, 2] += kf
+        K[3, 3] += kr
         return self.mass_matrix(), self.damping_matrix_without_tyre(), K
 
     def undamped_frequencies_hz(self) -> np.ndarray:
@@ -334,7 +370,7 @@ class HalfCar:
     def quarter_car(self, axle: int = 0) -> QuarterCar:
         """The quarter car of one axle (body mass = the diagonal of Mb; exact for index 1)."""
         return QuarterCar(body_mass_kg=float(self.body_mass_matrix()[axle, axle]),
-                          axle_mass_kg=self.axle_mass_kg,
-                          suspension_stiffness_n_per_m=self.suspension_stiffness_n_per_m,
-                          suspension_damping_n_s_per_m=self.suspension_damping_n_s_per_m,
-                          tyre_stiffness_n_per_m=self.tyre_stiffness_n_per_m)
+                          axle_mass_kg=self.axle_masses_kg[axle],
+                          suspension_stiffness_n_per_m=self.suspension_stiffnesses_n_per_m[axle],
+                          suspension_damping_n_s_per_m=self.suspension_dampings_n_s_per_m[axle],
+                          tyre_stiffness_n_per_m=self.tyre_stiffnesses_n_per_m[axle])

@@ -1,0 +1,136 @@
+"""A two-axle truck with unequal axles (vehicle.HalfCar's rear_* fields) in the simulator.
+
+The truck (issue 21): front axle 700 kg, kV 1.2e6, cV 2.5e4, kT 1.8e6; rear 1400 kg, kV 3.0e6,
+cV 5.0e4, kT 4.5e6; body 15500 kg, J 51000 kg m² (dynamic index J/(M a b) = 0.9988: Mb nearly, not exactly,
+diagonal), CG 2.84 m behind the front axle, wheelbase 4.0 m. Road loads 5.20 t front, 12.41 t
+rear (lever rule).
+
+Measured (this file):
+  * rigid ground: 1.990, 2.015, 10.553, 11.771 Hz (bounce/pitch, two axle hops), the same
+    to 1e-12 from an independent eigen-solution in CG coordinates (heave, pitch);
+  * the default HalfCar is bit-identical to the equal-axle model before the rear_* fields
+    (matrices, loads and a whole noisy crossing; checked once against the previous commit's
+    vehicle.py, and here against explicit rear values equal to the front's).
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from cp_sim.model.vbi import Scenario, simulate
+from cp_sim.model.vehicle import HalfCar
+
+G = 9.80665
+
+TRUCK = HalfCar(body_mass_kg=15500.0, pitch_inertia_kg_m2=51000.0, front_axle_to_cg_m=2.84,
+                wheelbase_m=4.0,
+                axle_mass_kg=700.0, suspension_stiffness_n_per_m=1.2e6,
+                suspension_damping_n_s_per_m=2.5e4, tyre_stiffness_n_per_m=1.8e6,
+                rear_axle_mass_kg=1400.0, rear_suspension_stiffness_n_per_m=3.0e6,
+                rear_suspension_damping_n_s_per_m=5.0e4, rear_tyre_stiffness_n_per_m=4.5e6)
+
+
+def test_per_axle_values():
+    assert TRUCK.axle_masses_kg == (700.0, 1400.0)
+    assert TRUCK.suspension_stiffnesses_n_per_m == (1.2e6, 3.0e6)
+    assert TRUCK.suspension_dampings_n_s_per_m == (2.5e4, 5.0e4)
+    assert TRUCK.tyre_stiffnesses_n_per_m == (1.8e6, 4.5e6)
+    qr = TRUCK.quarter_car(1)
+    assert (qr.axle_mass_kg, qr.suspension_stiffness_n_per_m, qr.suspension_damping_n_s_per_m,
+            qr.tyre_stiffness_n_per_m) == (1400.0, 3.0e6, 5.0e4, 4.5e6)
+    assert qr.body_mass_kg == pytest.approx(TRUCK.body_mass_matrix()[1, 1])
+
+
+def test_static_axle_loads_lever_rule():
+    Wf, Wr = TRUCK.static_axle_loads_n(G)
+    assert Wf + Wr == pytest.approx((15500.0 + 700.0 + 1400.0) * G, rel=1e-12)
+    # body weight split by a/b: front carries b/l, rear a/l, plus each axle's own weight
+    assert Wf == pytest.approx(15500.0 * G * (4.0 - 2.84) / 4.0 + 700.0 * G, rel=1e-12)
+    assert Wr == pytest.approx(15500.0 * G * 2.84 / 4.0 + 1400.0 * G, rel=1e-12)
+    assert Wf / G == pytest.approx(5195.0, abs=1.0) and Wr / G == pytest.approx(12405.0, abs=1.0)
+    # the simulator starts in that equilibrium on a rough road: tyre forces = W_j, no acceleration
+    c = simulate(Scenario(speed_mps=5.0, vehicle=TRUCK, approach_m=2.0, runout_m=0.0,
+                          noise_ratio=0.0))
+    assert c.tyre_force_n[0] == pytest.approx(Wf, rel=1e-9)
+    assert c.rear_tyre_force_n[0] == pytest.approx(Wr, rel=1e-9)
+    for a in (c.body_acc_mps2, c.axle_acc_mps2, c.rear_body_acc_mps2, c.rear_axle_acc_mps2):
+        assert abs(a[0]) < 1e-9 * np.std(c.axle_acc_mps2)
+
+
+def _frequencies_in_cg_coordinates(h: HalfCar) -> np.ndarray:
+    """Independent eigen-solution: DOFs (heave yc, pitch θ, wF, wR), yF = yc + aθ, yR = yc − bθ."""
+    a, b = h.a_m, h.b_m
+    kv, kt, mw = h.suspension_stiffnesses_n_per_m, h.tyre_stiffnesses_n_per_m, h.axle_masses_kg
+    M = np.diag([h.body_mass_kg, h.pitch_inertia, mw[0], mw[1]])
+    K = np.zeros((4, 4))
+    # each suspension spring stretches by (body point − axle): its gradient in these DOFs
+    for j, lever in ((0, a), (1, -b)):
+        e = np.zeros(4)
+        e[0], e[1], e[2 + j] = 1.0, lever, -1.0
+        K += kv[j] * np.outer(e, e)
+        K[2 + j, 2 + j] += kt[j]
+    return np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)) / (2 * np.pi)
+
+
+def test_modal_frequencies_against_cg_eigen_solution():
+    f = TRUCK.undamped_frequencies_hz()
+    assert f == pytest.approx(_frequencies_in_cg_coordinates(TRUCK), rel=1e-12)
+    assert f == pytest.approx([1.990, 2.015, 10.553, 11.771], abs=0.001)
+    # decoupled limits: each axle hop is close to sqrt((kV + kT)/Mw) of its own axle
+    hop = [np.sqrt((kv + kt) / m) / (2 * np.pi) for kv, kt, m in
+           zip(TRUCK.suspension_stiffnesses_n_per_m, TRUCK.tyre_stiffnesses_n_per_m,
+               TRUCK.axle_masses_kg)]
+    assert sorted(hop) == pytest.approx(f[2:], rel=0.05)
+    # and the default half car too
+    assert HalfCar().undamped_frequencies_hz() == pytest.approx(
+        _frequencies_in_cg_coordinates(HalfCar()), rel=1e-12)
+
+
+def test_default_is_bit_identical_to_equal_axles():
+    d = HalfCar()
+    explicit = HalfCar(rear_axle_mass_kg=1100.0, rear_suspension_stiffness_n_per_m=2e6,
+                       rear_suspension_damping_n_s_per_m=4e4, rear_tyre_stiffness_n_per_m=3.5e6)
+    # the equal-axle matrices written out from Table 2 (the model before per-axle values)
+    Mb = np.diag([8900.0, 8900.0])
+    assert np.array_equal(d.mass_matrix(), scipy.linalg.block_diag(Mb, 1100.0 * np.eye(2)))
+    S = np.array([[1, 0, -1, 0], [0, 1, 0, -1], [-1, 0, 1, 0], [0, -1, 0, 1]], dtype=float)
+    assert np.array_equal(d.stiffness_matrix_without_tyre(), 2e6 * S)
+    assert np.array_equal(d.damping_matrix_without_tyre(), 4e4 * S)
+    assert d.tyre_stiffnesses_n_per_m == (3.5e6, 3.5e6)
+    assert d.static_axle_loads_n() == (8900.0 * G + 1100.0 * G,) * 2
+    for m in ("mass_matrix", "damping_matrix_without_tyre", "stiffness_matrix_without_tyre"):
+        assert np.array_equal(getattr(d, m)(), getattr(explicit, m)()), m
+    sc = Scenario(speed_mps=9.0, vehicle=d, approach_m=1.0, runout_m=0.5, noise_ratio=0.02)
+    a, b = simulate(sc), simulate(dataclasses.replace(sc, vehicle=explicit))
+    for f in dataclasses.fields(a):
+        x = getattr(a, f.name)
+        if isinstance(x, np.ndarray):
+            assert np.array_equal(x, getattr(b, f.name)), f.name
+
+
+@pytest.mark.parametrize("kw,needle", [
+    ({"rear_axle_mass_kg": 0.0}, "rear_axle_mass_kg=0.0"),
+    ({"rear_suspension_damping_n_s_per_m": -1.0}, "rear_suspension_damping_n_s_per_m=-1.0"),
+    ({"rear_tyre_stiffness_n_per_m": float("inf")}, "rear_tyre_stiffness_n_per_m=inf"),
+])
+def test_rear_validation(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        HalfCar(**kw)
+    HalfCar(rear_suspension_damping_n_s_per_m=0.0)  # an undamped rear suspension is a value
+
+
+def test_bridge_pass_builds_the_truck():
+    from cp_sim.bridge_pass.config import ConfigError, validate
+    from cp_sim.bridge_pass.sim import build_vehicle
+    raw = dict(vehicle_model="half_car", half_car_body_mass_kg=15500.0, pitch_inertia_kg_m2=51000.0,
+               front_axle_to_cg_m=2.84, axle_mass_kg=700.0, suspension_stiffness_n_per_m=1.2e6,
+               suspension_damping_n_s_per_m=2.5e4, tyre_stiffness_n_per_m=1.8e6,
+               rear_axle_mass_kg=1400.0, rear_suspension_stiffness_n_per_m=3.0e6,
+               rear_suspension_damping_n_s_per_m=5.0e4, rear_tyre_stiffness_n_per_m=4.5e6)
+    assert build_vehicle(validate(raw)) == TRUCK
+    assert build_vehicle(validate({"vehicle_model": "half_car"})) == HalfCar()
+    with pytest.raises(ConfigError, match="front_axle_to_cg_m=4.5"):
+        validate({"vehicle_model": "half_car", "front_axle_to_cg_m": 4.5})
+    with pytest.raises(ConfigError, match="rear_suspension_damping_n_s_per_m=-0.5"):
+        validate({"vehicle_model": "half_car", "rear_suspension_damping_n_s_per_m": -0.5})
