@@ -134,3 +134,112 @@ def test_bridge_pass_builds_the_truck():
         validate({"vehicle_model": "half_car", "front_axle_to_cg_m": 4.5})
     with pytest.raises(ConfigError, match="rear_suspension_damping_n_s_per_m=-0.5"):
         validate({"vehicle_model": "half_car", "rear_suspension_damping_n_s_per_m": -0.5})
+
+
+# --- the CP of each axle of the rigid body (cp_estimator.crossing.rigid_body_cp) -------------
+
+def _estimator_vehicle(h: HalfCar):
+    """The estimator's description of a simulated HalfCar (what a registry entry would say)."""
+    from cp_estimator.crossing.rigid_body_cp import Axle, TwoAxleVehicle
+    per_axle = ("axle_masses_kg", "suspension_stiffnesses_n_per_m", "suspension_dampings_n_s_per_m",
+                "tyre_stiffnesses_n_per_m")
+    axles = tuple(Axle(*(getattr(h, name)[j] for name in per_axle)) for j in (0, 1))
+    return TwoAxleVehicle(h.wheelbase_m, h.body_mass_kg, h.pitch_inertia, h.a_m, axles)
+
+
+SOFT_PITCH = dataclasses.replace(TRUCK, pitch_inertia_kg_m2=35000.0)  # dynamic index 0.685
+
+
+@pytest.fixture(scope="module")
+def truck_crossings():
+    from cp_sim.model.vbi import simulate_batch
+    from cp_sim.model.road import RoadParams
+    scs = [Scenario(speed_mps=2.0, road=road, vehicle=v, noise_ratio=0.0)
+           for road in (None, RoadParams()) for v in (TRUCK, SOFT_PITCH)]
+    return simulate_batch(scs)
+
+
+def _cp_errors(c):
+    """Relative RMS error per axle (front, rear) of Eq. 5 per axle, the rigid-body summed form and
+    the summed form with Mb's diagonal only, against the simulator's true CP acceleration
+    (both band-limited alike, detrended, on that axle's on-bridge samples). The IMU signals go
+    in with +g (REP-145) and through the pipeline's offset removal and derivatives."""
+    from qc_ode import detrend
+    from cp_estimator.crossing.cp_response import cp_summed
+    from cp_estimator.crossing.rigid_body_cp import cp_eq5_per_axle, cp_rigid_body
+    from cp_estimator.signal.derivatives import band_limited_derivatives, low_pass
+    v, fs = _estimator_vehicle(c.scenario.vehicle), c.fs_hz
+
+    def both(front, rear):  # (acc, jerk, snap), each (2, n)
+        d = [band_limited_derivatives(getattr(c, n) + G, fs) for n in (front, rear)]
+        return [np.stack([d[0][i], d[1][i]]) for i in range(3)]
+    aw, jw, sw = both("axle_acc_mps2", "rear_axle_acc_mps2")
+    av, jv, sv = both("body_acc_mps2", "rear_body_acc_mps2")
+    forms = {"eq5": cp_eq5_per_axle(aw, jw, sw, av, jv, v), "rigid": cp_rigid_body(aw, sw, sv, v),
+             "diagonal": np.stack([cp_summed(aw[j], sw[j], sv[j], v.quarter_car(j)) for j in (0, 1)])}
+    out = {}
+    for name, cp in forms.items():
+        errs = []
+        for j, pre in ((0, ""), (1, "rear_")):
+            on = getattr(c, pre + "on_bridge")
+            truth = detrend(low_pass(getattr(c, pre + "cp_acc_mps2"), fs)[on])
+            e = detrend(cp[j][on]) - truth
+            errs.append(float(np.sqrt(np.mean(e**2) / np.mean(truth**2))))
+        out[name] = errs
+    return out
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_rigid_body_cp_recovers_true_cp_per_axle(truck_crossings, which):
+    """Measured (front, rear) relative RMS error, smooth road: Eq. 5 5.5e-4, 6.4e-4; rigid body
+    4.9e-4, 5.3e-4 at J = 51000 and 35000 kg m² alike; the diagonal-only summed form 5.5e-4,
+    7.6e-4 at J = 51000 (index 0.9988) but 5.4e-2, 0.17 at J = 35000 (index 0.685). Class A
+    road: Eq. 5 7.5e-5, 7.1e-5; rigid 3.8e-5, 3.1e-5 (4.7e-5, 3.3e-5); diagonal 7.0e-4, 3.0e-4
+    (0.22, 0.12)."""
+    c = truck_crossings[which]
+    err = _cp_errors(c)
+    assert max(err["eq5"]) < 2e-3 and max(err["rigid"]) < 2e-3, err
+    if c.scenario.vehicle is SOFT_PITCH:
+        # pitch couples the ends: the body IMU above the other axle is needed
+        assert min(err["diagonal"]) > 0.02, err
+
+
+def test_body_mass_matrix_is_the_simulators():
+    from cp_estimator.crossing.rigid_body_cp import TwoAxleVehicle
+    from cp_estimator.crossing.cp_response import QuarterCar as EstQC
+    for h in (TRUCK, SOFT_PITCH, HalfCar(), HalfCar(front_axle_to_cg_m=1.5, pitch_inertia_kg_m2=3e4)):
+        v = _estimator_vehicle(h)
+        assert np.allclose(v.body_mass_matrix(), h.body_mass_matrix(), rtol=1e-14, atol=0)
+        for j in (0, 1):
+            assert v.quarter_car(j) == EstQC(**dataclasses.asdict(h.quarter_car(j)))
+    assert TwoAxleVehicle.from_quarter_car(EstQC(), 4.0) == _estimator_vehicle(HalfCar())
+    assert _estimator_vehicle(TRUCK).dynamic_index == pytest.approx(51000 / (15500 * 2.84 * 1.16))
+
+
+def test_equal_axles_index_one_give_todays_numbers_exactly():
+    """Today's vehicle.* parameters as a two-axle body: bit for bit the quarter car's CP."""
+    from cp_estimator.crossing.cp_response import QuarterCar as EstQC, cp_eq5, cp_summed
+    from cp_estimator.crossing.rigid_body_cp import TwoAxleVehicle, cp_eq5_per_axle, cp_rigid_body
+    v = TwoAxleVehicle.from_quarter_car(EstQC(), 4.0)
+    assert np.array_equal(v.body_mass_matrix(), np.diag([8900.0, 8900.0]))
+    assert v.quarter_car(0) == v.quarter_car(1) == EstQC()
+    rng = np.random.default_rng(1)
+    aw, jw, sw, av, jv, sv = (rng.standard_normal((2, 500)) * s for s in (1, 1e2, 1e4, 1, 1e2, 1e4))
+    rigid = cp_rigid_body(aw, sw, sv, v)
+    eq5 = cp_eq5_per_axle(aw, jw, sw, av, jv, v)
+    for j in (0, 1):
+        assert np.array_equal(rigid[j], cp_summed(aw[j], sw[j], sv[j], EstQC()))
+        assert np.array_equal(eq5[j], cp_eq5(aw[j], jw[j], sw[j], av[j], jv[j], EstQC()))
+
+
+@pytest.mark.parametrize("kw,needle", [
+    ({"cg_behind_front_axle_m": 4.0}, "cg_behind_front_axle_m=4.0"),
+    ({"pitch_inertia_kg_m2": 0.0}, "pitch_inertia_kg_m2=0.0"),
+    ({"axles": ()}, "axles=()"),
+])
+def test_two_axle_vehicle_validation(kw, needle):
+    from cp_estimator.crossing.rigid_body_cp import TwoAxleVehicle
+    base = dict(wheelbase_m=4.0, body_mass_kg=15500.0, pitch_inertia_kg_m2=51000.0,
+                cg_behind_front_axle_m=2.84)
+    with pytest.raises(ValueError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        TwoAxleVehicle(**{**base, **kw})

@@ -1,5 +1,6 @@
 """One crossing, from streams to an estimate (no ROS): ``ingest`` (one IMU stream onto the
 analysis grid), ``gnss`` (fixes to along-bridge distance), ``segmentation`` (streams cut into
 crossings), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-6),
+``rigid_body_cp`` (each axle's CP under a rigid two-axle body: unequal axles, any pitch inertia),
 ``pipeline`` (one crossing's CP spectrum and f1), ``two_axle`` (the road cancelled between two
 axles on one track), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""

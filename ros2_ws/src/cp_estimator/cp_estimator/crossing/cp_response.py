@@ -26,6 +26,16 @@ import numpy as np
 FORMULAS = ("eq5", "summed", "eq6")
 
 
+def check_fields(obj, positive, non_negative) -> None:
+    """ValueError naming the first field of ``obj`` that is not finite and > 0 (``positive``)
+    or >= 0 (``non_negative``)."""
+    for names, ok, rng in ((positive, lambda v: v > 0.0, "> 0"), (non_negative, lambda v: v >= 0.0, ">= 0")):
+        for name in names:
+            v = getattr(obj, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not (np.isfinite(v) and ok(v)):
+                raise ValueError(f"{name}={v!r}: must be finite and {rng}")
+
+
 @dataclass(frozen=True)
 class QuarterCar:
     """Quarter-car properties; defaults are the paper's Table 2 (Cebon 1999)."""
@@ -37,18 +47,8 @@ class QuarterCar:
     tyre_stiffness_n_per_m: float = 3.5e6
 
     def __post_init__(self) -> None:
-        for name in (
-            "body_mass_kg",
-            "axle_mass_kg",
-            "suspension_stiffness_n_per_m",
-            "tyre_stiffness_n_per_m",
-        ):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}={v!r}: must be finite and > 0")
-        v = self.suspension_damping_n_s_per_m
-        if not (np.isfinite(v) and v >= 0.0):
-            raise ValueError(f"suspension_damping_n_s_per_m={v!r}: must be finite and >= 0")
+        check_fields(self, ("body_mass_kg", "axle_mass_kg", "suspension_stiffness_n_per_m",
+                            "tyre_stiffness_n_per_m"), ("suspension_damping_n_s_per_m",))
 
     def scaled(self, **factors: float) -> "QuarterCar":
         """Copy with fields multiplied, e.g. ``scaled(tyre_stiffness_n_per_m=1.2)``."""
