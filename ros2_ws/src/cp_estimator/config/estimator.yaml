@@ -91,6 +91,7 @@ estimator:
       - 15.0
       file: ''
     baseline_crossings: 3
+    vehicles.file: ''
     idle_timeout_s: 5.0
     report_jsonl: ''
     state_file: ''

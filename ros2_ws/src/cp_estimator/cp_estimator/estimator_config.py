@@ -12,6 +12,9 @@ Parameter names mirror the configuration dataclasses, so there is one source of 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
 (``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
 Both then call `build_configs`, so a value means the same thing in both.
+
+``vehicles.file`` (`registry.vehicles`): per vehicle id its wheelbase, body and axles; the
+``vehicle.*`` parameters are the defaults of every vehicle not in it.
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.fusion.fleet_fusion import FusionConfig
 from cp_estimator.crossing.pipeline import PipelineConfig
 from cp_estimator.crossing.segmentation import SegmenterConfig
+from cp_estimator.registry.vehicles import VehicleRegistry, load_vehicles
 from cp_estimator.signal.spectrum import SpectrumConfig
 
 NODE_NAME = "estimator"
@@ -99,6 +103,8 @@ _DESCRIPTIONS = {
     "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
+    "vehicles.file": "vehicle registry YAML: per vehicle id (namespace) wheelbase, body and axles "
+                     "(docs/vehicles.md); vehicles not in it use vehicle.*",
     "gnss.registry_file": "bridge registry YAML for vehicle/fix (id: entry [lat, lon], exit [lat, lon], span_m)",
 }
 
@@ -136,6 +142,7 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     specs.append(_spec("bridges.lengths_m", [float(v) for v in DEFAULT_BRIDGES.values()]))
     specs.append(_spec("bridges.file", ""))
     specs.append(_spec("baseline_crossings", DEFAULT_BASELINE_CROSSINGS))
+    specs.append(_spec("vehicles.file", ""))
     return tuple(specs)
 
 
@@ -152,6 +159,8 @@ class EstimatorConfig:
     # bridge id -> gnss.BridgeSite (vehicle/fix is used only with a registry)
     registry: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     fusion: FusionConfig = dataclasses.field(default_factory=FusionConfig)
+    # vehicle id -> its wheelbase and per-axle parameters (vehicles.file; defaults = vehicle.*)
+    vehicles: VehicleRegistry = dataclasses.field(default_factory=VehicleRegistry)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -191,7 +200,9 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     fusion = _build("fusion", FusionConfig,
                     {n: _cast(merged[f"fusion.{n}"], getattr(FusionConfig(), n)) for n in _FUSION_SCALARS},
                     band_hz=(float(merged["fusion.band_low_hz"]), float(merged["fusion.band_high_hz"])))
-    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion)
+    vehicles = load_vehicles(merged["vehicles.file"], pipeline.vehicle, segmenter.wheelbase_m)
+    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
+                           vehicles)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -324,9 +335,13 @@ def default_params_yaml() -> str:
     tree: Dict[str, Any] = {}
     entries = [(spec.name, spec.default) for spec in parameter_table()]
     entries += [(name, default) for name, (default, _) in NODE_PARAMS.items()]
+    leaves = {name for name, _ in entries if "." not in name}
     for name, default in entries:
         node = tree
         *parents, leaf = name.split(".")
+        if parents and parents[0] in leaves:
+            # 'vehicles' (the ids) and 'vehicles.file': a dotted key, as ROS 2 reads it too
+            parents, leaf = [], name
         for p in parents:
             node = node.setdefault(p, {})
         node[leaf] = default

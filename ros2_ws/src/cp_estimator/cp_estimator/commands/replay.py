@@ -71,7 +71,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     # the feeding code advances); heard times = log times of the messages.
     log_now = [0]
     clock = StreamClock(lambda: log_now[0], unit_s=1e-9)
-    fleet = Fleet(config.segmenter, config.registry, silence=clock.silence_of)
+    fleet = Fleet(config.segmenter, config.registry, silence=clock.silence_of,
+                  wheelbase_of=config.vehicles.wheelbase_of)
     monitor = BridgeMonitor.from_config(config, state_path)
     results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}

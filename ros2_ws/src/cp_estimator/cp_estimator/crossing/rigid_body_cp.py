@@ -157,3 +157,15 @@ def cp_eq5_per_axle(axle_acc, axle_jerk, axle_snap, body_acc, body_jerk,
                                        ("axle_snap", axle_snap), ("body_acc", body_acc),
                                        ("body_jerk", body_jerk))]
     return np.stack([cp_eq5(*(a[j] for a in arrays), vehicle.quarter_car(j)) for j in (0, 1)])
+
+
+def tyre_forces(axle_acc, body_acc, vehicle: TwoAxleVehicle, gravity_mps2: float = 9.80665) -> np.ndarray:
+    """Tyre force of each axle (compression, N, (2, n)): P_j = W_j + Mw_j ẅ_j + (Mb ÿ)_j, with
+    the static load W_j = (Mw_j + Σ_k Mb[j, k]) g (the row sums of Mb are M b/l and M a/l: the
+    lever rule). The modal fit of the fusion is driven by it (the quarter car's is
+    `fusion.modal_fit.tyre_force`); accelerations offset-free, rows front, rear."""
+    aw, av = _pair("axle_acc", axle_acc), _pair("body_acc", body_acc)
+    Mb = vehicle.body_mass_matrix()
+    mw = np.array([x.axle_mass_kg for x in vehicle.axles])
+    static = (mw + Mb.sum(axis=1)) * gravity_mps2
+    return static[:, None] + mw[:, None] * aw + Mb @ av

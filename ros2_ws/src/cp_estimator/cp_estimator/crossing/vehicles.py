@@ -8,6 +8,7 @@ with their vehicle_id.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -94,20 +95,28 @@ class Vehicle:
 
 class Fleet:
     """Vehicles by id, created as their topics appear. `silence`: vehicle_id -> that vehicle's
-    `CrossingSegmenter` silence_s (`StreamClock.silence_of`; None: the stamps decide alone)."""
+    `CrossingSegmenter` silence_s (`StreamClock.silence_of`; None: the stamps decide alone).
+    `wheelbase_of`: vehicle_id -> its wheelbase in m (`registry.vehicles.VehicleRegistry
+    .wheelbase_of`: a two-axle crossing ends when that vehicle's rear axle exits; None: the
+    config's wheelbase_m for every vehicle)."""
 
     def __init__(self, config: SegmenterConfig, registry=None,
-                 silence: Optional[Callable[[str], Callable[[str], float]]] = None):
+                 silence: Optional[Callable[[str], Callable[[str], float]]] = None,
+                 wheelbase_of: Optional[Callable[[str], float]] = None):
         self.config = config
         self.registry = registry
         self.silence = silence
+        self.wheelbase_of = wheelbase_of
         self.vehicles: Dict[str, Vehicle] = {}
 
     def vehicle(self, vehicle_id: str) -> Vehicle:
         v = self.vehicles.get(vehicle_id)
         if v is None:
             silence_s = self.silence(vehicle_id) if self.silence else None
-            v = self.vehicles[vehicle_id] = Vehicle(vehicle_id, self.config, self.registry, silence_s)
+            config = self.config
+            if self.wheelbase_of is not None:
+                config = dataclasses.replace(config, wheelbase_m=float(self.wheelbase_of(vehicle_id)))
+            v = self.vehicles[vehicle_id] = Vehicle(vehicle_id, config, self.registry, silence_s)
         return v
 
     def route(self, topic: str) -> Optional[Tuple[Vehicle, str]]:

@@ -18,7 +18,11 @@ Per crossing (`analyse_crossing`):
   entry: the fusion aligns it along the bridge by the road's own signature, so a per-pass
   position bias of metres is found there, not trusted here);
 * both: the tyre force of each axle from its own accelerations (the fusion's mode-1 fit is
-  driven by it: `modal_fit`).
+  driven by it: `modal_fit`; a two-axle vehicle of the registry: the rigid body's, both body
+  IMUs, `rigid_body_cp.tyre_forces`).
+
+Per vehicle (`registry.vehicles`): each axle's CP uses that axle's own parameters and the
+vehicle's wheelbase; the report's ``vehicle_params`` is 'registry' or 'defaults' (``vehicle.*``).
 
 `BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`) and, when given a state file,
 writes it after every crossing (atomically) and reads it back at start: a restarted estimator
@@ -26,6 +30,7 @@ continues with the baseline and the window it had.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -41,7 +46,9 @@ from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
 from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
 from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 from cp_estimator.crossing.segmentation import CrossingSegment
+from cp_estimator.crossing.rigid_body_cp import tyre_forces
 from cp_estimator.crossing.two_axle import two_axle_residual
+from cp_estimator.registry.vehicles import VehicleParams, VehicleRegistry
 
 TWO_AXLE_STREAMS = ("body", "axle", "rear_body", "rear_axle")
 STATE_VERSION = 1
@@ -72,9 +79,21 @@ def _axle_masses(pipeline: PipelineConfig) -> dict:
 
 
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
-                     wheelbase_m: float, length_m: float) -> CrossingOutcome:
-    """Report, estimate and fusion evidence of one crossing (see the module docstring)."""
+                     wheelbase_m: float, length_m: float,
+                     vehicle: Optional[VehicleParams] = None) -> CrossingOutcome:
+    """Report, estimate and fusion evidence of one crossing (see the module docstring).
+
+    ``vehicle`` (`registry.vehicles.VehicleRegistry.of` the segment's vehicle): each axle's CP
+    with that axle's own parameters, its wheelbase instead of ``wheelbase_m``, and the report's
+    ``vehicle_params`` says where they came from; None: ``pipeline.vehicle`` for every axle."""
+    rear_pipeline = pipeline
+    if vehicle is not None:
+        wheelbase_m = vehicle.wheelbase_m
+        pipeline = dataclasses.replace(pipeline, vehicle=vehicle.axle(0))
+        rear_pipeline = dataclasses.replace(pipeline, vehicle=vehicle.axle(1))
     report, estimate = analyse_segment(segment, pipeline)
+    if vehicle is not None:
+        report.extra["vehicle_params"] = vehicle.source
     two_axle = all(name in segment.window for name in TWO_AXLE_STREAMS) and segment.window_t_s.size > 0
     if two_axle and not wheelbase_m > 0:
         # rear IMUs, but no distance to delay the front CP by: the front axle alone
@@ -94,11 +113,16 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
     t, w, v = segment.window_t_s, segment.window, segment.speed_mps
     front = process_crossing(t, w["body"], w["axle"], v, pipeline)
-    rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, pipeline)
+    rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline)
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                        front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
                                        **_axle_masses(pipeline))
     evidence.t_exit_s = float(segment.t_exit_s)
+    if vehicle is not None and vehicle.body is not None and evidence.force_rear is not None:
+        # the rigid body's tyre forces: both body IMUs load each axle unless Mb is diagonal
+        forces = tyre_forces(np.stack([front.axle_acc_mps2, rear.axle_acc_mps2]),
+                             np.stack([front.body_acc_mps2, rear.body_acc_mps2]), vehicle.body)
+        evidence.force_front, evidence.force_rear = forces[0], forces[1]
     if evidence.valid:
         result = two_axle_residual(evidence.t_s, evidence.cp_front, evidence.cp_rear, v, wheelbase_m,
                                    evidence.fs_hz, fusion.two_axle)
@@ -166,8 +190,10 @@ class BridgeMonitor:
     """
 
     def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
-                 wheelbase_m: float, baseline_crossings: int, state_path: str = ""):
+                 wheelbase_m: float, baseline_crossings: int, state_path: str = "",
+                 vehicles: Optional[VehicleRegistry] = None):
         self.pipeline, self.fusion_config = pipeline, fusion
+        self.vehicles = vehicles
         self.lengths = dict(bridge_lengths_m)
         self.wheelbase_m = float(wheelbase_m)
         self.baseline = BaselineTracker(baseline_crossings)
@@ -181,12 +207,14 @@ class BridgeMonitor:
     def from_config(cls, config, state_path: str = "") -> "BridgeMonitor":
         """From an estimator_config.EstimatorConfig."""
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
-                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path)
+                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
+                   config.vehicles)
 
     # ---- per crossing ------------------------------------------------------------------------
     def analyse(self, segment: CrossingSegment) -> CrossingOutcome:
+        vehicle = self.vehicles.of(segment.vehicle_id) if self.vehicles is not None else None
         outcome = analyse_crossing(segment, self.pipeline, self.fusion_config, self.wheelbase_m,
-                                   self.lengths.get(segment.bridge_id, 15.0))
+                                   self.lengths.get(segment.bridge_id, 15.0), vehicle)
         self.baseline.update(outcome.report)
         return outcome
 

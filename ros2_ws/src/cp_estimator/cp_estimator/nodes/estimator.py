@@ -90,7 +90,8 @@ class Estimator(Node):
         # per vehicle, stream -> time.monotonic() of its last message: the segmenters take a
         # stream for stopped only once it is also silent (late DDS repairs hold a topic back)
         self.stream_clock = StreamClock(time.monotonic)
-        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self.stream_clock.silence_of)
+        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self.stream_clock.silence_of,
+                           wheelbase_of=self.config.vehicles.wheelbase_of)
         state_path = self.get_parameter("state_file").value
         try:
             self.monitor = BridgeMonitor.from_config(self.config, state_path)
