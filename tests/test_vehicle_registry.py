@@ -182,3 +182,56 @@ def test_registry_parameters_reach_each_axles_cp(truck_crossing, truck_file):
         errors[source] = [_rel_rms(out.evidence.cp_front, truth[0]), _rel_rms(out.evidence.cp_rear, truth[1])]
     assert max(errors["registry"]) < 0.05, errors
     assert min(errors["defaults"]) > 3 * max(errors["registry"]), errors
+
+
+# --- replay of a simulated unequal-truck bag, with and without its registry entry -----------
+
+LONG_TRUCK_YAML = TRUCK_YAML.replace("wheelbase_m: 4.0", "wheelbase_m: 5.5")
+
+
+def _truck_bag(path, c, vehicle_id="truck1"):
+    """A bag of one simulated two-axle crossing in the vehicle's namespace (2 kHz IMUs, +g)."""
+    from cp_msgs_py import imu, position, topics
+    from test_bag_io import write_bag
+    writers = {s: imu.ImuCdrWriter(s) for s in ("body", "axle", "rear_body", "rear_axle")}
+    pos_w = position.PositionCdrWriter(topics.DEFAULT_BRIDGE_ID)
+    msgs = []
+    for k in range(c.t_s.size):
+        s = 1_000_000_000 + k * topics.SAMPLE_PERIOD_NS
+        for stream, w in writers.items():
+            z = float(getattr(c, f"{stream}_acc_meas_mps2")[k]) + G
+            msgs.append((topics.vehicle_topic(stream, vehicle_id), topics.IMU_TYPE, s + 50_000, w.pack(s, z)))
+        if k % topics.POSITION_DECIMATION == 0:
+            msgs.append((topics.vehicle_topic("position", vehicle_id), topics.POSITION_TYPE, s + 60_000,
+                         pos_w.pack(s, float(c.x_m[k]))))
+    msgs.sort(key=lambda m: m[2])
+    write_bag(str(path), msgs, "rosbags")
+
+
+def test_replay_of_an_unequal_truck_bag_with_and_without_its_entry(tmp_path):
+    """A 5.5 m truck: with its entry the crossing runs to the rear axle's exit and the residual's
+    delay is wheelbase / v; without it (defaults: 4 m) the window is 1.5 m short."""
+    from cp_sim.model.road import RoadParams
+    from cp_sim.model.vbi import Scenario, simulate
+    from cp_estimator.commands.replay import replay_bag
+    from test_unequal_truck import TRUCK
+    truck = dataclasses.replace(TRUCK, wheelbase_m=5.5)
+    c = simulate(Scenario(speed_mps=8.0, vehicle=truck, road=RoadParams(seed=4), noise_ratio=0.02,
+                          noise_seed=2, approach_m=10.0, runout_m=3.0))
+    bag = tmp_path / "truck_bag"
+    _truck_bag(bag, c)
+    registry = tmp_path / "vehicles.yaml"
+    registry.write_text(LONG_TRUCK_YAML)
+    runs = {}
+    for source, values in (("registry", {"vehicles.file": str(registry)}), ("defaults", {})):
+        results, info = replay_bag(str(bag), build_configs(values), fuse=False)
+        assert len(results) == 1
+        report, _ = results[0]
+        assert report.vehicle_id == "truck1" and report.extra["vehicle_params"] == source
+        runs[source] = (report, info["evidence"][0])
+    rep, ev = runs["registry"]
+    assert ev.kind == "two_axle" and ev.valid
+    assert ev.t_s[-1] - ev.t_s[0] == pytest.approx((15.0 + 5.5) / 8.0, abs=0.01)
+    assert rep.extra["tau_s"] == pytest.approx(5.5 / 8.0, rel=0.01)
+    _, ev_default = runs["defaults"]
+    assert ev_default.t_s[-1] - ev_default.t_s[0] == pytest.approx((15.0 + 4.0) / 8.0, abs=0.01)
