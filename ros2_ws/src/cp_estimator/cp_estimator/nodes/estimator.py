@@ -130,6 +130,11 @@ class Estimator(Node):
                                f"formula {self.config.pipeline.formula}, "
                                f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz; "
                                f"{heap}; analysis warmed up in {warm_s * 1e3:.0f} ms")
+        vehicles = self.config.vehicles
+        if vehicles.entries:
+            self.get_logger().info(f"vehicle registry {vehicles.path}: "
+                                   f"{', '.join(repr(v) for v in vehicles.entries)}; any other vehicle: "
+                                   "the vehicle.* defaults")
 
     def _subscribe(self, vehicle_id, stream):
         topic = topics.vehicle_topic(stream, vehicle_id)
