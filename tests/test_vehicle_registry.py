@@ -235,3 +235,12 @@ def test_replay_of_an_unequal_truck_bag_with_and_without_its_entry(tmp_path):
     assert rep.extra["tau_s"] == pytest.approx(5.5 / 8.0, rel=0.01)
     _, ev_default = runs["defaults"]
     assert ev_default.t_s[-1] - ev_default.t_s[0] == pytest.approx((15.0 + 4.0) / 8.0, abs=0.01)
+
+
+def test_a_one_axle_entry_with_rear_streams_uses_the_front_axle(truck_crossing, truck_file):
+    from cp_estimator.fusion.monitor import BridgeMonitor
+    seg = dataclasses.replace(_segment(truck_crossing), vehicle_id="van")
+    out = BridgeMonitor.from_config(build_configs({"vehicles.file": truck_file})).analyse(seg)
+    assert out.report.extra["vehicle_params"] == "registry"
+    assert out.evidence.kind == "single_axle" and out.estimate is not None
+    assert "registry's entry has one axle" in out.report.extra["residual_reason"]

@@ -99,8 +99,10 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
         # rear IMUs, but no distance to delay the front CP by: the front axle alone
         two_axle = False
         report.extra.update({"f_residual_hz": math.nan, "residual_valid": False, "tau_s": math.nan,
-                             "residual_reason": "vehicle.wheelbase_m is 0: the rear axle's "
-                                                "streams are not used"})
+                             "residual_reason": ("the vehicle registry's entry has one axle"
+                                                 if vehicle is not None and vehicle.source == "registry"
+                                                 else "vehicle.wheelbase_m is 0")
+                                                + ": the rear axle's streams are not used"})
     kind = "two_axle" if two_axle else "single_axle"
     if not segment.complete or estimate is None:
         return CrossingOutcome(report, estimate, _invalid_evidence(segment, kind, report.reason, length_m))
