@@ -243,3 +243,18 @@ def test_two_axle_vehicle_validation(kw, needle):
                 cg_behind_front_axle_m=2.84)
     with pytest.raises(ValueError, match=needle.replace("(", r"\(").replace(")", r"\)")):
         TwoAxleVehicle(**{**base, **kw})
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_tyre_forces_are_the_simulators(truck_crossings, which):
+    """P_j = W_j + Mw_j ẅ_j + (Mb ÿ)_j: the simulator's tyre forces from its accelerations,
+    to 1e-8 of the dynamic part (Newmark keeps the equilibrium exactly), at J = 51000 and 35000."""
+    from cp_estimator.crossing.rigid_body_cp import tyre_forces
+    c = truck_crossings[2 + which]  # the rough road
+    v = _estimator_vehicle(c.scenario.vehicle)
+    P = tyre_forces(np.stack([c.axle_acc_mps2, c.rear_axle_acc_mps2]),
+                    np.stack([c.body_acc_mps2, c.rear_body_acc_mps2]), v, G)
+    W = c.scenario.vehicle.static_axle_loads_n(G)
+    for j, truth in enumerate((c.tyre_force_n, c.rear_tyre_force_n)):
+        assert np.abs(P[j] - truth).max() < 1e-8 * np.abs(truth - W[j]).max()
+        assert P[j][0] == pytest.approx(W[j], rel=1e-12)  # the lever rule, from Mb's row sums
