@@ -90,7 +90,8 @@ class Estimator(Node):
         # per vehicle, stream -> time.monotonic() of its last message: the segmenters take a
         # stream for stopped only once it is also silent (late DDS repairs hold a topic back)
         self.stream_clock = StreamClock(time.monotonic)
-        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self.stream_clock.silence_of)
+        self.fleet = Fleet(self.config.segmenter, self.config.registry, silence=self.stream_clock.silence_of,
+                           wheelbase_of=self.config.vehicles.wheelbase_of)
         state_path = self.get_parameter("state_file").value
         try:
             self.monitor = BridgeMonitor.from_config(self.config, state_path)
@@ -129,6 +130,11 @@ class Estimator(Node):
                                f"formula {self.config.pipeline.formula}, "
                                f"derivative cut-off {self.config.pipeline.derivative.cutoff_hz:g} Hz; "
                                f"{heap}; analysis warmed up in {warm_s * 1e3:.0f} ms")
+        vehicles = self.config.vehicles
+        if vehicles.entries:
+            self.get_logger().info(f"vehicle registry {vehicles.path}: "
+                                   f"{', '.join(repr(v) for v in vehicles.entries)}; any other vehicle: "
+                                   "the vehicle.* defaults")
 
     def _subscribe(self, vehicle_id, stream):
         topic = topics.vehicle_topic(stream, vehicle_id)
