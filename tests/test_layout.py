@@ -12,13 +12,13 @@ SRC = os.path.join(os.path.dirname(__file__), "..", "ros2_ws", "src")
 
 # Rank of each part; a module may import parts of its own rank or lower, never higher.
 # cp_estimator: the science (signal < crossing < fusion), bags beside it, then the parameter
-# table, then what a user runs. cp_sim: the model, then its node and studies.
+# table, then what a user runs; the registries read YAML into the crossing's dataclasses. cp_sim: the model, then its node and studies.
 RANKS = {
     "cp_msgs_py": 0,
     "cp_estimator.signal": 1,
-    "cp_estimator.registry": 1,
     "cp_estimator.bags": 1,
     "cp_estimator.crossing": 2,
+    "cp_estimator.registry": 2.5,      # YAML into the science's dataclasses
     "cp_estimator.fusion": 3,
     "cp_estimator.estimator_config": 4,
     "cp_estimator.nodes": 5,
