@@ -55,9 +55,9 @@ estimator:
       exit_wait_s: 2.0
       max_imu_lag_s: 5.0
     fusion:
-      band_low_hz: 3.0
-      band_high_hz: 12.0
-      grid_step_hz: 0.01
+      band_low_hz: 0.0
+      band_high_hz: 0.0
+      grid_step_hz: 0.0
       store_fs_hz: 200.0
       baseline_crossings: 20
       window_crossings: 20
@@ -73,7 +73,7 @@ estimator:
       min_peak_to_median: 8.0
       seed: 12345
       method: modal_fit
-      modal_grid_step_hz: 0.02
+      modal_grid_step_hz: 0.0
       min_explained: 0.05
       max_ci_halfwidth_pct: 2.5
       min_single_valid: 2

@@ -5,9 +5,12 @@ Parameter names mirror the configuration dataclasses, so there is one source of 
 ``spectrum.*`` the `SpectrumConfig` fields, ``pipeline.*`` the scalar `PipelineConfig` fields,
 ``segmentation.*`` the `SegmenterConfig` fields, ``fusion.*`` the scalar `FusionConfig` fields
 (the fused per-bridge estimate over crossings, its CI and the damage alarm; ``fusion.band_low_hz``
-/ ``fusion.band_high_hz`` = its ``band_hz``, the prior band of f1), plus ``bridges.ids`` /
-``bridges.lengths_m`` (or ``bridges.file``, a YAML mapping id -> length in m) and
-``baseline_crossings`` (the per-crossing f_cp drift of the report).
+/ ``fusion.band_high_hz``, ``fusion.grid_step_hz`` and ``fusion.modal_grid_step_hz`` are 0 =
+derived per bridge from the registry by fusion/bridge_settings.py, nonzero = the user's value for
+every bridge), plus ``bridges.ids`` / ``bridges.lengths_m`` (or ``bridges.file``, the bridge
+registry of registry/bridges.py; ``gnss.registry_file`` is its deprecated older name) and
+``baseline_crossings`` (the per-crossing f_cp drift of the report). `build_configs` gives each
+registered bridge its own (PipelineConfig, FusionConfig): ``EstimatorConfig.per_bridge``.
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
 (``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Tuple
 
@@ -25,6 +29,7 @@ from cp_msgs_py import topics
 from cp_msgs_py.cli import read_yaml
 
 from cp_estimator.crossing.cp_response import QuarterCar
+from cp_estimator.registry.bridges import Bridge, RegistryWarning, load_bridges
 from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.fusion.fleet_fusion import FusionConfig
 from cp_estimator.crossing.pipeline import PipelineConfig
@@ -43,11 +48,15 @@ _PIPELINE_SCALARS = [f.name for f in dataclasses.fields(PipelineConfig) if f.nam
 _SEGMENTATION_SCALARS = [f.name for f in dataclasses.fields(SegmenterConfig)
                          if f.name not in ("bridge_lengths_m", "clock_offsets_s", "wheelbase_m")]
 
-# the scalar FusionConfig fields are parameters; band_hz is two (fusion.band_low_hz/high_hz)
+# the scalar FusionConfig fields are parameters; band_hz is two (fusion.band_low_hz/high_hz);
+# those that depend on f1 default to 0 = derived per bridge (fusion/bridge_settings.py)
 _FUSION_SCALARS = [f.name for f in dataclasses.fields(FusionConfig)
                    if isinstance(getattr(FusionConfig(), f.name), (bool, int, float, str))]
+_FUSION_DERIVED = ("grid_step_hz", "modal_grid_step_hz")
 
 DEFAULT_BRIDGES = {"sim_bridge": 15.0}
+# the simulator's bridge as the registry knows it: Table 1, f1 within 4-8 Hz (its 5.66 Hz ± ~30 %)
+DEFAULT_REGISTRY = {"sim_bridge": Bridge("sim_bridge", 15.0, f1_band_hz=(4.0, 8.0))}
 
 # Parameters of the live node only (replay ignores them when it reads the same YAML).
 NODE_PARAMS = {
@@ -78,7 +87,8 @@ _DESCRIPTIONS = {
     "pipeline.formula": "CP formula: eq5 (quarter car), summed, eq6 (sprung mass)",
     "bridges.ids": "bridge ids (header.frame_id of /vehicle/position)",
     "bridges.lengths_m": "bridge lengths in m, one per id",
-    "bridges.file": "YAML file mapping bridge id -> length in m (overrides ids/lengths_m)",
+    "bridges.file": "bridge registry YAML: id -> {span_m, optional entry/exit [lat, lon], design_f1_hz, "
+                    "f1_band_hz, deck_depth_m} (overrides ids/lengths_m; docs/bridge_network.md)",
     "baseline_crossings": "valid crossings averaged into each bridge's baseline f_cp",
     "vehicle.wheelbase_m": "front-to-rear axle distance, m (two-axle crossings end at x = L + wheelbase)",
     "segmentation.sample_rate_hz": "analysis grid rate, Hz; 0 = the slowest IMU stream's median rate",
@@ -88,8 +98,11 @@ _DESCRIPTIONS = {
     "segmentation.gravity_window_s": "time before the entry over which each IMU's gravity direction is estimated, s",
     "clock.streams": "IMUs with a clock offset: stream name (axle) or vehicle_id/stream",
     "clock.offsets_s": "per entry of clock.streams: how far that IMU's clock is behind the position clock, s",
-    "fusion.band_low_hz": "prior band of the bridge's f1, low edge, Hz (the fused estimate is searched there)",
-    "fusion.band_high_hz": "prior band of the bridge's f1, high edge, Hz",
+    "fusion.band_low_hz": "band of every bridge's f1, low edge, Hz (the fused estimate is searched there); "
+                          "0 = per bridge from the registry",
+    "fusion.band_high_hz": "band of every bridge's f1, high edge, Hz; 0 = per bridge from the registry",
+    "fusion.grid_step_hz": "spectrum-method grid step, Hz; 0 = per bridge (band low / 300)",
+    "fusion.modal_grid_step_hz": "modal-fit candidate step, Hz; 0 = per bridge (0.5 % of the lowest candidate)",
     "fusion.baseline_crossings": "used crossings that make each bridge's baseline f1 (the reference state)",
     "fusion.window_crossings": "used crossings pooled for the current fused f1 (it follows a change within this)",
     "fusion.min_used": "fewer used crossings than this: no fused estimate yet",
@@ -99,7 +112,7 @@ _DESCRIPTIONS = {
     "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
-    "gnss.registry_file": "bridge registry YAML for vehicle/fix (id: entry [lat, lon], exit [lat, lon], span_m)",
+    "gnss.registry_file": "deprecated: use bridges.file (the same registry; entry/exit for vehicle/fix)",
 }
 
 
@@ -125,10 +138,10 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
         specs.append(_spec(f"segmentation.{name}", getattr(segmentation, name)))
     specs.append(_spec("vehicle.wheelbase_m", segmentation.wheelbase_m))
     fusion = FusionConfig()
-    specs.append(_spec("fusion.band_low_hz", float(fusion.band_hz[0])))
-    specs.append(_spec("fusion.band_high_hz", float(fusion.band_hz[1])))
+    specs.append(_spec("fusion.band_low_hz", 0.0))
+    specs.append(_spec("fusion.band_high_hz", 0.0))
     for name in _FUSION_SCALARS:
-        specs.append(_spec(f"fusion.{name}", getattr(fusion, name)))
+        specs.append(_spec(f"fusion.{name}", 0.0 if name in _FUSION_DERIVED else getattr(fusion, name)))
     specs.append(_spec("clock.streams", [""]))
     specs.append(_spec("clock.offsets_s", [0.0]))
     specs.append(_spec("gnss.registry_file", ""))
@@ -149,9 +162,12 @@ class EstimatorConfig:
     pipeline: PipelineConfig
     baseline_crossings: int
     gnss_registry_file: str = ""
-    # bridge id -> gnss.BridgeSite (vehicle/fix is used only with a registry)
+    # bridge id -> registry Bridge with entry/exit (vehicle/fix is used only with those)
     registry: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     fusion: FusionConfig = dataclasses.field(default_factory=FusionConfig)
+    # the whole bridge registry (id -> Bridge) and each bridge's (PipelineConfig, FusionConfig)
+    bridges: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    per_bridge: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -172,13 +188,16 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     pipeline = _build("pipeline", PipelineConfig,
                       {n: _cast(merged[f"pipeline.{n}"], getattr(PipelineConfig(), n)) for n in _PIPELINE_SCALARS},
                       **sections)
-    bridges = bridge_lengths(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
-    registry = {}
+    known = bridge_registry(merged["bridges.ids"], merged["bridges.lengths_m"], merged["bridges.file"])
     if merged["gnss.registry_file"]:
-        from cp_estimator.crossing.gnss import load_registry
-        registry = load_registry(merged["gnss.registry_file"])
-        # the registry's spans are the lengths of its bridges
-        bridges.update({bridge_id: site.span_m for bridge_id, site in registry.items()})
+        warnings.warn("gnss.registry_file is deprecated: give the same registry as bridges.file",
+                      RegistryWarning, stacklevel=2)
+        known.update(load_bridges(merged["gnss.registry_file"], "gnss.registry_file"))
+    from cp_estimator.crossing.gnss import sites
+    registry = sites(known)
+    if merged["gnss.registry_file"] and not registry:
+        raise ValueError(f"gnss.registry_file={merged['gnss.registry_file']!r}: no bridge has entry and exit")
+    bridges = {bridge_id: b.span_m for bridge_id, b in known.items()}
     segmenter = _build("segmentation", SegmenterConfig,
                        {n: _cast(merged[f"segmentation.{n}"], getattr(SegmenterConfig(), n))
                         for n in _SEGMENTATION_SCALARS}, bridge_lengths_m=bridges,
@@ -189,9 +208,18 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     if not (isinstance(baseline, int) and baseline >= 1):
         raise ValueError(f"baseline_crossings={baseline!r}: must be an integer >= 1")
     fusion = _build("fusion", FusionConfig,
-                    {n: _cast(merged[f"fusion.{n}"], getattr(FusionConfig(), n)) for n in _FUSION_SCALARS},
-                    band_hz=(float(merged["fusion.band_low_hz"]), float(merged["fusion.band_high_hz"])))
-    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion)
+                    {n: _cast(merged[f"fusion.{n}"], getattr(FusionConfig(), n)) for n in _FUSION_SCALARS
+                     if n not in _FUSION_DERIVED})
+    overrides = {n: float(merged[f"fusion.{n}"]) for n in ("band_low_hz", "band_high_hz") + _FUSION_DERIVED}
+    for name, value in overrides.items():
+        if value < 0:
+            raise ValueError(f"fusion.{name}={value!r}: must be >= 0 Hz (0 = per bridge from the registry)")
+    from cp_estimator.fusion.bridge_settings import settings_for, with_overrides
+    pipeline, fusion = _build("fusion", with_overrides, {}, pipeline=pipeline, fusion=fusion, overrides=overrides)
+    per_bridge = {k: _build("fusion", settings_for, {}, bridge=b, pipeline=pipeline, fusion=fusion,
+                            overrides=overrides) for k, b in known.items()}
+    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
+                           known, per_bridge)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -257,16 +285,17 @@ def _cast(value, default):
     return float(value) if isinstance(default, float) else value
 
 
-def bridge_lengths(ids, lengths, path="") -> Dict[str, float]:
-    """Bridge id -> length in m, from the ids/lengths parameters or a YAML file."""
+def bridge_registry(ids, lengths, path="") -> Dict[str, Bridge]:
+    """Bridge id -> registry Bridge: the registry file (registry/bridges.py) if given, else the
+    ids/lengths parameters (spans only; the default sim_bridge keeps its Table-1 band)."""
     if path:
-        try:
-            data = read_yaml(path)
-        except ValueError as exc:
-            raise ValueError(f"bridges.file={path!r}: {exc}") from None
-        if not isinstance(data, dict) or not data:
-            raise ValueError(f"bridges.file={path!r}: must map bridge ids to lengths in m")
-        ids, lengths = list(data.keys()), list(data.values())
+        return load_bridges(path, "bridges.file")
+    return {k: DEFAULT_REGISTRY[k] if k in DEFAULT_REGISTRY and DEFAULT_REGISTRY[k].span_m == v else Bridge(k, v)
+            for k, v in bridge_lengths(ids, lengths).items()}
+
+
+def bridge_lengths(ids, lengths) -> Dict[str, float]:
+    """Bridge id -> length in m, from the ids/lengths parameters."""
     if len(ids) != len(lengths):
         raise ValueError(f"bridges.ids has {len(ids)} entries but bridges.lengths_m has {len(lengths)}")
     out = {}

@@ -32,53 +32,32 @@ segmenter from when (CrossingSegmenter.hold).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
 from cp_msgs_py.geo import along_track_m
 
-
-@dataclass(frozen=True)
-class BridgeSite:
-    bridge_id: str
-    entry: Tuple[float, float]      # lat, lon (deg)
-    exit: Tuple[float, float]
-    span_m: float
+from cp_estimator.registry.bridges import Bridge, parse_bridges
 
 
-def parse_registry(data) -> Dict[str, BridgeSite]:
-    """Registry mapping from parsed YAML; ValueError with the entry at fault."""
-    if isinstance(data, dict) and isinstance(data.get("bridges"), dict):
-        data = data["bridges"]
-    if not isinstance(data, dict) or not data:
-        raise ValueError("bridge registry: must map bridge ids to {entry: [lat, lon], exit: [lat, lon], span_m}")
-    out = {}
-    for bridge_id, entry in data.items():
-        try:
-            lat0, lon0 = (float(v) for v in entry["entry"])
-            lat1, lon1 = (float(v) for v in entry["exit"])
-            span = float(entry["span_m"])
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(f"bridge registry: '{bridge_id}' needs entry: [lat, lon], exit: [lat, lon], "
-                             f"span_m: metres") from None
-        if not all(math.isfinite(v) for v in (lat0, lon0, lat1, lon1, span)) or span <= 0 \
-                or abs(lat0) > 90 or abs(lat1) > 90:
-            raise ValueError(f"bridge registry: '{bridge_id}': coordinates must be finite degrees and "
-                             f"span_m > 0")
-        if (lat0, lon0) == (lat1, lon1):
-            raise ValueError(f"bridge registry: '{bridge_id}': entry and exit coincide")
-        out[str(bridge_id)] = BridgeSite(str(bridge_id), (lat0, lon0), (lat1, lon1), span)
+# the registry's entry is the site: bridge_id, entry, exit, span_m (registry/bridges.py parses it)
+BridgeSite = Bridge
+
+
+def sites(bridges: Dict[str, Bridge]) -> Dict[str, Bridge]:
+    """The bridges a fix can be matched to: those with entry and exit joints."""
+    return {k: b for k, b in bridges.items() if b.has_site}
+
+
+def parse_registry(data) -> Dict[str, Bridge]:
+    """The sites of a registry mapping (registry.bridges.parse_bridges: ValueError with the entry
+    at fault); ValueError when no bridge has joints."""
+    out = sites(parse_bridges(data))
+    if not out:
+        raise ValueError("bridge registry: no bridge has entry: [lat, lon] and exit: [lat, lon] "
+                         "(vehicle/fix needs the joints)")
     return out
-
-
-def load_registry(path: str) -> Dict[str, BridgeSite]:
-    from cp_msgs_py.cli import read_yaml
-    try:
-        return parse_registry(read_yaml(path))
-    except ValueError as exc:
-        raise ValueError(f"gnss.registry_file={path!r}: {exc}") from None
 
 
 def robust_line_fit(t_s: np.ndarray, x_m: np.ndarray, rounds: int = 3):

@@ -116,8 +116,8 @@ class FusionConfig:
     method: 'modal_fit' (default: per-crossing evidence = the mode-1 output-error profile
         FE(f) of modal_fit.py, driven by the measured tyre force) or 'spectrum' (the
         normalised amplitude spectrum of the residual, comb-weighted).
-    prior_band_hz: candidates of the modal fit: a prior band per bridge (default ±30 %
-        around the bridge table's 5.66 Hz design f1; a bridge registry would give its own).
+    prior_band_hz: candidates of the modal fit: a prior band per bridge (default: the Table-1
+        bridge's 4–8 Hz; fusion/bridge_settings.py derives each bridge's own from the registry).
     modal_grid_step_hz: candidate spacing of the modal fit (parabolic refinement after).
     modal_bias_pct: constant bias correction of the modal fit per kind (%).
     min_explained: a crossing's modal fit counts as a valid single-crossing estimate when
@@ -658,17 +658,26 @@ class BridgeFusion:
 
 
 class FleetFusion:
-    """One BridgeFusion per bridge id; ``add`` routes evidence to its bridge."""
+    """One BridgeFusion per bridge id; ``add`` routes evidence to its bridge.
 
-    def __init__(self, config: FusionConfig = FusionConfig(), lengths_m: dict | None = None):
+    configs: bridge id -> that bridge's own FusionConfig (fusion/bridge_settings.py: its bands
+    and grids follow its f1); a bridge not in it gets ``config``."""
+
+    def __init__(self, config: FusionConfig = FusionConfig(), lengths_m: dict | None = None,
+                 configs: dict | None = None):
         self.config = config
         self.lengths_m = dict(lengths_m or {})
+        self.configs = dict(configs or {})
         self.bridges: dict = {}
+
+    def config_of(self, bridge_id: str) -> FusionConfig:
+        return self.configs.get(bridge_id, self.config)
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         b = self.bridges.get(ev.bridge_id)
         if b is None:
-            b = BridgeFusion(ev.bridge_id, self.config, self.lengths_m.get(ev.bridge_id, ev.length_m))
+            b = BridgeFusion(ev.bridge_id, self.config_of(ev.bridge_id),
+                             self.lengths_m.get(ev.bridge_id, ev.length_m))
             self.bridges[ev.bridge_id] = b
         return b.add(ev)
 
@@ -680,9 +689,9 @@ class FleetFusion:
                     bridges={k: b.to_dict() for k, b in self.bridges.items()})
 
     @classmethod
-    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "FleetFusion":
-        obj = cls(config, d.get("lengths_m"))
-        obj.bridges = {k: BridgeFusion.from_dict(v, config) for k, v in d["bridges"].items()}
+    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig(), configs: dict | None = None) -> "FleetFusion":
+        obj = cls(config, d.get("lengths_m"), configs)
+        obj.bridges = {k: BridgeFusion.from_dict(v, obj.config_of(k)) for k, v in d["bridges"].items()}
         return obj
 
 

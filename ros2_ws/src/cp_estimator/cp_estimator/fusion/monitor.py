@@ -42,6 +42,7 @@ from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, Fusi
 from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 from cp_estimator.crossing.segmentation import CrossingSegment
 from cp_estimator.crossing.two_axle import two_axle_residual
+from cp_estimator.registry.bridges import warn_unknown
 
 TWO_AXLE_STREAMS = ("body", "axle", "rear_body", "rear_axle")
 STATE_VERSION = 1
@@ -166,12 +167,17 @@ class BridgeMonitor:
     """
 
     def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
-                 wheelbase_m: float, baseline_crossings: int, state_path: str = ""):
+                 wheelbase_m: float, baseline_crossings: int, state_path: str = "",
+                 per_bridge: Optional[dict] = None):
+        """per_bridge: bridge id -> (PipelineConfig, FusionConfig) of that bridge
+        (bridge_settings.settings_for); a bridge not in it gets (pipeline, fusion)."""
         self.pipeline, self.fusion_config = pipeline, fusion
+        self.per_bridge = dict(per_bridge or {})
+        self._warned: set = set()
         self.lengths = dict(bridge_lengths_m)
         self.wheelbase_m = float(wheelbase_m)
         self.baseline = BaselineTracker(baseline_crossings)
-        self.fusion = FleetFusion(fusion, lengths_m=self.lengths)
+        self.fusion = FleetFusion(fusion, lengths_m=self.lengths, configs=self._fusion_configs())
         self.state_path = state_path
         self.restored = False
         if state_path and os.path.exists(state_path):
@@ -179,13 +185,26 @@ class BridgeMonitor:
 
     @classmethod
     def from_config(cls, config, state_path: str = "") -> "BridgeMonitor":
-        """From an estimator_config.EstimatorConfig."""
+        """From an estimator_config.EstimatorConfig (its per-bridge settings included)."""
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
-                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path)
+                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
+                   getattr(config, "per_bridge", None))
+
+    def _fusion_configs(self) -> dict:
+        return {k: f for k, (_, f) in self.per_bridge.items()}
+
+    def settings(self, bridge_id: str) -> tuple:
+        """(PipelineConfig, FusionConfig) of a bridge."""
+        return self.per_bridge.get(bridge_id, (self.pipeline, self.fusion_config))
 
     # ---- per crossing ------------------------------------------------------------------------
     def analyse(self, segment: CrossingSegment) -> CrossingOutcome:
-        outcome = analyse_crossing(segment, self.pipeline, self.fusion_config, self.wheelbase_m,
+        if segment.bridge_id not in self.lengths and segment.bridge_id not in self._warned:
+            # the segmenter reports its crossings as 'unknown bridge id' (no crash); say it once
+            self._warned.add(segment.bridge_id)
+            warn_unknown(segment.bridge_id, self.lengths)
+        pipeline, fusion = self.settings(segment.bridge_id)
+        outcome = analyse_crossing(segment, pipeline, fusion, self.wheelbase_m,
                                    self.lengths.get(segment.bridge_id, 15.0))
         self.baseline.update(outcome.report)
         return outcome
@@ -220,7 +239,7 @@ class BridgeMonitor:
                 data = json.load(fh)
             if data.get("version") != STATE_VERSION:
                 raise ValueError(f"version {data.get('version')!r}, expected {STATE_VERSION}")
-            self.fusion = FleetFusion.from_dict(data["fusion"], self.fusion_config)
+            self.fusion = FleetFusion.from_dict(data["fusion"], self.fusion_config, self._fusion_configs())
             self.fusion.lengths_m.update(self.lengths)
             self.baseline._values = {k: list(v) for k, v in data.get("f_cp_baselines", {}).items()}
         except (OSError, ValueError, KeyError, TypeError) as exc:
