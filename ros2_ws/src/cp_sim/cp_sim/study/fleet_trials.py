@@ -18,7 +18,7 @@ Per crossing, exactly the product's path:
 Recorded: the fused state after every crossing; per crossing the single-crossing residual
 estimate (f_residual_hz, residual_valid) and the ceiling: the dominant-peak rule on the
 noise-free true bridge acceleration under the (front) tyre
-(``Crossing.bridge_acc_at_contact_mps2``), same 3–12 Hz band.
+(``Crossing.bridge_acc_at_contact_mps2``), in the fusion's search band (3–12 Hz for Table 1).
 
 Simulation: ``cp_sim.model.vbi.simulate_batch`` over all crossings of a trial at once.
 """
@@ -32,6 +32,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 VEHICLES = ("quarter_car", "half_car", "mix")
+KNOWN = ("table1", "span", "depth")
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,22 @@ class FleetTrialConfig:
     gd_n0_m3: float = 32e-6
     fs_hz: float = 2000.0
     success_tol_pct: float = 1.0
+    # the bridge: span and section (deck_depth_m 0 = Table 1's 0.75 m slab; > 0 = a solid slab
+    # 10 m wide of that depth, A = 10 d, I = 10 d^3 / 12, as real decks deepen with the span,
+    # d ~ L / 20) and what the estimator's registry knows of it (KNOWN: 'table1' = the default
+    # sim_bridge entry, f1_band_hz 4-8 Hz, as before; 'span' = span_m only; 'depth' = span_m and
+    # deck_depth_m): the fusion's settings are derived from that (fusion/bridge_settings.py)
+    span_m: float = 15.0
+    deck_depth_m: float = 0.0
+    known: str = "table1"
 
     def __post_init__(self) -> None:
+        if self.known not in KNOWN:
+            raise ValueError(f"known={self.known!r}: must be one of {KNOWN}")
+        if not (np.isfinite(self.span_m) and 0 < self.span_m <= 500):
+            raise ValueError(f"span_m={self.span_m!r}: must be in (0, 500] m")
+        if not (np.isfinite(self.deck_depth_m) and 0 <= self.deck_depth_m <= self.span_m):
+            raise ValueError(f"deck_depth_m={self.deck_depth_m!r}: must be in [0, span_m] m (0 = Table 1)")
         if self.vehicle not in VEHICLES:
             raise ValueError(f"vehicle={self.vehicle!r}: must be one of {VEHICLES}")
         for name in ("n_baseline", "n_after"):
@@ -94,9 +109,12 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=int(road_seed)) if cfg.gd_n0_m3 > 0 else None
     crack = Crack(location_frac=cfg.crack_location_frac, depth_frac=cfg.crack_depth_frac) \
         if cfg.crack_depth_frac > 0 else None
+    section = {} if cfg.deck_depth_m <= 0 else dict(
+        area_m2=10.0 * cfg.deck_depth_m, inertia_m4=10.0 * cfg.deck_depth_m ** 3 / 12.0, section_depth_m=cfg.deck_depth_m)
+    bridge = BridgeParams(length_m=cfg.span_m, damping_ratio=cfg.damping_ratio, **section)
     scs = []
     for i in range(n):
-        scs.append(Scenario(speed_mps=float(speeds[i]), bridge=BridgeParams(damping_ratio=cfg.damping_ratio),
+        scs.append(Scenario(speed_mps=float(speeds[i]), bridge=bridge,
                             crack=crack if i >= cfg.n_baseline else None, vehicle=kinds[vehicle_of(cfg, i)],
                             road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
@@ -133,11 +151,24 @@ def crossing_evidence(c, pos_err_m: float, bridge_id: str, vehicle_id: str, inde
     return ev, m
 
 
+def trial_fusion_config(cfg: FleetTrialConfig, base):
+    """The bridge's FusionConfig as the product derives it from what its registry knows."""
+    from cp_estimator.estimator_config import DEFAULT_REGISTRY
+    from cp_estimator.fusion.bridge_settings import settings_for
+    from cp_estimator.registry.bridges import Bridge
+    if cfg.known == "table1":
+        bridge = DEFAULT_REGISTRY["sim_bridge"]
+    else:
+        depth = (cfg.deck_depth_m or 0.75) if cfg.known == "depth" else None
+        bridge = Bridge("b1", cfg.span_m, deck_depth_m=depth)
+    return settings_for(bridge, fusion=base)[1]
+
+
 def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True) -> dict:
     """Simulate one trial and feed it through the fusion; return its record (JSON-able)."""
     from cp_estimator.fusion.fleet_fusion import FleetFusion, FusionConfig
     from cp_sim.model.vbi import simulate_batch
-    fc = fusion_config or FusionConfig()
+    fc = trial_fusion_config(cfg, fusion_config or FusionConfig())
     scs, pos_err = _scenarios(cfg, road_seed)
     crossings = simulate_batch(scs)
     f_intact = float(crossings[0].frequencies_hz[0])
@@ -149,7 +180,7 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
         st = fleet.add(ev)
         L = c.scenario.bridge.length_m
         on = (c.x_m >= 0) & (c.x_m <= L)
-        ce = ceiling_estimate(c, on)
+        ce = ceiling_estimate(c, on, fc.band_hz)
         f_true = f_intact if i < cfg.n_baseline else f_after
         rec = fleet.bridges["b1"].records.get(st.n_crossings, {})
         per.append(dict(i=i, vehicle=vehicle_of(cfg, i), speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,

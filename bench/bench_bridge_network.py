@@ -1,0 +1,71 @@
+"""Bridges of other spans, the estimator told only span_m: fused f1 after n crossings (JSON lines).
+
+    python bench/bench_bridge_network.py --spans 8,10,15,20,25,30,40 --seeds 0-2 > out.jsonl
+
+Per span one line per road (cp_sim.study.fleet_trials.run_trial, half car, class A, 2 % noise,
+2-10 m/s, the deck 10 m wide and L/20 deep unless --depth-ratio), then one summary line per
+span: FE f1, the fused error after the last crossing, CI coverage, and how many valid
+single-crossing fits landed on the vehicle's own frequencies (body 1.887 Hz, axle hop
+11.35 Hz, paper Table 2; ±5 %) — the CP response and the two-axle residual should remove them.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+for pkg in ("cp_msgs_py", "cp_sim", "cp_estimator"):
+    sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", pkg))
+
+from bench_fleet import seeds_arg  # noqa: E402
+from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial, trial_fusion_config  # noqa: E402
+from cp_estimator.fusion.fleet_fusion import FusionConfig  # noqa: E402
+
+VEHICLE_HZ = (1.887, 11.35)
+
+
+def trial_line(cfg, seed):
+    t0 = time.time()
+    tr = run_trial(cfg, seed)
+    s, f = tr["states"][-1], tr["f_intact_hz"]
+    err = None if s["f1_hz"] is None else round(100 * (s["f1_hz"] - f) / f, 3)
+    fits = [c["f_residual_hz"] for c in tr["crossings"] if c["residual_valid"] and c["f_residual_hz"]]
+    on_vehicle = sum(any(abs(x - v) < 0.05 * v for v in VEHICLE_HZ) for x in fits)
+    return dict(span_m=cfg.span_m, seed=seed, fe_f1_hz=round(f, 4), f1_hz=s["f1_hz"], err_pct=err,
+                valid=s["valid"], ci_hz=[s["f1_ci_low_hz"], s["f1_ci_high_hz"]],
+                covers=bool(s["valid"] and s["f1_ci_low_hz"] <= f <= s["f1_ci_high_hz"]),
+                first_valid=next((j + 1 for j, st in enumerate(tr["states"]) if st["valid"]), None),
+                single_fits=len(fits), single_fits_on_vehicle_hz=on_vehicle, reason=s["reason"],
+                wall_s=round(time.time() - t0, 1))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--spans", default="8,10,15,20,25,30,40")
+    p.add_argument("--seeds", type=seeds_arg, default=[0, 1, 2])
+    p.add_argument("--vehicle", default="half_car", choices=("quarter_car", "half_car", "mix"))
+    p.add_argument("--crossings", type=int, default=24)
+    p.add_argument("--depth-ratio", type=float, default=20.0, help="deck depth = span / this")
+    p.add_argument("--known", default="span", choices=("span", "depth", "table1"))
+    a = p.parse_args(argv)
+    for span in (float(x) for x in a.spans.split(",")):
+        cfg = FleetTrialConfig(vehicle=a.vehicle, n_baseline=a.crossings, n_after=0, span_m=span,
+                               deck_depth_m=span / a.depth_ratio, known=a.known)
+        fc = trial_fusion_config(cfg, FusionConfig())
+        rows = []
+        for seed in a.seeds:
+            rows.append(trial_line(cfg, seed))
+            print(json.dumps(rows[-1]), flush=True)
+        errs = [r["err_pct"] for r in rows if r["valid"]]
+        print(json.dumps(dict(summary=True, span_m=span, fe_f1_hz=rows[0]["fe_f1_hz"],
+                              candidates_hz=[round(x, 2) for x in fc.prior_band_hz], n_candidates=int(fc.grid_hz.size),
+                              valid=f"{len(errs)}/{len(rows)}", err_pct=errs,
+                              within_1pct=sum(abs(e) < 1 for e in errs), ci_covers=sum(r["covers"] for r in rows),
+                              single_fits_on_vehicle_hz=f"{sum(r['single_fits_on_vehicle_hz'] for r in rows)}/"
+                                                        f"{sum(r['single_fits'] for r in rows)}")), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
