@@ -136,3 +136,11 @@ def test_a_25m_bridge_known_only_by_its_span():
     assert f == pytest.approx(3.39, abs=0.01)
     assert s["valid"], s["reason"]
     assert abs(s["f1_hz"] - f) / f < 0.02
+
+
+def test_state_of_another_grid_is_refused(tmp_path):
+    from cp_estimator.fusion.fleet_fusion import BridgeFusion
+    state = BridgeFusion("b", FusionConfig(), 15.0).to_dict()
+    assert BridgeFusion.from_dict(state, FusionConfig()).f_grid.size == 201
+    with pytest.raises(ValueError, match="the state's candidate grid"):
+        BridgeFusion.from_dict(state, settings_for(Bridge("b", 25.0))[1])

@@ -3,6 +3,7 @@
 Layers, each importing only those above it in this list (science first, ROS last):
 
 - ``signal``    band limits, derivatives, spectra, discontinuities (numpy/scipy, no ROS)
+- ``registry``  what the product is told: the bridge registry and each bridge's prior f1
 - ``crossing``  streams cut into crossings; the CP response and one crossing's estimate
 - ``fusion``    evidence of many crossings of a bridge: road learning, modal fit, CI, alarm
 - ``bags``      rosbag2 MCAP reading (damage-tolerant), writing and repair

@@ -16,9 +16,9 @@ pipeline's per-axle ``CrossingEstimate``):
 Per-crossing evidence A_i(f) on one candidate grid, two methods (``FusionConfig.method``):
 
 * 'modal_fit' (default): the mode-1 output-error profile of modal_fit.py — the fraction
-  of the residual's 3–12 Hz energy explained by mode 1 of the span driven by the
-  vehicle's own measured tyre force(s), candidates f over the prior band (4–8 Hz by
-  default, ±30 % around the bridge table's design f1), G_i = 1. The comb, the moving
+  of the residual's band energy explained by mode 1 of the span driven by the
+  vehicle's own measured tyre force(s), candidates f over the prior band, G_i = 1
+  (bands per bridge from the registry, bridge_settings.py; 3–12 and 4–8 Hz for Table 1). The comb, the moving
   contact's modulation and the forced response are in the model.
 * 'spectrum': the residual's amplitude spectrum (Hann-windowed DFT) over the search band,
   normalised by its in-band RMS, with G_i the comb gain (two axles) or 1.
@@ -632,11 +632,17 @@ class BridgeFusion:
             bridge_id=self.bridge_id, length_m=self.length_m, n_crossings=self.n_crossings,
             n_used=self.n_used, baseline=self.baseline, baseline_keys=list(self.baseline_keys),
             records=[[k, {kk: enc(vv) for kk, vv in r.items()}] for k, r in self.records.items()],
-            learner=self.learner.to_dict(), state=self.state.to_dict() if self.state else None)
+            learner=self.learner.to_dict(), state=self.state.to_dict() if self.state else None,
+            grid_hz=_grid_key(self.f_grid))
 
     @classmethod
     def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "BridgeFusion":
         obj = cls(d["bridge_id"], config, float(d["length_m"]))
+        # the records' profiles live on the candidate grid: a bridge whose settings changed since
+        # (registry edited, band overridden) cannot continue from them
+        if d.get("grid_hz") is not None and list(d["grid_hz"]) != _grid_key(obj.f_grid):
+            raise ValueError(f"bridge '{d['bridge_id']}': the state's candidate grid {d['grid_hz']} "
+                             f"is not this configuration's {_grid_key(obj.f_grid)}")
         obj.n_crossings = int(d["n_crossings"])
         obj.n_used = int(d["n_used"])
         obj.baseline = d["baseline"]
@@ -693,6 +699,10 @@ class FleetFusion:
         obj = cls(config, d.get("lengths_m"), configs)
         obj.bridges = {k: BridgeFusion.from_dict(v, obj.config_of(k)) for k, v in d["bridges"].items()}
         return obj
+
+
+def _grid_key(f: np.ndarray) -> list:
+    return [round(float(f[0]), 6), round(float(f[-1]), 6), int(f.size)]
 
 
 def _norm_ppf(p: float) -> float:
