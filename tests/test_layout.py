@@ -12,13 +12,15 @@ SRC = os.path.join(os.path.dirname(__file__), "..", "ros2_ws", "src")
 
 # Rank of each part; a module may import parts of its own rank or lower, never higher.
 # cp_estimator: the science (signal < crossing < fusion), bags beside it, then the parameter
-# table, then what a user runs; the registries read YAML into the crossing's dataclasses. cp_sim: the model, then its node and studies.
+# table, then what a user runs. cp_sim: the model, then its node and studies.
 RANKS = {
     "cp_msgs_py": 0,
     "cp_estimator.signal": 1,
     "cp_estimator.bags": 1,
     "cp_estimator.crossing": 2,
-    "cp_estimator.registry": 2.5,      # YAML into the science's dataclasses
+    "cp_estimator.registry.bridges": 1.5,    # read by the segmentation and gnss
+    "cp_estimator.registry.vehicles": 2.5,   # built into the crossing's vehicle dataclasses
+    "cp_estimator.registry": 1.5,
     "cp_estimator.fusion": 3,
     "cp_estimator.estimator_config": 4,
     "cp_estimator.nodes": 5,
@@ -92,8 +94,12 @@ def test_layers_import_one_way(module, path):
             f"{module}: the product must not import the simulator ({target})")
 
 
-@pytest.mark.parametrize("module,path", [(m, p) for m, p in MODULES if _part(m) in SCIENCE],
-                         ids=[m for m, _ in MODULES if _part(m) in SCIENCE])
+def _science(module):
+    return (_part(module) or "").startswith(SCIENCE)
+
+
+@pytest.mark.parametrize("module,path", [(m, p) for m, p in MODULES if _science(m)],
+                         ids=[m for m, _ in MODULES if _science(m)])
 def test_science_never_imports_ros(module, path):
     ros = [t for t in _imports(path, module) if t.split(".")[0] in ("rclpy", "rosbags")]
     assert not ros, f"{module} imports {ros}: science stays free of ROS"

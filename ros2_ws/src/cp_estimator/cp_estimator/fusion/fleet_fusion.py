@@ -16,9 +16,9 @@ pipeline's per-axle ``CrossingEstimate``):
 Per-crossing evidence A_i(f) on one candidate grid, two methods (``FusionConfig.method``):
 
 * 'modal_fit' (default): the mode-1 output-error profile of modal_fit.py — the fraction
-  of the residual's 3–12 Hz energy explained by mode 1 of the span driven by the
-  vehicle's own measured tyre force(s), candidates f over the prior band (4–8 Hz by
-  default, ±30 % around the bridge table's design f1), G_i = 1. The comb, the moving
+  of the residual's band energy explained by mode 1 of the span driven by the
+  vehicle's own measured tyre force(s), candidates f over the prior band, G_i = 1
+  (bands per bridge from the registry, bridge_settings.py; 3–12 and 4–8 Hz for Table 1). The comb, the moving
   contact's modulation and the forced response are in the model.
 * 'spectrum': the residual's amplitude spectrum (Hann-windowed DFT) over the search band,
   normalised by its in-band RMS, with G_i the comb gain (two axles) or 1.
@@ -116,8 +116,8 @@ class FusionConfig:
     method: 'modal_fit' (default: per-crossing evidence = the mode-1 output-error profile
         FE(f) of modal_fit.py, driven by the measured tyre force) or 'spectrum' (the
         normalised amplitude spectrum of the residual, comb-weighted).
-    prior_band_hz: candidates of the modal fit: a prior band per bridge (default ±30 %
-        around the bridge table's 5.66 Hz design f1; a bridge registry would give its own).
+    prior_band_hz: candidates of the modal fit: a prior band per bridge (default: the Table-1
+        bridge's 4–8 Hz; fusion/bridge_settings.py derives each bridge's own from the registry).
     modal_grid_step_hz: candidate spacing of the modal fit (parabolic refinement after).
     modal_bias_pct: constant bias correction of the modal fit per kind (%).
     min_explained: a crossing's modal fit counts as a valid single-crossing estimate when
@@ -632,11 +632,17 @@ class BridgeFusion:
             bridge_id=self.bridge_id, length_m=self.length_m, n_crossings=self.n_crossings,
             n_used=self.n_used, baseline=self.baseline, baseline_keys=list(self.baseline_keys),
             records=[[k, {kk: enc(vv) for kk, vv in r.items()}] for k, r in self.records.items()],
-            learner=self.learner.to_dict(), state=self.state.to_dict() if self.state else None)
+            learner=self.learner.to_dict(), state=self.state.to_dict() if self.state else None,
+            grid_hz=_grid_key(self.f_grid))
 
     @classmethod
     def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "BridgeFusion":
         obj = cls(d["bridge_id"], config, float(d["length_m"]))
+        # the records' profiles live on the candidate grid: a bridge whose settings changed since
+        # (registry edited, band overridden) cannot continue from them
+        if d.get("grid_hz") is not None and list(d["grid_hz"]) != _grid_key(obj.f_grid):
+            raise ValueError(f"bridge '{d['bridge_id']}': the state's candidate grid {d['grid_hz']} "
+                             f"is not this configuration's {_grid_key(obj.f_grid)}")
         obj.n_crossings = int(d["n_crossings"])
         obj.n_used = int(d["n_used"])
         obj.baseline = d["baseline"]
@@ -658,17 +664,26 @@ class BridgeFusion:
 
 
 class FleetFusion:
-    """One BridgeFusion per bridge id; ``add`` routes evidence to its bridge."""
+    """One BridgeFusion per bridge id; ``add`` routes evidence to its bridge.
 
-    def __init__(self, config: FusionConfig = FusionConfig(), lengths_m: dict | None = None):
+    configs: bridge id -> that bridge's own FusionConfig (fusion/bridge_settings.py: its bands
+    and grids follow its f1); a bridge not in it gets ``config``."""
+
+    def __init__(self, config: FusionConfig = FusionConfig(), lengths_m: dict | None = None,
+                 configs: dict | None = None):
         self.config = config
         self.lengths_m = dict(lengths_m or {})
+        self.configs = dict(configs or {})
         self.bridges: dict = {}
+
+    def config_of(self, bridge_id: str) -> FusionConfig:
+        return self.configs.get(bridge_id, self.config)
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         b = self.bridges.get(ev.bridge_id)
         if b is None:
-            b = BridgeFusion(ev.bridge_id, self.config, self.lengths_m.get(ev.bridge_id, ev.length_m))
+            b = BridgeFusion(ev.bridge_id, self.config_of(ev.bridge_id),
+                             self.lengths_m.get(ev.bridge_id, ev.length_m))
             self.bridges[ev.bridge_id] = b
         return b.add(ev)
 
@@ -680,10 +695,14 @@ class FleetFusion:
                     bridges={k: b.to_dict() for k, b in self.bridges.items()})
 
     @classmethod
-    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig()) -> "FleetFusion":
-        obj = cls(config, d.get("lengths_m"))
-        obj.bridges = {k: BridgeFusion.from_dict(v, config) for k, v in d["bridges"].items()}
+    def from_dict(cls, d: dict, config: FusionConfig = FusionConfig(), configs: dict | None = None) -> "FleetFusion":
+        obj = cls(config, d.get("lengths_m"), configs)
+        obj.bridges = {k: BridgeFusion.from_dict(v, obj.config_of(k)) for k, v in d["bridges"].items()}
         return obj
+
+
+def _grid_key(f: np.ndarray) -> list:
+    return [round(float(f[0]), 6), round(float(f[-1]), 6), int(f.size)]
 
 
 def _norm_ppf(p: float) -> float:
