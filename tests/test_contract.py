@@ -43,6 +43,9 @@ def test_contract_table_matches_design():
         '/vehicle/rear_axle/imu': 'sensor_msgs/msg/Imu',
         '/vehicle/fix': 'sensor_msgs/msg/NavSatFix',
         '/cp/bridge_state': 'diagnostic_msgs/msg/DiagnosticArray',
+        # contract v3
+        '/vehicle/temperature': 'sensor_msgs/msg/Temperature',
+        '/cp/alarm_command': 'std_msgs/msg/String',
     }
     assert topics.SAMPLE_RATE_HZ == 2000.0
     assert topics.SAMPLE_PERIOD_NS * topics.SAMPLE_RATE_HZ == 1e9

@@ -2,7 +2,8 @@
 # (--params-file); every value here is the default. Names mirror the configuration
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
-# segmentation = SegmenterConfig, fusion = FusionConfig. Units are in the names.
+# segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
+# life cycle), temperature = TemperatureConfig. Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
@@ -77,6 +78,13 @@ estimator:
       min_explained: 0.05
       max_ci_halfwidth_pct: 2.5
       min_single_valid: 2
+    alarm:
+      recovery_crossings: 3
+      recovery_fraction: 0.5
+      recovery_z: 1.0
+    temperature:
+      file: ''
+      max_age_s: 600.0
     clock:
       streams:
       - ''

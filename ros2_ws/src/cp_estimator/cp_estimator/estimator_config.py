@@ -7,7 +7,10 @@ Parameter names mirror the configuration dataclasses, so there is one source of 
 (the fused per-bridge estimate over crossings, its CI and the damage alarm; ``fusion.band_low_hz``
 / ``fusion.band_high_hz`` = its ``band_hz``, the prior band of f1), plus ``bridges.ids`` /
 ``bridges.lengths_m`` (or ``bridges.file``, a YAML mapping id -> length in m) and
-``baseline_crossings`` (the per-crossing f_cp drift of the report).
+``baseline_crossings`` (the per-crossing f_cp drift of the report), ``alarm.*`` the
+`alarm.AlarmConfig` fields (the alarm's life cycle over the fusion's test: how it recovers) and
+``temperature.*`` the `temperature.TemperatureConfig` fields (a weather series CSV, how old a
+reading may be).
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
 (``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
@@ -26,7 +29,9 @@ from cp_msgs_py.cli import read_yaml
 
 from cp_estimator.crossing.cp_response import QuarterCar
 from cp_estimator.signal.derivatives import DerivativeConfig
+from cp_estimator.fusion.alarm import AlarmConfig
 from cp_estimator.fusion.fleet_fusion import FusionConfig
+from cp_estimator.crossing.temperature import TemperatureConfig, TemperatureSeries, load_series
 from cp_estimator.crossing.pipeline import PipelineConfig
 from cp_estimator.crossing.segmentation import SegmenterConfig
 from cp_estimator.signal.spectrum import SpectrumConfig
@@ -100,6 +105,14 @@ _DESCRIPTIONS = {
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
     "gnss.registry_file": "bridge registry YAML for vehicle/fix (id: entry [lat, lon], exit [lat, lon], span_m)",
+    "alarm.recovery_crossings": "a raised (or acknowledged) alarm returns to normal after this many "
+                                "consecutive used crossings inside the recovery band",
+    "alarm.recovery_fraction": "recovery band: the drop below this fraction of fusion.min_change_pct ...",
+    "alarm.recovery_z": "... and the change's z below this (hysteresis: the test fires at fusion.z_alarm)",
+    "temperature.file": "weather series CSV (time ISO-8601 or unix s, temperature_c[, bridge_id]) for "
+                        "crossings without vehicle/temperature readings; '' = none",
+    "temperature.max_age_s": "how far (s) from a crossing a temperature reading or the series' end may "
+                             "be and still stand for it",
 }
 
 
@@ -129,6 +142,9 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     specs.append(_spec("fusion.band_high_hz", float(fusion.band_hz[1])))
     for name in _FUSION_SCALARS:
         specs.append(_spec(f"fusion.{name}", getattr(fusion, name)))
+    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig)):
+        for f in dataclasses.fields(cls):
+            specs.append(_spec(f"{section}.{f.name}", getattr(cls(), f.name)))
     specs.append(_spec("clock.streams", [""]))
     specs.append(_spec("clock.offsets_s", [0.0]))
     specs.append(_spec("gnss.registry_file", ""))
@@ -152,6 +168,9 @@ class EstimatorConfig:
     # bridge id -> gnss.BridgeSite (vehicle/fix is used only with a registry)
     registry: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     fusion: FusionConfig = dataclasses.field(default_factory=FusionConfig)
+    alarm: AlarmConfig = dataclasses.field(default_factory=AlarmConfig)
+    temperature: TemperatureConfig = dataclasses.field(default_factory=TemperatureConfig)
+    temperature_series: TemperatureSeries | None = None   # temperature.file, loaded
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -191,7 +210,14 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     fusion = _build("fusion", FusionConfig,
                     {n: _cast(merged[f"fusion.{n}"], getattr(FusionConfig(), n)) for n in _FUSION_SCALARS},
                     band_hz=(float(merged["fusion.band_low_hz"]), float(merged["fusion.band_high_hz"])))
-    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion)
+    alarm = _build("alarm", AlarmConfig, {f.name: _cast(merged[f"alarm.{f.name}"], getattr(AlarmConfig(), f.name))
+                                          for f in dataclasses.fields(AlarmConfig)})
+    temperature = _build("temperature", TemperatureConfig,
+                         {f.name: _cast(merged[f"temperature.{f.name}"], getattr(TemperatureConfig(), f.name))
+                          for f in dataclasses.fields(TemperatureConfig)})
+    series = load_series(temperature.file) if temperature.file else None
+    return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
+                           alarm, temperature, series)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -312,7 +338,8 @@ YAML_HEADER = """\
 # (--params-file); every value here is the default. Names mirror the configuration
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
-# segmentation = SegmenterConfig, fusion = FusionConfig. Units are in the names.
+# segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
+# life cycle), temperature = TemperatureConfig. Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \\
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml

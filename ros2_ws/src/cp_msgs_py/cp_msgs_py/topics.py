@@ -57,6 +57,8 @@ REAR_BODY_IMU_FRAME_ID = 'vehicle_rear_body_imu'
 REAR_AXLE_IMU_FRAME_ID = 'vehicle_rear_axle_imu'
 #: header.frame_id of /vehicle/fix (the GNSS antenna).
 FIX_FRAME_ID = 'vehicle_gnss'
+#: header.frame_id of vehicle/temperature (the ambient air thermometer).
+TEMPERATURE_FRAME_ID = 'vehicle_thermometer'
 
 # --- topics --------------------------------------------------------------------------
 
@@ -70,6 +72,7 @@ REAR_BODY_IMU_REL = 'vehicle/rear_body/imu'
 REAR_AXLE_IMU_REL = 'vehicle/rear_axle/imu'
 POSITION_REL = 'vehicle/position'
 FIX_REL = 'vehicle/fix'
+TEMPERATURE_REL = 'vehicle/temperature'
 
 BODY_IMU_TOPIC = '/' + BODY_IMU_REL
 AXLE_IMU_TOPIC = '/' + AXLE_IMU_REL
@@ -77,14 +80,18 @@ REAR_BODY_IMU_TOPIC = '/' + REAR_BODY_IMU_REL
 REAR_AXLE_IMU_TOPIC = '/' + REAR_AXLE_IMU_REL
 POSITION_TOPIC = '/' + POSITION_REL
 FIX_TOPIC = '/' + FIX_REL
+TEMPERATURE_TOPIC = '/' + TEMPERATURE_REL
 BRIDGE_FREQUENCY_TOPIC = '/cp/bridge_frequency'
 CROSSING_REPORT_TOPIC = '/cp/crossing_report'
 BRIDGE_STATE_TOPIC = '/cp/bridge_state'
 BRIDGE_MODES_TOPIC = '/sim/bridge_modes'
+ALARM_COMMAND_TOPIC = '/cp/alarm_command'
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 POSITION_TYPE = 'geometry_msgs/msg/PointStamped'
 FIX_TYPE = 'sensor_msgs/msg/NavSatFix'
+TEMPERATURE_TYPE = 'sensor_msgs/msg/Temperature'
+ALARM_COMMAND_TYPE = 'std_msgs/msg/String'
 BRIDGE_STATE_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 BRIDGE_FREQUENCY_TYPE = 'std_msgs/msg/Float64'
 CROSSING_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
@@ -128,10 +135,17 @@ FIX = TopicSpec(FIX_TOPIC, FIX_TYPE, 'fix', 10.0,
                 'to the along-bridge distance')
 BRIDGE_STATE = TopicSpec(BRIDGE_STATE_TOPIC, BRIDGE_STATE_TYPE, 'state', 0.0,
                          'fused per-bridge estimate over crossings (see cp_msgs_py.report)')
+# contract v3
+TEMPERATURE = TopicSpec(TEMPERATURE_TOPIC, TEMPERATURE_TYPE, 'fix', 1.0,
+                        'ambient air temperature at the vehicle, deg C (sensor_msgs/Temperature; '
+                        'any rate, read per crossing: cp_msgs_py.temperature)')
+ALARM_COMMAND = TopicSpec(ALARM_COMMAND_TOPIC, ALARM_COMMAND_TYPE, 'results', 0.0,
+                          'operator command on a bridge alarm: JSON {"bridge_id": ..., "action": '
+                          '"acknowledge" | "clear"} (see cp_msgs_py.alarm)')
 
-#: every contract topic, in the order of the DESIGN.md table (v1), then the v2 additions.
+#: every contract topic, in the order of the DESIGN.md table (v1), then the v2 and v3 additions.
 CONTRACT = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_FREQUENCY, CROSSING_REPORT, BRIDGE_MODES,
-            REAR_BODY_IMU, REAR_AXLE_IMU, FIX, BRIDGE_STATE)
+            REAR_BODY_IMU, REAR_AXLE_IMU, FIX, BRIDGE_STATE, TEMPERATURE, ALARM_COMMAND)
 #: the topics the simulator publishes (a quarter car publishes no rear_* topics; fix is optional).
 SIM_TOPICS = (BODY_IMU, AXLE_IMU, POSITION, BRIDGE_MODES, REAR_BODY_IMU, REAR_AXLE_IMU, FIX)
 #: the topics the estimator publishes.
@@ -146,12 +160,13 @@ BY_NAME = {spec.name: spec for spec in CONTRACT}
 IMU_STREAMS = {'body': BODY_IMU_REL, 'axle': AXLE_IMU_REL,
                'rear_body': REAR_BODY_IMU_REL, 'rear_axle': REAR_AXLE_IMU_REL}
 #: every relative vehicle topic by its stream name ('position', 'fix' included).
-VEHICLE_STREAMS = dict(IMU_STREAMS, position=POSITION_REL, fix=FIX_REL)
+VEHICLE_STREAMS = dict(IMU_STREAMS, position=POSITION_REL, fix=FIX_REL, temperature=TEMPERATURE_REL)
 _VEHICLE_SPEC = {'body': BODY_IMU, 'axle': AXLE_IMU, 'rear_body': REAR_BODY_IMU,
-                 'rear_axle': REAR_AXLE_IMU, 'position': POSITION, 'fix': FIX}
+                 'rear_axle': REAR_AXLE_IMU, 'position': POSITION, 'fix': FIX,
+                 'temperature': TEMPERATURE}
 _VEHICLE_TOPIC_RE = re.compile(
     r'^(?:/(?P<ns>[A-Za-z0-9_/]*?))?/(?P<rel>vehicle/(?:body/imu|axle/imu|rear_body/imu|'
-    r'rear_axle/imu|position|fix))$')
+    r'rear_axle/imu|position|fix|temperature))$')
 _STREAM_OF_REL = {rel: stream for stream, rel in VEHICLE_STREAMS.items()}
 
 

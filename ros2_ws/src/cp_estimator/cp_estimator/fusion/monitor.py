@@ -20,9 +20,15 @@ Per crossing (`analyse_crossing`):
 * both: the tyre force of each axle from its own accelerations (the fusion's mode-1 fit is
   driven by it: `modal_fit`).
 
-`BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`) and, when given a state file,
-writes it after every crossing (atomically) and reads it back at start: a restarted estimator
-continues with the baseline and the window it had.
+`BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`), the alarm's life cycle on
+top of its instantaneous test (`alarm.AlarmBook`: the state's ``alarm`` is the latched alarm,
+``alarm_test`` the raw test, ``alarm_state`` the life cycle's state; a change of it is an event,
+`events` after each `fuse` / `command`, whose from/to/cause ride in that bridge's state as
+``alarm_event_*``), and the air temperature of each crossing
+(`crossing.temperature.CrossingTemperature`: ``temperature_c`` / ``temperature_source`` in the
+crossing report, the latest one in the bridge state). When given a state file it writes all
+of it after every crossing and operator command (atomically) and reads it back at start: a
+restarted estimator continues with the baseline, the window and the alarm it had.
 """
 from __future__ import annotations
 
@@ -38,6 +44,8 @@ import numpy as np
 from cp_msgs_py.report import BridgeState, CrossingReport
 
 from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
+from cp_estimator.crossing.temperature import NONE as NO_TEMPERATURE, CrossingTemperature
+from cp_estimator.fusion.alarm import LATCHED, AlarmBook, AlarmConfig
 from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
 from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 from cp_estimator.crossing.segmentation import CrossingSegment
@@ -143,8 +151,11 @@ def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
     return time.perf_counter() - t0, outcome
 
 
-def bridge_state_of(state) -> BridgeState:
-    """The contract's BridgeState (cp_msgs_py.report) of a fusion.BridgeState."""
+def bridge_state_of(state, alarm_state: str = "", event: Optional[dict] = None,
+                    temperature: tuple = (math.nan, NO_TEMPERATURE)) -> BridgeState:
+    """The contract's BridgeState (cp_msgs_py.report) of a fusion.BridgeState; with an
+    ``alarm_state`` the contract's ``alarm`` is the latched alarm (raised / acknowledged) and
+    the fusion's own test is ``alarm_test``; ``event``: the alarm's change at this step."""
     d = state.to_dict()
     keys = ("n_crossings", "n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "baseline_f1_hz",
             "change_pct", "alarm", "valid", "reason", "method")
@@ -152,26 +163,39 @@ def bridge_state_of(state) -> BridgeState:
     bridge_id = d.pop("bridge_id")
     for k in ("f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "baseline_f1_hz", "change_pct"):
         main[k] = math.nan if main[k] is None else float(main[k])
+    extra = {k: (math.nan if v is None else v) for k, v in d.items()}
+    if alarm_state:
+        extra.update(alarm_state=alarm_state, alarm_test=bool(main["alarm"]))
+        main["alarm"] = alarm_state in LATCHED
+    if event is not None:
+        extra.update(alarm_event_from=event["from"], alarm_event_to=event["to"],
+                     alarm_event_cause=event["cause"])
+    extra.update(temperature_c=float(temperature[0]), temperature_source=temperature[1])
     level = 0 if main["valid"] and not main["alarm"] else (2 if main["alarm"] else 1)
-    return BridgeState(bridge_id=bridge_id, **main, level=level, hardware_id="cp_estimator",
-                       extra={k: (math.nan if v is None else v) for k, v in d.items()})
+    return BridgeState(bridge_id=bridge_id, **main, level=level, hardware_id="cp_estimator", extra=extra)
 
 
 class BridgeMonitor:
     """Crossing reports and fused per-bridge states, with the state persisted across restarts.
 
     `process(segment)` = `analyse_crossing` + `fuse`. `state_path` (optional) is a JSON file
-    holding the fusion and the per-bridge f_cp baselines; it is read at start when it exists
-    and rewritten (write to a temporary file, then rename) after every crossing.
+    holding the fusion, the alarms, the latest temperatures and the per-bridge f_cp baselines;
+    it is read at start when it exists and rewritten (write to a temporary file, then rename)
+    after every crossing and operator command.
     """
 
     def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
-                 wheelbase_m: float, baseline_crossings: int, state_path: str = ""):
+                 wheelbase_m: float, baseline_crossings: int, state_path: str = "",
+                 alarm: AlarmConfig = AlarmConfig(), temperature: Optional[CrossingTemperature] = None):
         self.pipeline, self.fusion_config = pipeline, fusion
         self.lengths = dict(bridge_lengths_m)
         self.wheelbase_m = float(wheelbase_m)
         self.baseline = BaselineTracker(baseline_crossings)
         self.fusion = FleetFusion(fusion, lengths_m=self.lengths)
+        self.alarms = AlarmBook(alarm, fusion.min_change_pct, fusion.alarm_direction)
+        self.temperature = temperature or CrossingTemperature()
+        self.temperatures: dict = {}    # bridge id -> [deg C, source] of its latest crossing with one
+        self.events: List[dict] = []    # the alarm events of the last fuse / command
         self.state_path = state_path
         self.restored = False
         if state_path and os.path.exists(state_path):
@@ -181,34 +205,65 @@ class BridgeMonitor:
     def from_config(cls, config, state_path: str = "") -> "BridgeMonitor":
         """From an estimator_config.EstimatorConfig."""
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
-                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path)
+                   config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
+                   config.alarm, CrossingTemperature(config.temperature, config.temperature_series))
 
     # ---- per crossing ------------------------------------------------------------------------
     def analyse(self, segment: CrossingSegment) -> CrossingOutcome:
         outcome = analyse_crossing(segment, self.pipeline, self.fusion_config, self.wheelbase_m,
                                    self.lengths.get(segment.bridge_id, 15.0))
         self.baseline.update(outcome.report)
+        value, source = self.temperature.of_crossing(segment.vehicle_id, segment.bridge_id,
+                                                     float(segment.t_enter_s), float(segment.t_exit_s))
+        outcome.report.extra.update(temperature_c=value, temperature_source=source)
         return outcome
 
-    def fuse(self, evidence: CrossingEvidence) -> BridgeState:
-        state = bridge_state_of(self.fusion.add(evidence))
+    def fuse(self, evidence: CrossingEvidence, temperature_c: float = math.nan,
+             temperature_source: str = NO_TEMPERATURE) -> BridgeState:
+        """The bridge's state after this crossing's evidence (and its report's temperature);
+        `events`: the alarm's change at this crossing, if any."""
+        fused = self.fusion.add(evidence)
+        bridge_id = fused.bridge_id
+        if temperature_c is not None and math.isfinite(temperature_c):
+            self.temperatures[bridge_id] = [float(temperature_c), temperature_source]
+        self.events = self.alarms.observe(bridge_id, fused.to_dict(), float(evidence.t_exit_s))
+        state = self._state(fused)
         if self.state_path:
             self._save(self.state_path)
         return state
 
+    def command(self, bridge_id: str, action: str, t: float) -> dict:
+        """An operator's action on a bridge's alarm at time t: its event (also in `events`);
+        ValueError in one line (nothing changed) for one the alarm does not allow."""
+        event = self.alarms.command(bridge_id, action, t)
+        self.events = [event]
+        if self.state_path:
+            self._save(self.state_path)
+        return event
+
     def process(self, segment: CrossingSegment):
         """(CrossingOutcome, the fused BridgeState of the crossing's bridge)."""
         outcome = self.analyse(segment)
-        return outcome, self.fuse(outcome.evidence)
+        extra = outcome.report.extra
+        return outcome, self.fuse(outcome.evidence, extra["temperature_c"], extra["temperature_source"])
+
+    def _state(self, fused) -> BridgeState:
+        bridge_id = fused.bridge_id
+        event = next((e for e in self.events if e["bridge_id"] == bridge_id), None)
+        alarm = self.alarms.bridges.get(bridge_id)
+        return bridge_state_of(fused, alarm.state if alarm else "normal", event,
+                               tuple(self.temperatures.get(bridge_id, (math.nan, NO_TEMPERATURE))))
 
     def states(self) -> List[BridgeState]:
-        """The latest fused state of every bridge seen (the /cp/bridge_state message)."""
-        return [bridge_state_of(s) for s in self.fusion.states().values() if s is not None]
+        """The latest fused state of every bridge seen (the /cp/bridge_state message); a bridge
+        whose alarm changed at the last fuse / command carries that event's keys."""
+        return [self._state(s) for s in self.fusion.states().values() if s is not None]
 
     # ---- persistence -------------------------------------------------------------------------
     def _save(self, path: str) -> None:
         data = {"version": STATE_VERSION, "fusion": self.fusion.to_dict(),
-                "f_cp_baselines": self.baseline._values}
+                "f_cp_baselines": self.baseline._values, "alarms": self.alarms.to_dict(),
+                "temperatures": self.temperatures}
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(data, fh, allow_nan=True)
@@ -223,6 +278,10 @@ class BridgeMonitor:
             self.fusion = FleetFusion.from_dict(data["fusion"], self.fusion_config)
             self.fusion.lengths_m.update(self.lengths)
             self.baseline._values = {k: list(v) for k, v in data.get("f_cp_baselines", {}).items()}
+            # files of before the alarm's life cycle: every alarm starts normal (the next
+            # crossing whose test fires raises it)
+            self.alarms.load(data.get("alarms", {}))
+            self.temperatures = {k: list(v) for k, v in data.get("temperatures", {}).items()}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"state file {path!r} cannot be restored: {exc}") from None
         self.restored = True
@@ -240,3 +299,9 @@ def jsonable(value):
 def state_json(state: BridgeState) -> dict:
     """The JSON-lines record of a bridge state (NaN as null), "kind": "bridge_state"."""
     return {"kind": "bridge_state", **{k: jsonable(v) for k, v in state.to_dict().items()}}
+
+
+def event_json(event: dict) -> dict:
+    """The JSON-lines record of an alarm event (alarm.py; NaN as null), "kind": "alarm_event"."""
+    return {**{k: jsonable(v) for k, v in event.items() if k != "evidence"},
+            "evidence": {k: jsonable(v) for k, v in event["evidence"].items()}}
