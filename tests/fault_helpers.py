@@ -33,7 +33,7 @@ for _pkg in ('cp_msgs_py', 'cp_sim', 'cp_estimator'):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-from cp_msgs_py import imu, position, topics  # noqa: E402
+from cp_msgs_py import imu, position, temperature, topics  # noqa: E402
 
 PERIOD_NS = topics.SAMPLE_PERIOD_NS
 BRIDGE_L = 15.0
@@ -213,7 +213,9 @@ def write_bag(path, events, topics_wanted=None, wrong_type=None):
     from rosbags.rosbag2 import StoragePlugin
     store = cp_bag.typestore()
     writers = {topics.BODY_IMU_TOPIC: imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID).pack,
-               topics.AXLE_IMU_TOPIC: imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID).pack}
+               topics.AXLE_IMU_TOPIC: imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID).pack,
+               # value = deg C
+               topics.TEMPERATURE_TOPIC: temperature.TemperatureCdrWriter(topics.TEMPERATURE_FRAME_ID).pack}
     pos_writers = {}
     f64 = cp_bag.serialize(store.types['std_msgs/msg/Float64'](data=1.0))
     conns = {}

@@ -32,6 +32,8 @@ def main(argv=None) -> int:
 
     def subscribe(stream):
         spec = topics.vehicle_spec(stream, vid)
+        if spec.type_name not in (topics.IMU_TYPE, topics.POSITION_TYPE, topics.FIX_TYPE):
+            return      # vehicle/temperature: not a stream the probe measures
         d = data[spec.name] = {'count': 0, 'stamps_ns': [], 'x': [], 'z': [], 'frame_id': None}
         if spec.type_name == topics.IMU_TYPE:
             def cb(raw):
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
                 d['x'].append(p.x_m)
                 d['count'] += 1
                 last[0] = time.monotonic()
-        else:
+        elif spec.type_name == topics.FIX_TYPE:
             def cb(raw):
                 f = navsat.parse_fix_cdr(raw)
                 d['stamps_ns'].append(f.stamp_ns)

@@ -24,10 +24,13 @@ Where it runs:
 
 Output: one line per crossing on stdout (``--json``: one JSON object per line, ``"kind":
 "crossing"`` with the bag it came from, each followed by its bridge's ``"kind":
-"bridge_state"`` line when fused), a progress bar and a summary on stderr. A bag that cannot
-be read is reported in one line (``fleet: skipped BAG: reason``) and the rest still runs.
-``--out DIR`` writes crossings.jsonl, bridge_states.jsonl, trend_<bridge>.png (f_cp per
-crossing, the fused f1 with its 95 % CI, alarms marked) and summary.txt.
+"bridge_state"`` line when fused, then a ``"kind": "alarm_event"`` line when the bridge's alarm
+changed at that crossing: fusion/alarm.py), a progress bar and a summary on stderr. A bag that
+cannot be read is reported in one line (``fleet: skipped BAG: reason``) and the rest still runs.
+``--out DIR`` writes crossings.jsonl, bridge_states.jsonl, alarm_events.jsonl,
+trend_<bridge>.png (f_cp per crossing, the fused f1 with its 95 % CI, alarms marked) and
+summary.txt (numbers rounded to what they mean: f1 and its CI in mHz, the change to 0.01 %; the
+JSON keeps full precision).
 
 Exit status: 0 when at least one bag was read, 1 when none could be, 2 on bad arguments.
 """
@@ -148,22 +151,31 @@ def time_ordered(results: list[dict], with_evidence: bool = False):
     return (records, [e for _, _, e in rows]) if with_evidence else records
 
 
-def fuse(records: list[dict], evidence: list, config):
+def fuse(records: list[dict], evidence: list, config, events: list | None = None):
     """(the bridge_state record after each crossing, or None; the last state per bridge).
 
     The live node's fusion (``monitor.BridgeMonitor.fuse``, with the estimator options of
     ``config``) over the crossings in the order given (time order: all bags and vehicles
-    together)."""
-    from cp_estimator.fusion.monitor import BridgeMonitor, state_json
+    together), each with its record's temperature. ``events``: a list that gets, per crossing,
+    the alarm_event records of that crossing (mostly none)."""
+    from cp_estimator.fusion.monitor import BridgeMonitor, event_json, state_json
     monitor = BridgeMonitor.from_config(config)
     states, last = [], {}
     for rec, ev in zip(records, evidence):
         if ev is None:
             states.append(None)
+            if events is not None:
+                events.append([])
             continue
-        state = {**state_json(monitor.fuse(ev)), 'bag': rec['bag'], 't_exit': rec.get('t_exit'),
+        temperature = rec.get('temperature_c')
+        fused = monitor.fuse(ev, math.nan if temperature is None else float(temperature),
+                             rec.get('temperature_source', 'none'))
+        state = {**state_json(fused), 'bag': rec['bag'], 't_exit': rec.get('t_exit'),
                  'crossing_index': rec.get('crossing_index'), 'vehicle_id': rec.get('vehicle_id', '')}
         states.append(state)
+        if events is not None:
+            events.append([{**event_json(e), 'bag': rec['bag'], 'vehicle_id': rec.get('vehicle_id', '')}
+                           for e in monitor.events])
         last[state['bridge_id']] = state
     return states, last
 
@@ -279,7 +291,7 @@ def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
 # --- outputs -------------------------------------------------------------------------------
 
 def write_outputs(out: Path, records: list[dict], states: list, final_states: dict,
-                  summary: str) -> list[str]:
+                  summary: str, events: list | None = None) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     with open(out / 'crossings.jsonl', 'w') as f:
@@ -291,6 +303,11 @@ def write_outputs(out: Path, records: list[dict], states: list, final_states: di
             if state is not None:
                 f.write(json.dumps(state) + '\n')
     written.append(str(out / 'bridge_states.jsonl'))
+    with open(out / 'alarm_events.jsonl', 'w') as f:
+        for crossing_events in events or []:
+            for event in crossing_events:
+                f.write(json.dumps(event) + '\n')
+    written.append(str(out / 'alarm_events.jsonl'))
     written += plot_trends(out, records, states)
     (out / 'summary.txt').write_text(summary + '\n')
     written.append(str(out / 'summary.txt'))
@@ -386,12 +403,31 @@ def summary_text(bags, results, records, final_states, run, find_problems) -> st
                      f'vehicles {", ".join(vehicles)}')
         s = final_states.get(bridge)
         if s is not None:
-            lines.append(f"    fused f1 {s.get('f1_hz')} Hz [{s.get('f1_ci_low_hz')}, "
-                         f"{s.get('f1_ci_high_hz')}], change {s.get('change_pct')} %, "
-                         f"alarm {s.get('alarm')}")
+            lines.append('    ' + fused_text(s))
     if not final_states:
         lines.append('  no fused bridge states')
     return '\n'.join(lines)
+
+
+def _rounded(value, digits: int) -> str:
+    return f'{value:.{digits}f}' if _finite(value) else 'n/a'
+
+
+def fused_text(s: dict) -> str:
+    """A bridge's last fused state in summary.txt: f1 and its CI to the mHz, the change to
+    0.01 % (what the numbers mean; bridge_states.jsonl keeps them in full), the alarm's state
+    and the temperature."""
+    f1 = (f"fused f1 {_rounded(s.get('f1_hz'), 3)} Hz [{_rounded(s.get('f1_ci_low_hz'), 3)}, "
+          f"{_rounded(s.get('f1_ci_high_hz'), 3)}]" if _finite(s.get('f1_hz'))
+          else f"no fused f1 ({s.get('reason') or 'unknown'})")
+    change = (f"change {s.get('change_pct'):+.2f} %" if _finite(s.get('change_pct'))
+              else 'change n/a')
+    alarm = f"alarm {s.get('alarm')}"
+    if s.get('alarm_state'):
+        alarm += f" ({s['alarm_state']}, test {s.get('alarm_test')})"
+    temperature = (f"{s['temperature_c']:.1f} degC ({s.get('temperature_source')})"
+                   if _finite(s.get('temperature_c')) else 'no temperature')
+    return f'{f1}, {change}, {alarm}, {temperature}'
 
 
 # --- command line --------------------------------------------------------------------------
@@ -491,22 +527,29 @@ def main(argv=None) -> int:
         res['bag'] = shown
     records, evidence = time_ordered(results, with_evidence=True)
     from cp_estimator.estimator_config import build_configs
-    states, final_states = fuse(records, evidence, build_configs(values))
-    from cp_estimator.crossing.analysis import report_line
+    events = []
+    states, final_states = fuse(records, evidence, build_configs(values), events)
+    from cp_estimator.crossing.analysis import event_text, report_line
     from cp_msgs_py.report import CrossingReport
-    for rec, state in zip(records, states):
+    for rec, state, crossing_events in zip(records, states, events):
         if args.json:
             print(json.dumps(rec))
             if state is not None:
                 print(json.dumps(state))
+            for event in crossing_events:
+                print(json.dumps(event))
         else:
             fields = {k: v for k, v in rec.items() if k not in ('kind', 'bag')}
             fields = {k: (math.nan if v is None else v) for k, v in fields.items()}
             print(f"{report_line(CrossingReport.from_dict(fields))}  [{rec['bag']}]")
+            for event in crossing_events:
+                ev = {**event, 'evidence': {k: (math.nan if v is None else v)
+                                            for k, v in event['evidence'].items()}}
+                print('  ' + event_text(ev))
     sys.stdout.flush()
     summary = summary_text(bags, results, records, final_states, run, find_problems)
     if out is not None:
-        write_outputs(out, records, states, final_states, summary)
+        write_outputs(out, records, states, final_states, summary, events)
         print(f'fleet: results written to {out}', file=sys.stderr)
     print(summary.splitlines()[0], file=sys.stderr)
     return 0 if any('error' not in r for r in results) else 1

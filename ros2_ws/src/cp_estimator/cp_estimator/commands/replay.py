@@ -14,7 +14,9 @@ carries /sim/bridge_modes.
 Needs no ROS runtime: any rosbag2 MCAP bag with the contract topics works, whoever wrote it:
 every vehicle in it (namespaces, contract v2) gets its own segmentation; IMU streams of any
 rate and clock are resampled onto one grid per crossing (ingest.py); vehicle/fix is used with
-gnss.registry_file.
+gnss.registry_file; vehicle/temperature readings give each crossing its temperature_c (as in the
+live node; else temperature.file). A change of a bridge's alarm is a line of its own after
+the bridge state ("kind": "alarm_event", fusion/alarm.py).
 """
 from __future__ import annotations
 
@@ -35,10 +37,11 @@ from cp_msgs_py.imu import imu_stamp_xyz
 from cp_msgs_py.modes import parse_bridge_modes
 from cp_msgs_py.navsat import parse_fix
 from cp_msgs_py.position import parse_position, parse_position_run
+from cp_msgs_py.temperature import parse_temperature
 
 from cp_estimator.bags.reader import IMU_TOPICS, BagError, open_bag
-from cp_estimator.crossing.analysis import report_line, state_report_line
-from cp_estimator.fusion.monitor import BridgeMonitor, jsonable as _jsonable, state_json
+from cp_estimator.crossing.analysis import event_text, report_line, state_report_line
+from cp_estimator.fusion.monitor import BridgeMonitor, event_json, jsonable as _jsonable, state_json
 from cp_estimator.estimator_config import NODE_PARAMS, build_configs, load_params_file
 from cp_estimator.crossing.vehicles import Fleet, StreamClock
 
@@ -62,7 +65,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     named here; a GNSS zone that could not be placed is named too), ``evidence`` (what each
     crossing gives the fusion, in the same order) and ``states`` (the fused bridge state after
     each crossing; None when ``fuse`` is False, as the fleet command fuses a whole archive in
-    time order itself). ``on_result(report, estimate, state)`` is called per crossing.
+    time order itself) and ``events`` (the alarm events of each crossing: a list, mostly empty).
+    ``on_result(report, estimate, state, events)`` is called per crossing.
     ``state_path``: continue from (and update) a state file of the live node.
     """
     # The segmenters' silence rule runs on the bag's log time (when the recorder received each
@@ -73,8 +77,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     clock = StreamClock(lambda: log_now[0], unit_s=1e-9)
     fleet = Fleet(config.segmenter, config.registry, silence=clock.silence_of)
     monitor = BridgeMonitor.from_config(config, state_path)
-    results, evidence, states = [], [], []
-    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
+    results, evidence, states, alarm_events = [], [], [], []
+    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0, "temperature": 0}
     modes = []
     data_problems = []   # messages that could not be read (the bag's own damage: bag.problems)
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
@@ -83,13 +87,16 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     def handle(segments):
         for segment in segments:
             outcome = monitor.analyse(segment)
-            state = monitor.fuse(outcome.evidence) if fuse else None
+            extra = outcome.report.extra
+            state = monitor.fuse(outcome.evidence, extra["temperature_c"], extra["temperature_source"]) \
+                if fuse else None
             results.append((outcome.report, outcome.estimate))
             evidence.append(outcome.evidence)
             states.append(state)
+            alarm_events.append(list(monitor.events) if fuse else [])
             modes_per_crossing.append(modes)
             if on_result is not None:
-                on_result(outcome.report, outcome.estimate, state)
+                on_result(outcome.report, outcome.estimate, state, alarm_events[-1])
 
     with open_bag(path, required=()) as bag:
         wanted = [t for t in bag.topics if _is_wanted(t)]
@@ -158,6 +165,15 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                     f = parse_fix(data)
                     counts["fix"] += 1
                     handle(vehicle.add_fix(f.stamp_ns, f.latitude_deg, f.longitude_deg, f.status))
+                elif stream == "temperature":
+                    try:
+                        reading = parse_temperature(data)
+                    except ValueError as exc:   # damaged: named, the crossing goes without it
+                        data_problems.append(f"{block.topics[ti]}: {exc}")
+                        continue
+                    counts["temperature"] += 1
+                    monitor.temperature.add_reading(vehicle.vehicle_id, reading.stamp_ns * 1e-9,
+                                                    reading.temperature_c)
             for run in runs:
                 _feed(run, run[2].size, log_now)
         handle(fleet.flush())
@@ -166,7 +182,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                          if v.tracker is not None for p in v.tracker.problems]
     info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
             "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(seen),
-            "evidence": evidence, "states": states}
+            "evidence": evidence, "states": states, "events": alarm_events}
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
@@ -263,6 +279,11 @@ def report_json(report) -> str:
 def state_line(state) -> str:
     """The JSON line of a fused bridge state ("kind": "bridge_state")."""
     return json.dumps(state_json(state))
+
+
+def event_line(event) -> str:
+    """The JSON line of an alarm event ("kind": "alarm_event")."""
+    return json.dumps(event_json(event))
 
 
 def _safe_name(text: str) -> str:
@@ -373,11 +394,13 @@ def main(argv=None) -> int:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
 
-    def on_result(report, estimate, state):
-        # a bridge_state line follows each crossing line (contract v2)
+    def on_result(report, estimate, state, events):
+        # a bridge_state line follows each crossing line (contract v2), then its alarm events
         print(report_json(report) if args.json else report_line(report), flush=True)
         if state is not None:
             print(state_line(state) if args.json else "  " + state_report_line(state), flush=True)
+        for event in events:
+            print(event_line(event) if args.json else "  " + event_text(event), flush=True)
         if args.export and estimate is not None:
             export_csv(args.export, report, estimate)
 
@@ -404,7 +427,7 @@ def main(argv=None) -> int:
         where = plot_spectra(args.plot, results, info["bridge_modes_per_crossing"])
         print(f"replay: spectra written to {where}" if where else "replay: nothing to plot", file=sys.stderr)
     c = info["counts"]
-    extra = "".join(f", {c[k]} {k}" for k in ("rear_body", "rear_axle", "fix") if c[k])
+    extra = "".join(f", {c[k]} {k}" for k in ("rear_body", "rear_axle", "fix", "temperature") if c[k])
     vehicles = info["vehicles"]
     who = f" of {len(vehicles)} vehicles ({', '.join(v or '(none)' for v in vehicles)})" if len(vehicles) > 1 else ""
     print(f"replay: {len(results)} crossings{who} from {c['body']} body, {c['axle']} axle, {c['position']} position"

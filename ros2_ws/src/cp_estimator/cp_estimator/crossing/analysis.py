@@ -99,17 +99,40 @@ def report_line(report: CrossingReport) -> str:
     drift_txt = f"  change {drift:+.2f} %" if isinstance(drift, float) and math.isfinite(drift) else ""
     return (f"{report.bridge_id} #{report.crossing_index:<3d} v={report.speed_mps:5.2f} m/s  "
             f"f_cp={hz(report.f_cp_hz)} Hz  f_axle={hz(report.f_axle_hz)} Hz  "
-            f"f_body={hz(report.f_body_hz)} Hz  n={report.n_samples:<6d} {status}{drift_txt}")
+            f"f_body={hz(report.f_body_hz)} Hz  n={report.n_samples:<6d} {status}{drift_txt}{_temperature_text(report)}")
+
+
+def _temperature_text(report: CrossingReport) -> str:
+    value = report.extra.get("temperature_c", math.nan)
+    if not (isinstance(value, float) and math.isfinite(value)):
+        return ""
+    return f"  {value:.1f} degC ({report.extra.get('temperature_source', '')})"
 
 
 def state_report_line(state) -> str:
     """One readable line of a fused bridge state (cp_msgs_py.report.BridgeState)."""
     if not state.valid:
         return (f"{state.bridge_id} fused: no estimate yet ({state.n_used}/{state.n_crossings} crossings used; "
-                f"{state.reason})")
-    alarm = "  ALARM" if state.alarm else ""
+                f"{state.reason}){_alarm_text(state)}")
     base = (f", baseline {state.baseline_f1_hz:.3f} Hz, change {state.change_pct:+.2f} %"
             if math.isfinite(state.baseline_f1_hz) else ", baseline not ready")
     return (f"{state.bridge_id} fused: f1 = {state.f1_hz:.3f} Hz, 95 % CI [{state.f1_ci_low_hz:.3f}, "
             f"{state.f1_ci_high_hz:.3f}] from {state.n_used}/{state.n_crossings} crossings ({state.method})"
-            f"{base}{alarm}")
+            f"{base}{_alarm_text(state)}")
+
+
+def _alarm_text(state) -> str:
+    # the latched alarm stands through crossings without an estimate: say so on those too
+    if not state.alarm:
+        return ""
+    lifecycle = state.extra.get("alarm_state", "")
+    return f"  ALARM ({lifecycle})" if lifecycle else "  ALARM"
+
+
+def event_text(event: dict) -> str:
+    """One readable line of an alarm event (fusion/alarm.py)."""
+    ev = event["evidence"]
+    f1 = f"f1 {ev['f1_hz']:.3f} Hz" if math.isfinite(ev["f1_hz"]) else "no f1"
+    change = f", change {ev['change_pct']:+.2f} %" if math.isfinite(ev["change_pct"]) else ""
+    return (f"ALARM {event['bridge_id']}: {event['from']} -> {event['to']} ({event['cause']}; "
+            f"{f1}{change}, {ev['n_used']} crossings used)")

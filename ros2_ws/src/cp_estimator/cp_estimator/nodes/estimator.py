@@ -12,6 +12,14 @@ of every bridge on /cp/bridge_state (transient local: a late subscriber gets the
 The crossing report goes out before the fusion runs, so its latency does not include it.
 With `state_file` the fused state is written after every crossing and read back at start.
 
+Alarms (fusion/alarm.py): the bridge state's `alarm` is latched (raised / acknowledged) over
+the fusion's raw test (`alarm_test`); a change of it is logged, recorded in report_jsonl
+("kind": "alarm_event") and carried by that bridge's status (`alarm_event_from/_to/_cause`).
+An operator acknowledges or clears it on /cp/alarm_command (std_msgs/String, JSON
+{"bridge_id", "action"}: cp_msgs_py.alarm); a command that is malformed or that the alarm does
+not allow is logged in one line and changes nothing. vehicle/temperature readings (per
+vehicle) give each crossing report its `temperature_c` (else `temperature.file`).
+
 Which vehicles: `vehicles` (default [''], the vehicle without a namespace) are subscribed at
 start; with `discover_vehicles` (default true) every other namespace whose topics match
 cp_msgs_py.topics.parse_vehicle_topic is subscribed when it appears in the graph (checked once
@@ -33,22 +41,24 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
-from sensor_msgs.msg import Imu, NavSatFix
+from sensor_msgs.msg import Imu, NavSatFix, Temperature
 from geometry_msgs.msg import PointStamped
 
 from cp_msgs_py import qos, topics
+from cp_msgs_py.alarm import parse_alarm_command
 from cp_msgs_py.imu import imu_stamp_xyz_cdr
 from cp_msgs_py.navsat import parse_fix_cdr
 from cp_msgs_py.position import parse_position_cdr
+from cp_msgs_py.temperature import parse_temperature_cdr
 from cp_msgs_py.report import build_bridge_frequency, build_bridge_state, build_crossing_report
 from cp_msgs_py.cli import check_ros_args, usage_from_table
 from cp_msgs_py.rx import make_executor
 from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
-from cp_estimator.crossing.analysis import report_line, state_report_line
+from cp_estimator.crossing.analysis import event_text, report_line, state_report_line
 from cp_estimator.estimator_config import NODE_NAME, NODE_PARAMS, build_configs, parameter_table
-from cp_estimator.fusion.monitor import BridgeMonitor, jsonable, state_json, warm_up
+from cp_estimator.fusion.monitor import BridgeMonitor, event_json, jsonable, state_json, warm_up
 from cp_estimator.nodes.resident_heap import keep_heap_resident
 from cp_estimator.crossing.vehicles import Fleet, StreamClock
 
@@ -100,7 +110,7 @@ class Estimator(Node):
         warm_s, _ = warm_up(self.config.pipeline, self.config.fusion, self.config.segmenter.wheelbase_m,
                          self.config.segmenter.sample_rate_hz or topics.SAMPLE_RATE_HZ)
         self.counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0,
-                       "reports": 0}
+                       "temperature": 0, "reports": 0}
         # the same per vehicle ({vehicle_id: {stream: n}}, printed as received["by_vehicle"])
         self.vehicle_counts = {}
         self.last_message = time.monotonic()
@@ -117,6 +127,8 @@ class Estimator(Node):
                 state_report_line(s) for s in states))
             if states:
                 self.state_pub.publish(build_bridge_state(states))
+        self.create_subscription(String, topics.ALARM_COMMAND_TOPIC, self._on_alarm_command,
+                                 qos.profile_for(topics.ALARM_COMMAND))
         vehicles = [str(v).strip("/") for v in self.get_parameter("vehicles").value]
         self.discover = bool(self.get_parameter("discover_vehicles").value)
         for vehicle_id in vehicles:
@@ -143,6 +155,9 @@ class Estimator(Node):
                                      raw=True)
         elif stream == "fix":
             self.create_subscription(NavSatFix, topic, self._fix_callback(vehicle), qos.fix_qos(), raw=True)
+        elif stream == "temperature":
+            self.create_subscription(Temperature, topic, self._temperature_callback(vehicle),
+                                     qos.profile_for(topic), raw=True)
 
     def _on_graph(self):
         """New vehicles from the graph; two publishers on one IMU topic reported."""
@@ -217,6 +232,45 @@ class Estimator(Node):
             self._publish(vehicle.add_fix(fix.stamp_ns, fix.latitude_deg, fix.longitude_deg, fix.status))
         return callback
 
+    def _temperature_callback(self, vehicle):
+        mine = self._vehicle_counts(vehicle)
+        mine["temperature"] = 0
+
+        def callback(raw):
+            try:
+                reading = parse_temperature_cdr(raw)
+            except ValueError as exc:
+                self.get_logger().warning(f"{topics.vehicle_topic('temperature', vehicle.vehicle_id)}: "
+                                          f"unreadable message ignored ({exc})")
+                return
+            self.counts["temperature"] += 1
+            mine["temperature"] += 1
+            # not heard as a stream the segmenter waits for: a thermometer may be slow or absent
+            self.monitor.temperature.add_reading(vehicle.vehicle_id, reading.stamp_ns * 1e-9,
+                                                 reading.temperature_c)
+        return callback
+
+    def _on_alarm_command(self, msg):
+        """An operator's acknowledge / clear: the event logged, recorded and published with
+        the bridge states; a bad command is one line in the log and changes nothing."""
+        try:
+            bridge_id, action = parse_alarm_command(msg)
+            self.monitor.command(bridge_id, action, time.time())
+        except ValueError as exc:
+            self.get_logger().warning(f"{topics.ALARM_COMMAND_TOPIC}: {exc}; nothing changed")
+            return
+        self._alarm_events()
+        self.state_pub.publish(build_bridge_state(self.monitor.states()))
+
+    def _alarm_events(self, alive=True):
+        """The monitor's alarm events of its last step: report_jsonl and the log."""
+        for event in self.monitor.events:
+            self._record(event_json(event))
+            if alive:
+                self.get_logger().warning(event_text(event))
+            else:
+                print(f"[estimator] {event_text(event)}", flush=True)
+
     def _on_timer(self):
         idle = time.monotonic() - self.last_message > self.idle_timeout_s
         self._publish(self.fleet.poll(idle=idle))
@@ -254,7 +308,8 @@ class Estimator(Node):
                 else:
                     self.get_logger().warning(report_line(report))
             t_published = time.perf_counter()
-            state = self.monitor.fuse(outcome.evidence)
+            state = self.monitor.fuse(outcome.evidence, report.extra["temperature_c"],
+                                      report.extra["temperature_source"])
             timing = {"analysis": t_published - t_analyse, "publish": t_published - t_analysed,
                       "fusion": time.perf_counter() - t_published}
             if t_received is not None:
@@ -264,7 +319,9 @@ class Estimator(Node):
             self._record(state_json(state))
             if not alive:
                 print(f"[estimator] {state_report_line(state)}", flush=True)
+                self._alarm_events(alive=False)
                 continue
+            self._alarm_events()
             self.get_logger().info(state_report_line(state))
             self.state_pub.publish(build_bridge_state(self.monitor.states(), stamp_ns=stamp_ns))
 
