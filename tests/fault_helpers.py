@@ -281,13 +281,13 @@ def play(argv) -> int:
     from cp_estimator.nodes.recorder import message_class
     from cp_msgs_py import qos
     with bag_io.open_bag(a.bag) as bag:
-        msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages(
-            [t for t in (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.POSITION_TOPIC)
-             if t in bag.topics])]
+        specs = [s for s in (topics.BODY_IMU, topics.AXLE_IMU, topics.POSITION, topics.TEMPERATURE)
+                 if s.name in bag.topics]
+        msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages([s.name for s in specs])]
     rclpy.init()
     node = rclpy.create_node('fault_player')
     pubs = {s.name: node.create_publisher(message_class(s.type_name), s.name, qos.profile_for(s))
-            for s in (topics.BODY_IMU, topics.AXLE_IMU, topics.POSITION)}
+            for s in specs}
     deadline = time.monotonic() + a.wait_timeout
     while any(p.get_subscription_count() < 1 for p in pubs.values()):
         if time.monotonic() > deadline:

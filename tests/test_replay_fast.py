@@ -134,8 +134,8 @@ def reference_replay(path, config):
     callbacks do the same with the messages in the same order)."""
     segmenter = CrossingSegmenter(config.segmenter)
     monitor = BridgeMonitor.from_config(config)
-    results, modes, states = [], [], []
-    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
+    results, modes, states, events = [], [], [], []
+    counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0, "temperature": 0}
     modes_per_crossing = []
     stream_of = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
 
@@ -144,6 +144,7 @@ def reference_replay(path, config):
             outcome, state = monitor.process(segment)
             results.append((outcome.report, outcome.estimate))
             states.append(state)
+            events.append(list(monitor.events))
             modes_per_crossing.append(modes)
 
     with open_bag(path) as bag:
@@ -165,7 +166,8 @@ def reference_replay(path, config):
         handle(segmenter.flush())
         problems = list(bag.problems)
     return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
-                     "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""], "states": states}
+                     "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""], "states": states,
+                     "events": events}
 
 
 def same_value(a, b):
