@@ -128,7 +128,7 @@ def table(title, rows, truths):
         change = num(st.get("change_pct"))
         print(f"{rec['crossing_index']:>3} {num(rec.get('speed_mps')):5.2f} {truth:6.3f} {cp:<30} {res:>6} "
               f"{tau:5.2f}   {fused:<24} {(f'{change:+6.2f}%' if math.isfinite(change) else '    n/a'):>7}  "
-              f"{'ALARM' if st.get('alarm') else ''}")
+              f"{('ALARM ' + st.get('alarm_state', '')).strip() if st.get('alarm') else ''}")
 
 
 def plot(path, rows, truths, n_intact):
@@ -280,6 +280,10 @@ def main(argv=None):
                   f"final change {num(final.get('change_pct')):+.2f} % (FE {100 * (truth_of[CRACK[1]] / truth_of[0.0] - 1):+.2f} %)")
         else:
             print("alarm: not raised within the demo's crossings")
+        for event in (e for e in read_jsonl(reports_path) if e.get("kind") == "alarm_event"):
+            ev = event["evidence"]
+            print(f"alarm event: {event['from']} -> {event['to']} ({event['cause']}) at crossing "
+                  f"{ev['crossing_index']}, change {num(ev['change_pct']):+.2f} %, z {num(ev['z']):.1f}")
         png = os.path.join(run_dir, "fleet.png")
         plot(png, live, truths, args.intact)
 

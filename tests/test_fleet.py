@@ -217,3 +217,17 @@ def test_simulated_fleet_fuses_to_the_fe_frequency(tmp_path):
     assert final['f1_ci_low_hz'] < f1[0] < final['f1_ci_high_hz'], (final, f1[0])
     assert abs(final['f1_hz'] - f1[0]) / f1[0] < 0.05
     assert (out / 'trend_sim_bridge.png').stat().st_size > 10_000
+
+
+def test_summary_rounds_the_fused_numbers_to_what_they_mean():
+    """summary.txt: f1 and its CI to the mHz, the change to 0.01 %, the alarm's state and the
+    temperature; bridge_states.jsonl keeps the full precision."""
+    state = {'f1_hz': 5.722794543553396, 'f1_ci_low_hz': 5.69599268897353,
+             'f1_ci_high_hz': 5.751234567891, 'change_pct': 0.06071606808138502, 'alarm': True,
+             'alarm_state': 'acknowledged', 'alarm_test': False, 'temperature_c': 11.25,
+             'temperature_source': 'file'}
+    assert fleet.fused_text(state) == ('fused f1 5.723 Hz [5.696, 5.751], change +0.06 %, alarm True '
+                                       '(acknowledged, test False), 11.2 degC (file)')
+    none = fleet.fused_text({'f1_hz': None, 'reason': 'baseline in progress', 'change_pct': None,
+                             'alarm': False, 'temperature_c': None})
+    assert none == 'no fused f1 (baseline in progress), change n/a, alarm False, no temperature'
