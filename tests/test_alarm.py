@@ -201,3 +201,50 @@ def test_monitor_latches_emits_events_and_restores_the_alarm(tmp_path):
     again = BridgeMonitor.from_config(config, path)
     assert again.alarms.alarm("b").state == "acknowledged"
     assert again.temperatures["b"] == [11.0, "file"]
+
+
+def _scripted_monitor(monkeypatch, states):
+    """BridgeMonitor.from_config builds its FleetFusion: here one that returns these states."""
+    import cp_estimator.fusion.monitor as monitor_module
+    monkeypatch.setattr(monitor_module, "FleetFusion", lambda *a, **k: _ScriptedFusion(states))
+
+
+def test_fleet_fuse_gives_the_events_of_each_crossing(monkeypatch):
+    from cp_estimator.commands import fleet
+    from cp_estimator.estimator_config import build_configs
+    _scripted_monitor(monkeypatch, [fused(5, -0.2, 0.2, False), fused(6, -3.2, 2.7, True),
+                                    fused(6, NAN, NAN, False, valid=False)])
+    records = [{"bag": "a", "t_exit": 10.0 * k, "crossing_index": k, "vehicle_id": "truck1",
+                "temperature_c": 9.5 if k < 2 else None, "temperature_source": "vehicle" if k < 2 else "none"}
+               for k in range(3)]
+    events = []
+    states, last = fleet.fuse(records, [_Evidence(k) for k in range(3)], build_configs({}), events)
+    assert [len(e) for e in events] == [0, 1, 0]
+    (event,) = events[1]
+    assert (event["kind"], event["from"], event["to"], event["bag"]) == ("alarm_event", "normal", "raised", "a")
+    assert json.loads(json.dumps(event))["evidence"]["z"] == 2.7
+    assert [s["alarm"] for s in states] == [False, True, True]          # latched through no estimate
+    assert [s["alarm_test"] for s in states] == [False, True, False]
+    assert last["b"]["temperature_c"] == 9.5 and last["b"]["temperature_source"] == "vehicle"
+
+
+def test_replay_json_prints_the_event_after_the_bridge_state(monkeypatch, tmp_path, capsys):
+    import os
+    import sys
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import fault_helpers as fh
+    from cp_estimator.commands import replay
+    events, _ = fh.drive([(fh.GOOD_SPEED, None)] * 2)
+    bag = fh.write_bag(str(tmp_path / "bag"), events)
+    _scripted_monitor(monkeypatch, [fused(1, -3.2, 2.7, True), fused(1, NAN, NAN, False, valid=False)])
+    assert replay.main([bag, "--json"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    assert [ln["kind"] for ln in lines] == ["crossing", "bridge_state", "alarm_event", "crossing", "bridge_state"]
+    assert lines[2]["to"] == "raised" and lines[1]["alarm_event_to"] == "raised"
+    assert lines[4]["alarm"] is True and "alarm_event_to" not in lines[4]
+    # the human lines say it too
+    _scripted_monitor(monkeypatch, [fused(1, -3.2, 2.7, True), fused(1, NAN, NAN, False, valid=False)])
+    assert replay.main([bag]) == 0
+    out = capsys.readouterr().out
+    assert "ALARM b: normal -> raised (test fired; f1 5.518 Hz, change -3.20 %, 1 crossings used)" in out
+    assert out.count("ALARM (raised)") == 2

@@ -25,11 +25,16 @@ Report schema (one ``DiagnosticStatus`` per crossing in ``status``):
 Contract v2: every status also carries ``vehicle_id`` (the vehicle's namespace without the
 leading '/', '' for none) right after these keys; two-axle crossings add ``f_residual_hz``,
 ``residual_valid`` and ``tau_s`` among the extra keys. Reports of v1 bags (no vehicle_id) parse
-with vehicle_id ''.
+with vehicle_id ''. Contract v3: ``temperature_c`` (deg C, ``nan`` when none) and
+``temperature_source`` (``vehicle`` | ``file`` | ``none``) among the extra keys.
 
 /cp/bridge_state (:class:`BridgeState`, :func:`build_bridge_state`): one DiagnosticStatus per
 bridge, name = bridge id, with the keys of ``BRIDGE_STATE_KEYS`` (the fused estimate over all
-crossings of all vehicles) then any extra keys.
+crossings of all vehicles) then any extra keys; among them ``alarm_state`` (normal | raised |
+acknowledged | cleared), ``alarm_test`` (the fusion's instantaneous change test; ``alarm`` is
+the latched alarm: raised or acknowledged), ``alarm_event_from`` / ``alarm_event_to`` /
+``alarm_event_cause`` in the status of a bridge whose alarm changed at that message, and the
+latest ``temperature_c`` / ``temperature_source`` (``none``: the bridge has no temperature).
 
 Floats are written with ``repr`` (exact round trip; missing = ``nan``), bools as
 ``true``/``false``. Parsers accept rclpy messages, rosbags messages and raw CDR bytes
@@ -241,7 +246,8 @@ class BridgeState:
     ``n_crossings`` counts every crossing reported for the bridge, valid or not; ``n_used``
     those that entered the estimate. ``f1_ci_*`` is the 95 % interval. ``baseline_f1_hz`` is the
     bridge's reference state, ``change_pct`` = 100 (f1 - baseline) / baseline, ``alarm`` true
-    while a significant change stands. ``method`` names how f1 was obtained.
+    while the damage alarm is latched (raised or acknowledged: see the module docstring).
+    ``method`` names how f1 was obtained.
     """
 
     bridge_id: str
@@ -283,9 +289,11 @@ def _coerce_state(key, value):
 
 
 def _state_summary(s: BridgeState) -> str:
+    # a latched alarm stands through a message without an estimate: said on both
+    alarm = f" ALARM ({s.extra['alarm_state']})" if s.alarm and s.extra.get('alarm_state') else (
+        ' ALARM' if s.alarm else '')
     if not s.valid:
-        return f'{s.bridge_id}: no fused estimate yet ({s.reason or "unknown"})'
-    alarm = ' ALARM' if s.alarm else ''
+        return f'{s.bridge_id}: no fused estimate yet ({s.reason or "unknown"}){alarm}'
     return (f'{s.bridge_id}: f1 = {s.f1_hz:.3f} Hz [{s.f1_ci_low_hz:.3f}, {s.f1_ci_high_hz:.3f}] '
             f'from {s.n_used}/{s.n_crossings} crossings, change {s.change_pct:+.2f} %{alarm}')
 
