@@ -13,7 +13,7 @@ Why these choices (measured on the 2-core dev machine, rclpy + Fast DDS, Jazzy):
   published so tests can assert that nothing was dropped.
 * VOLATILE durability for the streams: a late joiner does not want seconds of stale
   samples; the simulator waits for its subscribers before the first pass instead.
-* ``/vehicle/position`` and ``vehicle/fix``: same policy, but a history of
+* ``/vehicle/position``, ``vehicle/fix`` and ``vehicle/temperature``: same policy, but a history of
   ``LOW_RATE_HISTORY_S`` seconds. A sample lost on the way (a full receive queue under load) is
   re-sent only after the writer's next heartbeat, and Fast DDS piggybacks heartbeats on the
   bytes written, so a topic of small, infrequent messages sees few of them (the periodic one is
@@ -21,8 +21,9 @@ Why these choices (measured on the 2-core dev machine, rclpy + Fast DDS, Jazzy):
   the recorder and the estimator each lost a few position messages (1-in-6 runs of
   tests/test_fleet_live.py with one busy core; none of the 20x busier IMU streams). 30 s holds
   them past the periodic heartbeat up to real-time factor 10, for a few hundred kB.
-* results (``/cp/bridge_frequency``, ``/cp/crossing_report``): RELIABLE, KEEP_LAST 100,
-  VOLATILE (a result is an event; a recorder started later must not get old ones).
+* results (``/cp/bridge_frequency``, ``/cp/crossing_report``; ``/cp/alarm_command``): RELIABLE,
+  KEEP_LAST 100, VOLATILE (a result or a command is an event; a recorder or an estimator started
+  later must not get old ones).
 * ``/sim/bridge_modes``: latched = RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1, so a
   subscriber that starts after the simulator still gets the true frequencies. A
   subscriber must also ask for TRANSIENT_LOCAL to receive the latched sample.
