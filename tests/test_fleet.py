@@ -140,6 +140,8 @@ def test_local_cluster_gives_the_records_of_replay(archive, tmp_path):
     assert written == [ln for ln in lines if ln['kind'] == 'crossing']
     assert [json.loads(ln) for ln in (out / 'bridge_states.jsonl').read_text().splitlines()] \
         == [ln for ln in lines if ln['kind'] == 'bridge_state']
+    # no alarm in 4 crossings (no baseline yet): the file is there, empty
+    assert (out / 'alarm_events.jsonl').read_text() == ''
     png = out / 'trend_sim_bridge.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     summary = (out / 'summary.txt').read_text()
