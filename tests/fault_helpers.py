@@ -33,7 +33,7 @@ for _pkg in ('cp_msgs_py', 'cp_sim', 'cp_estimator'):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-from cp_msgs_py import imu, position, topics  # noqa: E402
+from cp_msgs_py import imu, position, temperature, topics  # noqa: E402
 
 PERIOD_NS = topics.SAMPLE_PERIOD_NS
 BRIDGE_L = 15.0
@@ -213,7 +213,9 @@ def write_bag(path, events, topics_wanted=None, wrong_type=None):
     from rosbags.rosbag2 import StoragePlugin
     store = cp_bag.typestore()
     writers = {topics.BODY_IMU_TOPIC: imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID).pack,
-               topics.AXLE_IMU_TOPIC: imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID).pack}
+               topics.AXLE_IMU_TOPIC: imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID).pack,
+               # value = deg C
+               topics.TEMPERATURE_TOPIC: temperature.TemperatureCdrWriter(topics.TEMPERATURE_FRAME_ID).pack}
     pos_writers = {}
     f64 = cp_bag.serialize(store.types['std_msgs/msg/Float64'](data=1.0))
     conns = {}
@@ -279,13 +281,13 @@ def play(argv) -> int:
     from cp_estimator.nodes.recorder import message_class
     from cp_msgs_py import qos
     with bag_io.open_bag(a.bag) as bag:
-        msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages(
-            [t for t in (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC, topics.POSITION_TOPIC)
-             if t in bag.topics])]
+        specs = [s for s in (topics.BODY_IMU, topics.AXLE_IMU, topics.POSITION, topics.TEMPERATURE)
+                 if s.name in bag.topics]
+        msgs = [(m.topic, m.log_time_ns, m.data) for m in bag.messages([s.name for s in specs])]
     rclpy.init()
     node = rclpy.create_node('fault_player')
     pubs = {s.name: node.create_publisher(message_class(s.type_name), s.name, qos.profile_for(s))
-            for s in (topics.BODY_IMU, topics.AXLE_IMU, topics.POSITION)}
+            for s in specs}
     deadline = time.monotonic() + a.wait_timeout
     while any(p.get_subscription_count() < 1 for p in pubs.values()):
         if time.monotonic() > deadline:

@@ -9,8 +9,11 @@ Parameter names mirror the configuration dataclasses, so there is one source of 
 derived per bridge from the registry by fusion/bridge_settings.py, nonzero = the user's value for
 every bridge), plus ``bridges.ids`` / ``bridges.lengths_m`` (or ``bridges.file``, the bridge
 registry of registry/bridges.py; ``gnss.registry_file`` is its deprecated older name) and
-``baseline_crossings`` (the per-crossing f_cp drift of the report). `build_configs` gives each
-registered bridge its own (PipelineConfig, FusionConfig): ``EstimatorConfig.per_bridge``.
+``baseline_crossings`` (the per-crossing f_cp drift of the report), ``alarm.*`` the
+`alarm.AlarmConfig` fields (the alarm's life cycle over the fusion's test: how it recovers) and
+``temperature.*`` the `temperature.TemperatureConfig` fields (a weather series CSV, how old a
+reading may be). `build_configs` gives each registered bridge its own (PipelineConfig,
+FusionConfig): ``EstimatorConfig.per_bridge``.
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
 (``config/estimator.yaml``, ``estimator: ros__parameters: ...``) through `load_params_file`.
@@ -34,7 +37,9 @@ from cp_msgs_py.cli import read_yaml
 from cp_estimator.crossing.cp_response import QuarterCar
 from cp_estimator.registry.bridges import Bridge, RegistryWarning, load_bridges
 from cp_estimator.signal.derivatives import DerivativeConfig
+from cp_estimator.fusion.alarm import AlarmConfig
 from cp_estimator.fusion.fleet_fusion import FusionConfig
+from cp_estimator.crossing.temperature import TemperatureConfig, TemperatureSeries, load_series
 from cp_estimator.crossing.pipeline import PipelineConfig
 from cp_estimator.crossing.segmentation import SegmenterConfig
 from cp_estimator.registry.vehicles import VehicleRegistry, load_vehicles
@@ -119,6 +124,14 @@ _DESCRIPTIONS = {
     "vehicles.file": "vehicle registry YAML: per vehicle id (namespace) wheelbase, body and axles "
                      "(docs/vehicles.md); vehicles not in it use vehicle.*",
     "gnss.registry_file": "deprecated: use bridges.file (the same registry; entry/exit for vehicle/fix)",
+    "alarm.recovery_crossings": "a raised (or acknowledged) alarm returns to normal after this many "
+                                "consecutive used crossings inside the recovery band",
+    "alarm.recovery_fraction": "recovery band: the drop below this fraction of fusion.min_change_pct ...",
+    "alarm.recovery_z": "... and the change's z below this (hysteresis: the test fires at fusion.z_alarm)",
+    "temperature.file": "weather series CSV (time ISO-8601 or unix s, temperature_c[, bridge_id]) for "
+                        "crossings without vehicle/temperature readings; '' = none",
+    "temperature.max_age_s": "how far (s) from a crossing a temperature reading or the series' end may "
+                             "be and still stand for it",
 }
 
 
@@ -148,6 +161,9 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     specs.append(_spec("fusion.band_high_hz", 0.0))
     for name in _FUSION_SCALARS:
         specs.append(_spec(f"fusion.{name}", 0.0 if name in _FUSION_DERIVED else getattr(fusion, name)))
+    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig)):
+        for f in dataclasses.fields(cls):
+            specs.append(_spec(f"{section}.{f.name}", getattr(cls(), f.name)))
     specs.append(_spec("clock.streams", [""]))
     specs.append(_spec("clock.offsets_s", [0.0]))
     specs.append(_spec("gnss.registry_file", ""))
@@ -177,6 +193,9 @@ class EstimatorConfig:
     # the whole bridge registry (id -> Bridge) and each bridge's (PipelineConfig, FusionConfig)
     bridges: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     per_bridge: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    alarm: AlarmConfig = dataclasses.field(default_factory=AlarmConfig)
+    temperature: TemperatureConfig = dataclasses.field(default_factory=TemperatureConfig)
+    temperature_series: TemperatureSeries | None = None   # temperature.file, loaded
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -228,8 +247,14 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
     per_bridge = {k: _build("fusion", settings_for, {}, bridge=b, pipeline=pipeline, fusion=fusion,
                             overrides=overrides) for k, b in known.items()}
     vehicles = load_vehicles(merged["vehicles.file"], pipeline.vehicle, segmenter.wheelbase_m)
+    alarm = _build("alarm", AlarmConfig, {f.name: _cast(merged[f"alarm.{f.name}"], getattr(AlarmConfig(), f.name))
+                                          for f in dataclasses.fields(AlarmConfig)})
+    temperature = _build("temperature", TemperatureConfig,
+                         {f.name: _cast(merged[f"temperature.{f.name}"], getattr(TemperatureConfig(), f.name))
+                          for f in dataclasses.fields(TemperatureConfig)})
+    series = load_series(temperature.file) if temperature.file else None
     return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
-                           vehicles, known, per_bridge)
+                           vehicles, known, per_bridge, alarm, temperature, series)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -351,7 +376,8 @@ YAML_HEADER = """\
 # (--params-file); every value here is the default. Names mirror the configuration
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
-# segmentation = SegmenterConfig, fusion = FusionConfig. Units are in the names.
+# segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
+# life cycle), temperature = TemperatureConfig. Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \\
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
