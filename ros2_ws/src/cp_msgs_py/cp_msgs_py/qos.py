@@ -23,9 +23,11 @@ Why these choices (measured on the 2-core dev machine, rclpy + Fast DDS, Jazzy):
   them past the periodic heartbeat up to real-time factor 10, for a few hundred kB.
 * results (``/cp/bridge_frequency``, ``/cp/crossing_report``): RELIABLE, KEEP_LAST 100,
   VOLATILE (a result is an event; a recorder started later must not get old ones).
-* ``/sim/bridge_modes``: latched = RELIABLE + TRANSIENT_LOCAL + KEEP_LAST 1, so a
-  subscriber that starts after the simulator still gets the true frequencies. A
-  subscriber must also ask for TRANSIENT_LOCAL to receive the latched sample.
+* ``/sim/bridge_modes``: latched = RELIABLE + TRANSIENT_LOCAL + KEEP_LAST
+  ``BRIDGE_MODES_DEPTH``, so a subscriber that starts after the simulator still gets the
+  true frequencies - of every bridge of a route (one message per bridge id, cp_msgs_py.modes;
+  a single bridge is one message). A subscriber must also ask for TRANSIENT_LOCAL to receive
+  the latched samples.
 """
 from __future__ import annotations
 
@@ -40,6 +42,8 @@ POSITION_DEPTH = int(LOW_RATE_HISTORY_S * topics.POSITION_RATE_HZ)   # 6000
 RESULTS_DEPTH = 100
 #: GNSS fixes: at the highest contract rate (20 Hz).
 FIX_DEPTH = int(LOW_RATE_HISTORY_S * 20)
+#: latched /sim/bridge_modes: one message per bridge of a route, so at most this many bridges
+BRIDGE_MODES_DEPTH = 100
 
 #: the profiles as plain data (usable without rclpy, e.g. for bag metadata).
 PROFILE_SPECS = {
@@ -49,7 +53,7 @@ PROFILE_SPECS = {
                      durability='volatile'),
     'results': dict(history='keep_last', depth=RESULTS_DEPTH, reliability='reliable',
                     durability='volatile'),
-    'latched': dict(history='keep_last', depth=1, reliability='reliable',
+    'latched': dict(history='keep_last', depth=BRIDGE_MODES_DEPTH, reliability='reliable',
                     durability='transient_local'),
     'fix': dict(history='keep_last', depth=FIX_DEPTH, reliability='reliable',
                 durability='volatile'),
@@ -84,7 +88,7 @@ def results_qos():
 
 
 def latched_qos():
-    """RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: /sim/bridge_modes."""
+    """RELIABLE, KEEP_LAST ``BRIDGE_MODES_DEPTH``, TRANSIENT_LOCAL: /sim/bridge_modes."""
     return _profile('latched')
 
 

@@ -17,6 +17,12 @@ bridge_pass:
     pass_gap_s: 1.0  # sim time between passes, s (wall: gap / real_time_factor); in [0, 3600]
     approach_m: 10.0  # run-in on the road before the bridge, m; in [0, 1000]
     runout_m: 5.0  # run-out after the bridge, m; in [0, 1000]
+    # route (docs/route.md): bridges in order, each with its own span, section, crack and
+    # speed, the road between them; bridge_n_elements, bridge_damping_ratio, approach_m
+    # (lead-in), runout_m (after the last), geo_anchor, bridge_heading_deg are its defaults
+    route_file: ""  # a route's YAML file ('' = the one bridge below); any
+    # write the route's bridge registry (YAML) to this path at start ('' = no); any
+    registry_out: ""
     # bridge: the paper's Table 1 (FE f1 = 5.659 Hz)
     bridge_length_m: 15.0  # span, m; in (0, 500]
     bridge_n_elements: 20  # Euler-Bernoulli elements; in [2, 2000]

@@ -32,7 +32,7 @@ import yaml
 
 from cp_msgs_py import topics
 from cp_msgs_py.imu import imu_stamp_xyz
-from cp_msgs_py.modes import parse_bridge_modes
+from cp_msgs_py.modes import parse_bridge_modes_by_id
 from cp_msgs_py.navsat import parse_fix
 from cp_msgs_py.position import parse_position, parse_position_run
 
@@ -75,7 +75,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     monitor = BridgeMonitor.from_config(config, state_path)
     results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
-    modes = []
+    modes = []           # the latest /sim/bridge_modes message's frequencies
+    modes_by_id = {}     # bridge id -> its latest (a route: one message per bridge; '' = one bridge)
     data_problems = []   # messages that could not be read (the bag's own damage: bag.problems)
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
     seen = set()  # vehicles with data (a recorder also lists the topics of silent ones)
@@ -87,7 +88,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             results.append((outcome.report, outcome.estimate))
             evidence.append(outcome.evidence)
             states.append(state)
-            modes_per_crossing.append(modes)
+            modes_per_crossing.append(modes_by_id.get(outcome.report.bridge_id,
+                                                      modes_by_id.get("", modes)))
             if on_result is not None:
                 on_result(outcome.report, outcome.estimate, state)
 
@@ -136,7 +138,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
                 if route is None:
                     if block.topics[ti] == topics.BRIDGE_MODES_TOPIC:
                         try:
-                            modes = parse_bridge_modes(data)
+                            bridge_id, modes = parse_bridge_modes_by_id(data)
+                            modes_by_id[bridge_id] = modes
                         except ValueError as exc:   # damaged: named, the last good modes kept
                             data_problems.append(f"{topics.BRIDGE_MODES_TOPIC}: {exc}")
                     continue
@@ -164,7 +167,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
         problems = list(bag.problems) + data_problems
     position_problems = [f"vehicle '{v.vehicle_id}': {p}" for v in fleet.vehicles.values()
                          if v.tracker is not None for p in v.tracker.problems]
-    info = {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
+    info = {"counts": counts, "bridge_modes_hz": modes, "bridge_modes_by_id": modes_by_id,
+            "problems": problems,
             "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(seen),
             "evidence": evidence, "states": states}
     if position_problems:

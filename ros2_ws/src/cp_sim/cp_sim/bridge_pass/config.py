@@ -58,6 +58,13 @@ SECTIONS = (
         Param('approach_m', 10.0, 'run-in on the road before the bridge, m', 0.0, 1000.0),
         Param('runout_m', 5.0, 'run-out after the bridge, m', 0.0, 1000.0),
     )),
+    (['route (docs/route.md): bridges in order, each with its own span, section, crack and',
+      'speed, the road between them; bridge_n_elements, bridge_damping_ratio, approach_m',
+      '(lead-in), runout_m (after the last), geo_anchor, bridge_heading_deg are its defaults'], (
+        Param('route_file', '', "a route's YAML file ('' = the one bridge below)"),
+        Param('registry_out', '', "write the route's bridge registry (YAML) to this path at "
+              "start ('' = no)"),
+    )),
     (["bridge: the paper's Table 1 (FE f1 = 5.659 Hz)"], (
         Param('bridge_length_m', 15.0, 'span, m', 0.0, 500.0, open_lo=True),
         Param('bridge_n_elements', 20, 'Euler-Bernoulli elements', 2, 2000),

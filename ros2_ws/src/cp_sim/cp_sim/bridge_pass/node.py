@@ -18,6 +18,13 @@ paced by ``real_time_factor``, on topics RELATIVE to its namespace (contract v2:
 * ``/sim/bridge_modes`` (absolute), latched: the simulated bridge's natural frequencies
   (Hz), published again when a pass's bridge differs (``crack_depths``).
 
+``route_file`` (docs/route.md; cp_sim.bridge_pass.route, route_sim) makes a pass the drive
+over a route's bridges in order: the IMU streams continuous over the whole route,
+``vehicle/position`` with the current bridge's id as frame_id and x from its entry,
+``vehicle/fix`` along the route from its geo anchor, and one latched ``/sim/bridge_modes``
+message per bridge (labelled with its id, cp_msgs_py.modes; all again when a crack changes).
+``registry_out`` writes the route's bridge registry at start.
+
 Sensor imperfections (off by default; cp_sim.model.sensor_model): per IMU a rate other than
 2 kHz (anti-aliased resampling), a clock offset, stamp jitter, dropped messages and a
 pitched mount (whole specific-force vector in the sensor's axes); per pass a lateral
@@ -64,7 +71,8 @@ from rclpy.node import Node
 
 from cp_msgs_py import imu, modes, navsat, position, qos, stamps, topics
 from cp_msgs_py.cli import check_ros_args
-from cp_sim.bridge_pass import sim
+from cp_sim.bridge_pass import route as rt
+from cp_sim.bridge_pass import route_sim, sim
 from cp_sim.bridge_pass.config import (NODE_NAME, PARAMS, ConfigError,  # noqa: F401
                                        coerce, descriptor, usage, validate)
 
@@ -169,10 +177,23 @@ class BridgePass(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.cfg = cfg = self._declare_parameters()
+        self.route, self.scenarios = None, None
         try:
-            self.scenarios = sim.build_scenarios(cfg)
-        except ValueError as e:   # cross-parameter checks of the physics dataclasses
+            if cfg['route_file']:
+                self.route = rt.load_route(cfg['route_file'], cfg)
+                route_sim.check(cfg, self.route)
+            else:
+                self.scenarios = sim.build_scenarios(cfg)
+            self.vehicle = sim.build_vehicle(cfg)
+        except ValueError as e:   # the route file; cross-parameter checks of the physics
             raise ConfigError(str(e)) from None
+        if self.route is not None and cfg['registry_out']:
+            try:
+                rt.write_registry(self.route, cfg['registry_out'])
+            except OSError as e:
+                raise ConfigError(f'registry_out={cfg["registry_out"]!r}: cannot write it '
+                                  f'({e.strerror})') from None
+        self.n_passes = len(cfg['speeds'])
         self.fs = topics.SAMPLE_RATE_HZ
         self.rate_factor = cfg['real_time_factor'] or cfg['lossless_rate_factor']
         self.offsets_m = sim.lateral_offsets_m(cfg)
@@ -193,14 +214,14 @@ class BridgePass(Node):
         self.published = {self.topic_of[k]: 0 for k in keys}
         self.published[topics.BRIDGE_MODES_TOPIC] = 0
         self.dropped = {self.topic_of[k]: 0 for k in keys if k not in ('position', 'fix')}
-        self.pos_writer = position.PositionCdrWriter(cfg['bridge_id'])
+        self.pos_writers = {}   # frame_id (bridge id) -> PositionCdrWriter
         self.fix_writer = navsat.FixCdrWriter(topics.FIX_FRAME_ID, cfg['fix_noise_m'] or None)
         self.passes = []
         self.all_acked = True
         self.late_s_max = 0.0
 
     def _imu_streams(self):
-        v = self.scenarios[0].vehicle
+        v = self.vehicle
         model = self.cfg['vehicle_model']
         if model == 'sprung_mass':
             return ('axle',)
@@ -218,20 +239,39 @@ class BridgePass(Node):
 
     # -- run ------------------------------------------------------------------------
 
-    def _publish_modes(self, freqs) -> None:
-        self.pub_modes.publish(modes.build_bridge_modes(freqs))
+    def _publish_modes(self, freqs, bridge_id: str = '') -> None:
+        self.pub_modes.publish(modes.build_bridge_modes(freqs, bridge_id))
         self.published[topics.BRIDGE_MODES_TOPIC] += 1
+
+    def _publish_route_modes(self, k: int) -> dict:
+        """One latched message per bridge (all of them: the history then holds the set)."""
+        by_id = route_sim.bridge_frequencies_hz(self.cfg, self.route, k)
+        for bridge_id, freqs in by_id.items():
+            self._publish_modes(freqs, bridge_id)
+        return by_id
+
+    def _log_route(self, by_id: dict) -> None:
+        log = self.get_logger()
+        for b, p in zip(self.route.bridges, rt.places(self.route)):
+            log.info(f'route bridge {b.id!r}: L = {b.span_m:g} m at {p.s_entry_m:g} m, entry '
+                     f'{p.entry[0]:.6f}, {p.entry[1]:.6f}, f1 = {by_id[b.id][0]:.3f} Hz')
 
     def run(self) -> int:
         cfg, log = self.cfg, self.get_logger()
         t_wall0, cpu0 = time.monotonic(), time.process_time()
-        freqs = sim.bridge_frequencies_hz(self.scenarios[0])
-        self._publish_modes(freqs)
-        log.info(f'bridge {cfg["bridge_id"]!r}: L = {cfg["bridge_length_m"]:g} m, crack depth '
-                 f'{cfg["crack_depth_per_pass"][0]:g} at {cfg["crack_location"]:g} L, f1..f3 = '
-                 + ', '.join(f'{f:.3f}' for f in freqs[:3]) + ' Hz')
+        modes_by_id = None
+        if self.route is not None:
+            modes_by_id = self._publish_route_modes(0)
+            freqs = modes_by_id[self.route.bridges[0].id]
+            self._log_route(modes_by_id)
+        else:
+            freqs = sim.bridge_frequencies_hz(self.scenarios[0])
+            self._publish_modes(freqs)
+            log.info(f'bridge {cfg["bridge_id"]!r}: L = {cfg["bridge_length_m"]:g} m, crack '
+                     f'depth {cfg["crack_depth_per_pass"][0]:g} at {cfg["crack_location"]:g} L, '
+                     'f1..f3 = ' + ', '.join(f'{f:.3f}' for f in freqs[:3]) + ' Hz')
         ns = self.get_namespace()
-        log.info(f'{len(self.scenarios)} pass(es) at '
+        log.info(f'{self.n_passes} pass(es) at '
                  + ', '.join(f'{v:g}' for v in cfg['speeds']) + ' m/s, pacing '
                  + (f'x{cfg["real_time_factor"]:g} real time' if cfg['real_time_factor']
                     else f'as fast as lossless (x{self.rate_factor:g} real time)')
@@ -239,10 +279,16 @@ class BridgePass(Node):
         origin_ns = time.time_ns() if cfg['stamp_origin'] == 'wall' else 0
         origin_ns += int(round(sim.stamp_floor_s(cfg) * 1e9))
         next_start_ns = 0  # sim-time ns of the next pass's first sample
-        for k, sc in enumerate(self.scenarios):
+        for k in range(self.n_passes):
             t = time.monotonic()
-            data = sim.simulate_pass(sc)
-            log.info(f'pass {k + 1}/{len(self.scenarios)}: v = {sc.speed_mps:g} m/s, '
+            if self.route is not None:
+                rp = route_sim.simulate_route_pass(cfg, self.route, k, self.offsets_m[k])
+                data, what = rp.data, 'route, v = ' + ', '.join(
+                    f'{seg.speed_mps:.3g}' for seg in rp.segments)
+            else:
+                sc = self.scenarios[k]
+                data, what = sim.simulate_pass(sc), f'v = {sc.speed_mps:g}'
+            log.info(f'pass {k + 1}/{self.n_passes}: {what} m/s, '
                      f'{len(data.t_s)} samples ({len(data.t_s) / self.fs:.2f} s), '
                      f'simulated in {time.monotonic() - t:.2f} s')
             if k == 0 and not self._wait_for_subscribers():
@@ -251,14 +297,30 @@ class BridgePass(Node):
                 time.sleep(cfg['pass_gap_s'] / cfg['real_time_factor'])
             if not rclpy.ok():
                 return EXIT_INTERRUPTED
-            depths = cfg['crack_depth_per_pass']
-            if k > 0 and depths[k] != depths[k - 1]:   # latched: the last one is in effect
-                modes_now = sim.bridge_frequencies_hz(sc)
-                self._publish_modes(modes_now)
-                log.info(f'pass {k + 1}: bridge changed (crack depth '
-                         f'{cfg["crack_depth_per_pass"][k]:g}), f1 = {modes_now[0]:.3f} Hz')
             start_ns = origin_ns + next_start_ns
-            self._publish_pass(k, sc, data, start_ns)
+            if self.route is not None:
+                if k > 0 and (route_sim.crack_depths(self.route, k)
+                              != route_sim.crack_depths(self.route, k - 1)):
+                    modes_by_id = self._publish_route_modes(k)
+                    log.info(f'pass {k + 1}: a bridge changed (crack depths '
+                             f'{route_sim.crack_depths(self.route, k)})')
+                plan = route_sim.plan_route_streams(cfg, self.route, rp, k, start_ns,
+                                                    self.biases_m[k], self.offsets_m[k])
+                entry = {'index': k, 'n_samples': len(data.t_s),
+                         'bridges': route_sim.segment_summary(rp, start_ns)}
+            else:
+                depths = cfg['crack_depth_per_pass']
+                if k > 0 and depths[k] != depths[k - 1]:   # latched: the last one is in effect
+                    modes_now = sim.bridge_frequencies_hz(sc)
+                    self._publish_modes(modes_now)
+                    log.info(f'pass {k + 1}: bridge changed (crack depth '
+                             f'{cfg["crack_depth_per_pass"][k]:g}), f1 = {modes_now[0]:.3f} Hz')
+                plan = sim.plan_streams(cfg, data, k, start_ns, self.biases_m[k],
+                                        self.offsets_m[k])
+                entry = self._pass_entry(k, sc, data, start_ns)
+            entry.update(lateral_offset_m=self.offsets_m[k], position_bias_m=self.biases_m[k],
+                         t_start=stamps.ns_to_s(start_ns))
+            self._publish_pass(k, data, plan, entry)
             next_start_ns = sim.next_pass_start_ns(cfg, next_start_ns, len(data.t_s))
         summary = {
             'node': NODE_NAME, 'done': True, 'namespace': ns,
@@ -274,6 +336,8 @@ class BridgePass(Node):
             'cpu_s': round(time.process_time() - cpu0, 3),
             'bridge_modes_hz': freqs,
         }
+        if modes_by_id is not None:
+            summary['bridge_modes_by_id'] = modes_by_id
         log.info('done: published ' + ', '.join(f'{n} on {t}' for t, n in self.published.items()))
         print(json.dumps(summary), flush=True)
         return EXIT_OK
@@ -315,7 +379,10 @@ class BridgePass(Node):
             pack, (fx, fy, fz) = w.pack_vector, st.values
             return lambda j: pack(s[j], fx[j], fy[j], fz[j])
         if st.kind == 'position':
-            pack, s, (x,) = self.pos_writer.pack, st.stamps_ns, st.values
+            frame_id = st.info.get('frame_id', self.cfg['bridge_id'])
+            if frame_id not in self.pos_writers:
+                self.pos_writers[frame_id] = position.PositionCdrWriter(frame_id)
+            pack, s, (x,) = self.pos_writers[frame_id].pack, st.stamps_ns, st.values
             return lambda j: pack(s[j], x[j])
         pack, s, (lat, lon) = self.fix_writer.pack, st.stamps_ns, st.values
         return lambda j: pack(s[j], lat[j], lon[j])
@@ -324,10 +391,22 @@ class BridgePass(Node):
         # the writer sends z + g (REP-145 specific force): the columns as sent
         return PrePacked(st.kind, self._packer(st), st.stamps_ns, sim.sent_columns(st))
 
-    def _publish_pass(self, k: int, sc, data: sim.PassData, start_ns: int) -> None:
+    def _pass_entry(self, k: int, sc, data: sim.PassData, start_ns: int) -> dict:
+        """The summary's facts of a single-bridge pass: speed, crack, entry and exit stamps."""
+        x, L = np.asarray(data.x_m), sc.bridge.length_m
+        enter = int(np.argmax(x >= 0.0)) if (x >= 0.0).any() else None
+        exit_ = int(np.argmax(x > L)) if (x > L).any() else None
+
+        def grid_s(i):
+            return stamps.ns_to_s(start_ns + i * topics.SAMPLE_PERIOD_NS)
+        return {'index': k, 'speed_mps': sc.speed_mps, 'n_samples': len(data.t_s),
+                'crack_depth': self.cfg['crack_depth_per_pass'][k],
+                't_enter': grid_s(enter) if enter is not None else None,
+                't_exit': grid_s(exit_) if exit_ is not None else None}
+
+    def _publish_pass(self, k: int, data: sim.PassData, plan: list, entry: dict) -> None:
         cfg, log = self.cfg, self.get_logger()
         n = len(data.t_s)
-        plan = sim.plan_streams(cfg, data, k, start_ns, self.biases_m[k], self.offsets_m[k])
         # (publish fn, pre-packed CDR bytes, instants, count); the hot loop only publishes
         work = [(_raw_publisher(self.pubs[st.key]), self._prepacked(st), st.t_s, len(st.t_s))
                 for st in plan]
@@ -371,27 +450,14 @@ class BridgePass(Node):
         counts, dropped = {}, {}
         for st, c in zip(plan, cursor):
             topic = self.topic_of[st.key]
-            counts[topic] = c
+            counts[topic] = counts.get(topic, 0) + c   # a route: one position stream per bridge
             self.published[topic] += c
             if topic in self.dropped:
                 self.dropped[topic] += st.n_dropped
                 dropped[topic] = st.n_dropped
         acked = self._wait_acked()
-        x, L = np.asarray(data.x_m), sc.bridge.length_m
-        enter = int(np.argmax(x >= 0.0)) if (x >= 0.0).any() else None
-        exit_ = int(np.argmax(x > L)) if (x > L).any() else None
-
-        def grid_s(i):
-            return stamps.ns_to_s(start_ns + i * topics.SAMPLE_PERIOD_NS)
-        self.passes.append({
-            'index': k, 'speed_mps': sc.speed_mps, 'n_samples': n,
-            'crack_depth': cfg['crack_depth_per_pass'][k],
-            'lateral_offset_m': self.offsets_m[k], 'position_bias_m': self.biases_m[k],
-            't_start': stamps.ns_to_s(start_ns),
-            't_enter': grid_s(enter) if enter is not None else None,
-            't_exit': grid_s(exit_) if exit_ is not None else None,
-            'wall_s': round(wall, 3), 'cpu_s': round(cpu, 3), 'acked': acked,
-            'published': counts, 'dropped': dropped})
+        self.passes.append(dict(entry, wall_s=round(wall, 3), cpu_s=round(cpu, 3), acked=acked,
+                                published=counts, dropped=dropped))
         log.info(f'pass {k + 1} published in {wall:.2f} s (x{n / self.fs / max(wall, 1e-9):.2f} '
                  'real time): ' + ', '.join(f'{c} on {t}' for t, c in counts.items())
                  + ('' if acked else '; NOT all acknowledged'))

@@ -79,6 +79,9 @@ class RoadParams:
     sample_spacing_m: float = 0.005
     seed: int = 0
     waviness: float = ISO_WAVINESS
+    # the realised surface repeats after max(window, 4 / n_min, period_m): a route sets it to
+    # its whole length so that every window (one per bridge) is the same pavement
+    period_m: float = 0.0
 
     def __post_init__(self):
         rc = self.roughness_class
@@ -96,6 +99,8 @@ class RoadParams:
                              "so the spline stays accurate for r''")
         if not np.isfinite(self.waviness) or self.waviness <= 0:
             raise ValueError(f"waviness={self.waviness!r}: must be > 0")
+        if not np.isfinite(self.period_m) or not 0 <= self.period_m <= 1e6:
+            raise ValueError(f"period_m={self.period_m!r}: must be in [0, 1e6] m (0 = the window's)")
 
     @property
     def gd_n0(self) -> float:
@@ -211,7 +216,7 @@ def generate_profile(params: Optional[RoadParams], x_start_m: float, x_end_m: fl
     j0 = int(np.floor(x_start_m / dx))
     x_start_m = j0 * dx
     n_pts = int(np.ceil((x_end_m - x_start_m) / dx)) + 1
-    period_m = max(n_pts * dx, 4.0 / params.n_min_cycles_per_m)
+    period_m = max(n_pts * dx, 4.0 / params.n_min_cycles_per_m, params.period_m)
     N = 1 << int(np.ceil(np.log2(period_m / dx)))
     dn = 1.0 / (N * dx)
     n_k = np.arange(N // 2 + 1) * dn

@@ -112,6 +112,10 @@ class Scenario:
     n_modes: int = 10
     gravity_mps2: float = GRAVITY_MPS2
     road_lateral_offset_m: float = 0.0
+    # a route (bridge_pass.route_sim): the road at bridge-local x is the route's at
+    # road_origin_m + x, and the vehicle may start moving ((y, ẏ) of its DOFs) instead of at rest
+    road_origin_m: float = 0.0
+    initial_vehicle_state: Optional[tuple] = None
 
     def __post_init__(self):
         if not np.isfinite(self.speed_mps) or not 0.01 <= self.speed_mps <= 100:
@@ -134,6 +138,12 @@ class Scenario:
         y = self.road_lateral_offset_m
         if not np.isfinite(y) or abs(y) > 10.0:
             raise ValueError(f"road_lateral_offset_m={y!r}: must be in [-10, 10] m")
+        if not np.isfinite(self.road_origin_m):
+            raise ValueError(f"road_origin_m={self.road_origin_m!r}: must be a finite number (m)")
+        s0 = self.initial_vehicle_state
+        if s0 is not None and (len(s0) != 2 or any(len(v) != self.vehicle.n_dof for v in s0)):
+            raise ValueError(f"initial_vehicle_state={s0!r}: must be (y, ydot), "
+                             f"{self.vehicle.n_dof} value(s) each")
 
     @property
     def dt_s(self) -> float:
@@ -196,6 +206,7 @@ class Crossing:
     rear_profile_m: Optional[np.ndarray] = None
     rear_profile_acc_mps2: Optional[np.ndarray] = None
     rear_tyre_force_n: Optional[np.ndarray] = None
+    vehicle_state_end: Optional[tuple] = None    # (y, ẏ) of the vehicle DOFs at the last step
 
 
 # ---------------------------------------------------------------------------
@@ -257,17 +268,17 @@ def kinematics(sc: Scenario) -> Kinematics:
     arrays read-only)."""
     return _kinematics(sc.road, sc.wheel, sc.speed_mps, sc.fs_hz, sc.approach_m, sc.runout_m,
                        sc.bridge.length_m, sc.n_steps, tuple(float(o) for o in sc.vehicle.axle_offsets_m),
-                       float(sc.road_lateral_offset_m))
+                       float(sc.road_lateral_offset_m), float(sc.road_origin_m))
 
 
 @functools.lru_cache(maxsize=16)
 def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n,
-                offsets=(0.0,), lateral_m=0.0) -> Kinematics:
+                offsets=(0.0,), lateral_m=0.0, origin_m=0.0) -> Kinematics:
     t = np.arange(n) * (1.0 / fs_hz)
     x = -approach_m + speed_mps * t
     # Every axle reads the same road profile at its own position (the rear wheel runs in
-    # the front wheel's track).
-    xa = np.stack([x + o for o in offsets])
+    # the front wheel's track); the road is read at origin_m + x (a route's distance)
+    xa = np.stack([x + o for o in offsets]) + origin_m
     lo, hi = float(xa.min()), float(xa.max())
     if wheel.model == "disk" and wheel.envelope_spacing_m is not None and not (road is None or road.is_smooth):
         # the disk envelope does not depend on speed: tabulate once per road/wheel/offset
@@ -278,7 +289,8 @@ def _kinematics(road, wheel, speed_mps, fs_hz, approach_m, runout_m, length_m, n
         reach = wheel.reach_m
         prof = generate_profile(road, lo - reach - 0.05, hi + reach + 0.05, lateral_offset_m=lateral_m)
         cs = [contact(wheel, prof, xj) for xj in xa]
-    xc = np.stack([c.contact_x_m for c in cs])
+    xa = xa - origin_m
+    xc = np.stack([c.contact_x_m for c in cs]) - origin_m
     onb = (xc >= 0.0) & (xc <= length_m)
     kin = Kinematics(t, x, xa, xc, onb, np.stack([c.h_m for c in cs]),
                      np.stack([speed_mps * c.dh_dx for c in cs]))
@@ -380,17 +392,20 @@ def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.nd
         profile_m=kin.h_m[0], profile_acc_mps2=_second_difference(kin.h_m[0], sc.fs_hz),
         tyre_force_n=f["P"], bridge_midspan_disp_m=Z[:, :nb] @ mid_row,
         frequencies_hz=np.asarray(freqs_hz), fs_hz=float(sc.fs_hz), speed_mps=float(sc.speed_mps),
-        scenario=sc, **rear)
+        scenario=sc, vehicle_state_end=(Z[-1, nb:].copy(), V[-1, nb:].copy()), **rear)
 
 
-def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv):
-    """Vehicle at rest in static equilibrium on rigid ground at road levels h0 (per contact);
-    consistent acceleration. ``G0`` (c, m) contact rows, ``B0`` (m,) the static load vector
-    Σ_j W_j [φ(x_cj); 0]."""
+def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv, vehicle_state=None):
+    """Vehicle at rest in static equilibrium on rigid ground at road levels h0 (per contact),
+    or in ``vehicle_state`` (y, ẏ) with the bridge at rest; consistent acceleration. ``G0``
+    (c, m) contact rows, ``B0`` (m,) the static load vector Σ_j W_j [φ(x_cj); 0]."""
     m = nb + nv
     z0 = np.zeros(m)
+    v0 = np.zeros(m)
     h0 = np.asarray(h0, dtype=float)
-    if np.all(h0 == h0[0]):
+    if vehicle_state is not None:
+        z0[nb:], v0[nb:] = vehicle_state
+    elif np.all(h0 == h0[0]):
         z0[nb:] = h0[0]  # a rigid translation: suspensions unstretched, tyres at static load
     else:
         # (Kv + Σ kT e eᵀ) y = Σ kT h e: the body pitches to meet both road levels
@@ -401,7 +416,6 @@ def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv):
                 Kv[td, td] += ax.kT[j]
                 rhs[td] += ax.kT[j] * h0[j]
         z0[nb:] = np.linalg.solve(Kv, rhs)
-    v0 = np.zeros(m)
     F0 = -B0 - G0.T @ (ax.kT * h0 + ax.cT * np.asarray(hdot0))
     r = F0 - K0 @ z0 - G0.T @ (ax.kT * (G0 @ z0)) - C0 @ v0 - G0.T @ (ax.cT * (G0 @ v0))
     a0 = np.linalg.solve(M, r)
@@ -453,7 +467,8 @@ class _Prepared:
         G0 = contact_rows(ax, gb[:, :1], nv)[:, 0]
         B0 = np.concatenate([ax.W @ gb[:, 0], np.zeros(nv)])
         self.z0, self.v0, self.a0 = initial_state(M, K0, C0, G0, B0, ax, kin.h_m[:, 0],
-                                                  kin.hdot_mps[:, 0], nb, nv)
+                                                  kin.hdot_mps[:, 0], nb, nv,
+                                                  sc.initial_vehicle_state)
 
 
 def simulate(scenario: Scenario) -> Crossing:
