@@ -19,11 +19,12 @@ bridges:
     section: {depth_m: 0.75}     # the paper's Table 1 bridge
     speed_range_mps: [6.0, 9.0]  # drawn per pass (realism_seed)
     road_after_m: 300.0
-    heading_deg: 60.0            # the road turns before it (this leg and the bridge)
+    heading_deg: 60.0            # the road turns before it (a heading holds until changed)
   - id: rail_25m
     span_m: 25.0
     section: {depth_m: 1.25}
     damping_ratio: 0.015
+    heading_deg: 90.0            # and turns back
     crack: {location: 0.4, depth: 0.2, from_pass: 3}
     speed_mps: 7.0
     road_after_m: 30.0

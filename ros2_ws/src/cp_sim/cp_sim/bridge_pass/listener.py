@@ -4,7 +4,8 @@
 
 Subscribes to the simulator's topics (and the estimator's results) with the contract QoS,
 counts messages per topic, checks that IMU stamps advance by exactly one sample period
-(gaps = lost samples), prints the true bridge frequencies from ``/sim/bridge_modes``, then a
+(gaps = lost samples), prints the true bridge frequencies from ``/sim/bridge_modes`` (per
+bridge id on a route), keeps the sequence of position frame ids (the bridges passed), then a
 table and, as the last stdout line, JSON. It exits when the publisher is done: ``--idle``
 seconds without a message after some have arrived, or ``--expect`` IMU messages on each
 IMU topic, or when the publisher's IMU writers have left the graph and nothing came for
@@ -71,6 +72,8 @@ class PassListener:
         self.node = node
         self.stats = {}
         self.bridge_modes_hz = None
+        self.bridge_modes_by_id = {}
+        self.position_frame_ids = []   # the position frame_id each time it changes
         self.frequencies_hz = []
         self.reports = []
         self.last_rx = None
@@ -91,14 +94,18 @@ class PassListener:
                 self._touch()
         elif spec.type_name == topics.POSITION_TYPE:
             def cb(raw):
-                stats.add(position.parse_position_cdr(raw).stamp_ns)
+                p = position.parse_position_cdr(raw)
+                stats.add(p.stamp_ns)
+                if not self.position_frame_ids or self.position_frame_ids[-1] != p.bridge_id:
+                    self.position_frame_ids.append(p.bridge_id)
                 self._touch()
         elif spec.name == topics.BRIDGE_MODES_TOPIC:
             def cb(raw):
                 stats.count += 1
-                self.bridge_modes_hz = modes.parse_bridge_modes(raw)
-                print('bridge modes (FE, Hz): ' + ', '.join(f'{f:.3f}' for f in
-                                                           self.bridge_modes_hz), flush=True)
+                bridge_id, self.bridge_modes_hz = modes.parse_bridge_modes_by_id(raw)
+                self.bridge_modes_by_id[bridge_id] = self.bridge_modes_hz
+                print(f'bridge modes {bridge_id} (FE, Hz): ' + ', '.join(
+                    f'{f:.3f}' for f in self.bridge_modes_hz), flush=True)
         elif spec.name == topics.BRIDGE_FREQUENCY_TOPIC:
             def cb(raw):
                 stats.count += 1
@@ -125,6 +132,8 @@ class PassListener:
             'received': {t: s.count for t, s in self.stats.items()},
             'topics': {t: s.as_dict() for t, s in self.stats.items()},
             'bridge_modes_hz': self.bridge_modes_hz,
+            'bridge_modes_by_id': self.bridge_modes_by_id,
+            'position_frame_ids': self.position_frame_ids,
             'bridge_frequency_hz': self.frequencies_hz,
             'crossing_reports': self.reports,
             'rx_span_s': (round(self.last_rx - self.first_rx, 3)

@@ -256,7 +256,8 @@ def parse_route(doc, defaults: dict | None = None) -> Route:
     bridges, seen = [], set()
     for i, b in enumerate(items):
         ctx = f'bridges[{i}]'
-        _keys(b, _BRIDGE_KEYS, ctx)
+        if not isinstance(b, dict):
+            raise RouteError(f'{ctx}={b!r}: must be a mapping with keys ' + ', '.join(_BRIDGE_KEYS))
         if 'id' not in b or not isinstance(b['id'], (str, int)) or str(b['id']).strip() == '':
             raise RouteError(f'{ctx}.id={b.get("id")!r}: missing or empty (a bridge id, the '
                              'vehicle/position frame_id)')
@@ -265,6 +266,7 @@ def parse_route(doc, defaults: dict | None = None) -> Route:
             raise RouteError(f'{ctx}.id={bid!r}: duplicate bridge id (each bridge needs its own)')
         seen.add(bid)
         ctx = f'bridges[{i}] ({bid})'
+        _keys(b, _BRIDGE_KEYS, ctx)
         span = _number(b, 'span_m', ctx, lo=0.0, hi=500.0, open_lo=True)
         b_speed = _number(b, 'speed_mps', ctx, 0.0, 0.01, 100.0) or None
         b_range = _pair(b, 'speed_range_mps', ctx, 0.01, 100.0)
@@ -287,7 +289,10 @@ def parse_route(doc, defaults: dict | None = None) -> Route:
                                   0.0, 1.0, open_hi=True),
             crack=_crack(b.get('crack'), f'{ctx}.crack'),
             speed_mps=b_speed, speed_range_mps=b_range, road_after_m=road_after,
-            heading_deg=_number(b, 'heading_deg', ctx, heading, 0.0, 360.0, open_hi=True),
+            # a turn holds: the road goes on at the previous bridge's heading
+            heading_deg=_number(b, 'heading_deg', ctx,
+                                bridges[-1].heading_deg if bridges else heading, 0.0, 360.0,
+                                open_hi=True),
             registry_extra=tuple(extra)))
     return Route(tuple(bridges), lead_in, lat, lon, heading, road, speed, speed_range)
 
