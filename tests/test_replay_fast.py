@@ -33,7 +33,7 @@ from cp_estimator.commands.replay import replay_bag  # noqa: E402
 from cp_estimator.crossing.segmentation import CrossingSegmenter, SegmenterConfig  # noqa: E402
 from cp_msgs_py import imu, position, topics  # noqa: E402
 from cp_msgs_py.imu import imu_stamp_xyz, imu_stamp_z_cdr  # noqa: E402
-from cp_msgs_py.modes import parse_bridge_modes  # noqa: E402
+from cp_msgs_py.modes import parse_bridge_modes_by_id  # noqa: E402
 from cp_msgs_py.position import parse_position  # noqa: E402
 
 IMU_TOPICS = (topics.BODY_IMU_TOPIC, topics.AXLE_IMU_TOPIC)
@@ -134,7 +134,7 @@ def reference_replay(path, config):
     callbacks do the same with the messages in the same order)."""
     segmenter = CrossingSegmenter(config.segmenter)
     monitor = BridgeMonitor.from_config(config)
-    results, modes, states = [], [], []
+    results, modes, states, modes_by_id = [], [], [], {}
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes_per_crossing = []
     stream_of = {topics.BODY_IMU_TOPIC: "body", topics.AXLE_IMU_TOPIC: "axle"}
@@ -161,10 +161,13 @@ def reference_replay(path, config):
                 handle(segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
             elif msg.topic == topics.BRIDGE_MODES_TOPIC:
                 from cp_msgs_py.bag import deserialize
-                modes = parse_bridge_modes(deserialize(msg.data, topics.BRIDGE_MODES_TYPE))
+                bridge_id, modes = parse_bridge_modes_by_id(
+                    deserialize(msg.data, topics.BRIDGE_MODES_TYPE))
+                modes_by_id[bridge_id] = modes
         handle(segmenter.flush())
         problems = list(bag.problems)
-    return results, {"counts": counts, "bridge_modes_hz": modes, "problems": problems,
+    return results, {"counts": counts, "bridge_modes_hz": modes,
+                     "bridge_modes_by_id": modes_by_id, "problems": problems,
                      "bridge_modes_per_crossing": modes_per_crossing, "vehicles": [""], "states": states}
 
 
@@ -603,13 +606,31 @@ def test_replay_equals_the_per_message_loop_on_a_damaged_bag(crossing_bags, tmp_
     assert info['problems'] and not results[0][0].valid and results[1][0].valid
 
 
-def _bridge_modes_cdr(freqs):
-    """CDR of a /sim/bridge_modes message, as rosbags writes it."""
+def _bridge_modes_cdr(freqs, label=None):
+    """CDR of a /sim/bridge_modes message, as rosbags writes it (``label``: the dim's)."""
     from cp_msgs_py import bag as cp_bag
     store = cp_bag.typestore()
+    dims = [] if label is None else [store.types['std_msgs/msg/MultiArrayDimension'](
+        label=label, size=len(freqs), stride=len(freqs))]
     return cp_bag.serialize(store.types[topics.BRIDGE_MODES_TYPE](
-        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=dims, data_offset=0),
         data=np.array(freqs)), topics.BRIDGE_MODES_TYPE)
+
+
+def test_replay_keeps_modes_per_bridge_id(tmp_path):
+    """A route's /sim/bridge_modes (one message per bridge, the id in the label): each crossing
+    gets its own bridge's modes, not the latest message's."""
+    path = str(tmp_path / 'bag')
+    own = _bridge_modes_cdr([5.659, 22.6], f'mode_hz:{topics.DEFAULT_BRIDGE_ID}')
+    other = _bridge_modes_cdr([3.39], 'mode_hz:rail_25m')
+    recorder_bag(path, speed=10.0, writer='rosbags', crossings=2,
+                 extra=[(topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 10**9, own),
+                        (topics.BRIDGE_MODES_TOPIC, topics.BRIDGE_MODES_TYPE, T0 + 10**9 + 1, other)])
+    config = build_configs({})
+    results, info = replay_bag(path, config)
+    assert info['bridge_modes_by_id'] == {topics.DEFAULT_BRIDGE_ID: [5.659, 22.6], 'rail_25m': [3.39]}
+    assert info['bridge_modes_hz'] == [3.39]                 # the latest message, as before
+    assert len(results) == 2 and info['bridge_modes_per_crossing'] == [[5.659, 22.6]] * 2
 
 
 def test_replay_equals_the_per_message_loop_with_bridge_modes(tmp_path):

@@ -1,2 +1,4 @@
 """``ros2 run cp_sim bridge_pass``: ``config`` (its one parameter table), ``sim`` (the model
-run for a pass, ROS-free), ``node`` (the publishing node), ``listener`` (a bench subscriber)."""
+run for a pass, ROS-free), ``route`` (a route file's loader, geometry and bridge registry),
+``route_sim`` (a route's passes, ROS-free), ``node`` (the publishing node), ``listener`` (a
+bench subscriber)."""
