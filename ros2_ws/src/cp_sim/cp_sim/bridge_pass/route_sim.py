@@ -35,6 +35,10 @@ from cp_sim.bridge_pass.config import IMU_STREAMS, ConfigError
 
 # rng streams of a route pass: np.random.default_rng([realism_seed, purpose, pass, bridge])
 _RNG_SPEED, _RNG_FIX = 8, 9
+#: the road's period at most, m: a longer route repeats its pavement after this (the profile
+#: of every window is then one irfft of ~4 M points); each window (< 2.5 km) still agrees
+#: with its neighbours, so the road stays continuous
+MAX_ROAD_PERIOD_M = 20000.0
 
 
 @dataclass
@@ -104,8 +108,8 @@ def _road(cfg: dict, route: rt.Route):
     if cls == 'smooth' and gd == 0:
         return None
     # one period over the route and the wheel's reach beyond both ends: one pavement
-    return RoadParams(roughness_class=cls, gd_n0_m3=gd or None, seed=seed,
-                      period_m=route.length_m + 2 * cfg['wheel_diameter_m'] + 20.0)
+    period = min(route.length_m + 2 * cfg['wheel_diameter_m'] + 20.0, MAX_ROAD_PERIOD_M)
+    return RoadParams(roughness_class=cls, gd_n0_m3=gd or None, seed=seed, period_m=period)
 
 
 def check(cfg: dict, route: rt.Route) -> None:
