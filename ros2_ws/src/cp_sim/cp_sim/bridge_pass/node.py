@@ -271,8 +271,12 @@ class BridgePass(Node):
                      f'depth {cfg["crack_depth_per_pass"][0]:g} at {cfg["crack_location"]:g} L, '
                      'f1..f3 = ' + ', '.join(f'{f:.3f}' for f in freqs[:3]) + ' Hz')
         ns = self.get_namespace()
-        log.info(f'{self.n_passes} pass(es) at '
-                 + ', '.join(f'{v:g}' for v in cfg['speeds']) + ' m/s, pacing '
+        r = self.route   # a route's speeds are its own where it gives them, else these
+        own = r is not None and bool(r.speed_mps or r.speed_range_mps or all(
+            b.speed_mps or b.speed_range_mps for b in r.bridges))
+        speeds = ("the route's speeds" if own
+                  else ', '.join(f'{v:g}' for v in cfg['speeds']) + ' m/s')
+        log.info(f'{self.n_passes} pass(es) at {speeds}, pacing '
                  + (f'x{cfg["real_time_factor"]:g} real time' if cfg['real_time_factor']
                     else f'as fast as lossless (x{self.rate_factor:g} real time)')
                  + f', vehicle {cfg["vehicle_model"]} in namespace {ns!r}')
