@@ -60,7 +60,8 @@ def three_bridges(**top):
      'bridges[2] (b20).speed_range_mps=[12.0, 9.0]: must be [lo, hi] with lo <= hi'),
     (lambda d: d['anchor'].update(lat=95.0), 'anchor.lat=95.0: must be in [-89, 89]'),
     (lambda d: d['road'].update(roughness_class='Z'), "road.roughness_class='Z': must be one of A"),
-    (lambda d: d['bridges'][0].update(span_m='ten'), "bridges[0] (b8).span_m='ten': must be a number"),
+    (lambda d: d['bridges'][0].update(span_m='ten'),
+     "bridges[0] (b8).span_m='ten': must be a number"),
     (lambda d: d.update(bridges=[]), 'bridges=[]: must be a non-empty list'),
 ])
 def test_loader_errors_are_one_line_naming_key_value_and_range(edit, message):
@@ -167,7 +168,8 @@ def test_example_route_loads_and_scales_its_sections():
         assert f1[0][b.id] == pytest.approx(closed_form_f1(b.span_m, b.section.depth_m), rel=2e-3)
     cracked = [b.id for b in r.bridges if b.crack is not None]
     assert cracked == ['rail_25m'] and f1[3]['rail_25m'] < 0.97 * f1[0]['rail_25m']
-    assert [f1[3][i] for i in ('canal_10m', 'river_15m')] == [f1[0][i] for i in ('canal_10m', 'river_15m')]
+    intact = ('canal_10m', 'river_15m')
+    assert [f1[3][i] for i in intact] == [f1[0][i] for i in intact]
 
 
 def _write(tmp_path, doc) -> str:

@@ -62,9 +62,9 @@ def parse_bridge_modes_cdr(buf) -> list[float]:
 
 
 def _parse_cdr(buf) -> tuple[str, list[float]]:
-    """(bridge id of the label, ``data``) of a CDR Float64MultiArray, read directly: no rclpy or rosbags typestore
-    (a replay's first /sim/bridge_modes message cost ~0.12 s of start-up through rosbags'
-    Jazzy typestore, which imports the stores of every older distribution).
+    """(bridge id of the label, ``data``) of a CDR Float64MultiArray, read directly: no rclpy
+    or rosbags typestore (a replay's first /sim/bridge_modes message cost ~0.12 s of start-up
+    through rosbags' Jazzy typestore, which imports the stores of every older distribution).
 
     Body: layout.dim (uint32 count; per dim a string label = uint32 length with its NUL,
     uint32 size, uint32 stride), layout.data_offset (uint32), data (uint32 count, then

@@ -117,7 +117,8 @@ BRIDGE_FREQUENCY = TopicSpec(BRIDGE_FREQUENCY_TOPIC, BRIDGE_FREQUENCY_TYPE, 'res
 CROSSING_REPORT = TopicSpec(CROSSING_REPORT_TOPIC, CROSSING_REPORT_TYPE, 'results', 0.0,
                             'one DiagnosticStatus per crossing (see cp_msgs_py.report)')
 BRIDGE_MODES = TopicSpec(BRIDGE_MODES_TOPIC, BRIDGE_MODES_TYPE, 'latched', 0.0,
-                         'true natural frequencies of the simulated bridge, Hz (latched)')
+                         'true natural frequencies of the simulated bridge, Hz (latched; a '
+                         'route: one message per bridge, its id in the label, cp_msgs_py.modes)')
 # contract v2
 REAR_BODY_IMU = TopicSpec(REAR_BODY_IMU_TOPIC, IMU_TYPE, 'imu', SAMPLE_RATE_HZ,
                           'two-axle vehicle: body accelerometer above the rear axle')

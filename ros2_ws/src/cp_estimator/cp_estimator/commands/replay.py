@@ -76,7 +76,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     results, evidence, states = [], [], []
     counts = {"body": 0, "axle": 0, "rear_body": 0, "rear_axle": 0, "position": 0, "fix": 0}
     modes = []           # the latest /sim/bridge_modes message's frequencies
-    modes_by_id = {}     # bridge id -> its latest (a route: one message per bridge; '' = one bridge)
+    modes_by_id = {}     # bridge id -> its latest (a route: one message each; '' = one bridge)
     data_problems = []   # messages that could not be read (the bag's own damage: bag.problems)
     modes_per_crossing = []  # the simulator's truth in effect when each crossing was closed
     seen = set()  # vehicles with data (a recorder also lists the topics of silent ones)
