@@ -275,3 +275,25 @@ def test_modes_label_carries_the_bridge_id():
     for kind in (msg, serialize_message(msg)):
         assert modes.parse_bridge_modes_by_id(kind) == ('rail:25m', [3.4])
         assert modes.parse_bridge_modes(kind) == [3.4]
+
+
+def test_half_car_route_needs_the_wheelbase_between_bridges():
+    cfg = config.validate({'vehicle_model': 'half_car', 'noise_ratio': 0.0})
+    short = rt.parse_route({'bridges': [{'id': 'a', 'span_m': 6.0, 'road_after_m': 3.0},
+                                        {'id': 'b', 'span_m': 6.0}]})
+    with pytest.raises(config.ConfigError) as err:
+        route_sim.check(cfg, short)
+    assert str(err.value) == ('route_file: bridges[0] (a).road_after_m=3: must be >= the '
+                              'wheelbase 4 m (the rear axle leaves a bridge before the front '
+                              'one meets the next)')
+    ok = rt.parse_route({'lead_in_m': 5.0, 'speed_mps': 10.0,
+                         'bridges': [{'id': 'a', 'span_m': 6.0, 'road_after_m': 8.0},
+                                     {'id': 'b', 'span_m': 6.0, 'road_after_m': 5.0}]})
+    route_sim.check(cfg, ok)
+    rp = route_sim.simulate_route_pass(cfg, ok, 0)
+    a, b = rp.segments
+    wb = 4.0
+    # each segment holds its bridge's whole crossing by both axles, rear x = front x - wheelbase
+    assert rp.data.x_m[a.i1 - 1] - wb > 6.0 and rp.data.x_m[b.i0] < 0.0
+    assert np.allclose(rp.data.rear_x_m, rp.data.x_m - wb)
+    assert set(rp.data.acc_mps2) == {'body', 'axle', 'rear_body', 'rear_axle'}
