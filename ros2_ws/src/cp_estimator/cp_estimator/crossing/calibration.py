@@ -1,0 +1,466 @@
+"""Self-calibration of a two-axle vehicle's CP coefficients from its own road driving.
+
+What the CP needs. Axle j (F, R) of any two-axle body on suspensions (unequal axles too):
+    Mw_j ẅ_j + cV_j(ẇ_j − ẏ_j) + kV_j(w_j − y_j) = kT_j (u_cp,j − w_j)        (axle row)
+    (Mb ÿ)_j = cV_j(ẇ_j − ẏ_j) + kV_j(w_j − y_j)                              (body row j)
+with y the body points above the axles and Mb the body mass matrix in those coordinates.
+Adding them and differentiating twice (ä = d²a/dt² of a measured acceleration a):
+    ü_cp,j = a_w,j + α_j ä_w,j + β_jF ä_yF + β_jR ä_yR,
+    α_j = Mw_j / kT_j,   β_jk = Mb[j, k] / kT_j                                 (θ, 6 numbers)
+Nothing else of the vehicle (suspension, damping) enters: θ is all the CP needs.
+
+The equation. Off the bridge both axles run over one road, the rear τ = wheelbase / v later:
+ü_cp,R(t) = ü_cp,F(t − τ). Written out, LINEAR in θ with a known non-zero right-hand side
+    −α_F ä_wF(t−τ) − β_FF ä_yF(t−τ) − β_FR ä_yR(t−τ) + α_R ä_wR(t) + β_RF ä_yF(t) + β_RR ä_yR(t)
+        = a_wF(t − τ) − a_wR(t)                                                  (X θ = y)
+All signals get ONE zero-phase low-pass (``cutoff_hz``) before differentiating: a common
+LTI filter commutes with the identity, so it holds exactly for the filtered signals. A
+constant and a slope per stretch are projected out (gravity, sensor bias and the linear
+detrend differ between the four channels).
+
+What is identifiable (the honest part). If the two ends are identical and uncoupled (equal
+axles, Mb diagonal with equal entries: ``HalfCar`` with dynamic index J/(M a b) = 1 and the
+CG midway) the rear records are the front records delayed, and X θ = y only fixes the
+DIFFERENCES α_R − α_F, β_RR − β_FF (and β_FR, β_RF): the common part is a null direction.
+It is the body's pitch–bounce coupling (J ≠ M a b, a ≠ b, unequal axles) that makes the
+rear accelerations carry a front-road component which only the true θ cancels. So the
+relative singular values of the design (columns scaled by |θ|, y by its norm) are reported
+(``sensitivities``): a combination whose 100 % change moves the residual by less than
+``min_sensitivity`` of the road signal is NOT identified, and the result says so and which.
+Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 2e-4 (common
+α, common β: not identified); 0.8 → 0.12 at 10 m/s, 0.009 at 2 m/s.
+
+Noise. The snap ä of a noisy acceleration is a noisy regressor: plain least squares is
+biased towards zero along weak directions (×0.74 on α at 10 m/s with 2 % noise, ×4 at
+2 m/s: the weak direction amplifies it). So the errors-in-variables are corrected
+(Fuller's corrected least squares): θ = (XᵀX − n Σ)⁻¹ (Xᵀy − n s), where Σ, s are the
+noise (co)variances of the regressors and of y, propagated exactly through the same
+filter and differentiator from each channel's white-noise PSD level (``noise_psd``:
+measured in ``noise_band_hz``, far above the vehicle's response, or given from the data
+sheet). Shared channels: a_wF in y and ä_wF, a_wR in y and ä_wR (same instant), ä_yF and
+ä_yR at t and t − τ (lag τ).
+
+Uncertainty. The rows are not independent (the response rings for ~1/(ζω)), so the
+covariance is the cluster-robust sandwich over ``block_s`` blocks, A⁻¹(Σ_b s_b s_bᵀ)A⁻¹
+K/(K−1), s_b = g_b − H_b θ the block's score, plus a relative floor
+(``relative_floor``: the derivative scheme's (2πf/fs)² and the solver's own error,
+0.04 % measured). Per block only H_b, g_b are kept, so stretches of one drive (the
+approach and run-out of each crossing, any road) combine by concatenating their blocks
+(``combine``), each with its own τ, offsets and noise level.
+
+τ. From ``speed_mps`` and ``wheelbase_m`` when the speed is trusted ('speed'); otherwise
+from the two axle accelerations by the product's two-axle delay estimator
+(``two_axle.estimate_delay``: cross-correlation peak, parabolic and golden-section
+refinement; 'xcorr').
+
+Physical parameters (``physical_parameters``): with the axle masses known, kT_j = Mw_j/α_j
+and Mb[j, k] = kT_j β_jk; then M = Σ Mb (the four entries), b = l (Mb_FF + Mb_FR)/M,
+J = M a b − l² Mb_FR. Mb is symmetric, so kT_R/kT_F = β_FR/β_RF is a check where the body
+is coupled. Without Mw only the ratios to Mw follow (the CP does not need more).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from cp_estimator.crossing.two_axle import TwoAxleConfig, delay, estimate_delay
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
+
+COEFFICIENTS = ("alpha_F", "beta_FF", "beta_FR", "alpha_R", "beta_RF", "beta_RR")
+CHANNELS = ("axle_front", "body_front", "axle_rear", "body_rear")
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Settings of the self-calibration (module docstring).
+
+    cutoff_hz: the common low-pass before differentiating (below the 30 Hz of the CP: the
+        snap's noise grows as f⁵ with the band; 20 Hz keeps the 11 Hz axle hop at gain 0.96).
+    block_s: length of the blocks of the sandwich covariance (longer than the ringing).
+    edge_s: trimmed at each end of a stretch (filter end effects).
+    min_duration_s: a stretch with less usable time (after τ and edges) is refused.
+    min_snr: a stretch whose band-limited axle accelerations are less than this times their
+        noise (RMS) is refused as too smooth; min_axle_rms_mps2: the same, absolutely.
+    noise_band_hz: where the white-noise PSD of each channel is measured (None: from
+        max(5 cutoff, 100 Hz) to 0.45 fs; needs fs ≳ 500 Hz, else pass ``noise_psd``).
+    relative_floor: relative systematic uncertainty added to every coefficient.
+    min_sensitivity: weakest relative singular value for the coefficients to count as
+        identified (below it the identity cannot tell the combination apart).
+    max_relative_sigma: the CP coefficients count as determined when every diagonal one
+        (α_j, β_jj) has σ/|value| below this.
+    min_blocks: fewer blocks in a combination: not enough road.
+    """
+
+    cutoff_hz: float = 20.0
+    block_s: float = 1.0
+    edge_s: float = 0.25
+    min_duration_s: float = 2.0
+    min_snr: float = 5.0
+    min_axle_rms_mps2: float = 1e-3
+    noise_band_hz: Optional[tuple] = None
+    relative_floor: float = 1e-3
+    min_sensitivity: float = 0.01
+    max_relative_sigma: float = 0.05
+    min_blocks: int = 8
+
+    def __post_init__(self) -> None:
+        for name in ("cutoff_hz", "block_s", "min_duration_s", "min_snr", "min_sensitivity",
+                     "max_relative_sigma"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r}: must be finite and > 0")
+        for name in ("edge_s", "min_axle_rms_mps2", "relative_floor"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}={v!r}: must be finite and >= 0")
+        if not (isinstance(self.min_blocks, (int, np.integer)) and self.min_blocks >= 2):
+            raise ValueError(f"min_blocks={self.min_blocks!r}: must be an integer >= 2")
+        if self.noise_band_hz is not None:
+            lo, hi = self.noise_band_hz
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+                raise ValueError(f"noise_band_hz={self.noise_band_hz!r}: must be (low, high), 0 < low < high")
+
+    def derivative(self) -> DerivativeConfig:
+        return DerivativeConfig(cutoff_hz=float(self.cutoff_hz))
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """One stretch of road reduced to per-block statistics (nothing refers back to samples).
+
+    valid False: refused, with ``reason``; the arrays are then empty. H (K, 6, 6) and g
+    (K, 6): the noise-corrected XᵀX and Xᵀy of each block; yy (K,): yᵀy; noise_psd: the
+    white-noise PSD level used per channel ((m/s²)²/Hz, order of CHANNELS); snr: the axle
+    accelerations' band RMS over their noise RMS (the smaller of the two).
+    """
+
+    valid: bool
+    reason: str
+    tau_s: float
+    tau_source: str
+    duration_s: float
+    n_samples: int
+    snr: float
+    noise_psd: tuple
+    H: np.ndarray = field(repr=False)
+    g: np.ndarray = field(repr=False)
+    yy: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Coefficients θ (order COEFFICIENTS) with their covariance from one or more stretches.
+
+    identified: every combination is determined (weakest sensitivity ≥ min_sensitivity) and
+    the diagonal coefficients within max_relative_sigma; otherwise ``reason`` says which.
+    sensitivities: relative singular values of the design, ascending; weakest_combination:
+    the unit vector (in relative units θ_k/|θ_k|) of the smallest one.
+    """
+
+    coefficients: np.ndarray
+    covariance: np.ndarray
+    identified: bool
+    reason: str
+    n_blocks: int
+    duration_s: float
+    sensitivities: np.ndarray
+    weakest_combination: np.ndarray
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+    def axle(self, j: int) -> tuple:
+        """(α_j, β_jF, β_jR) of axle j (0 front, 1 rear): the CP's tyre-force terms over kT_j."""
+        if j not in (0, 1):
+            raise ValueError(f"j={j!r}: must be 0 (front) or 1 (rear)")
+        return tuple(float(v) for v in self.coefficients[3 * j:3 * j + 3])
+
+    def as_dict(self) -> dict:
+        return {k: (float(v), float(s)) for k, v, s in zip(COEFFICIENTS, self.coefficients, self.sigma)}
+
+
+def coefficients_from_parameters(axle_masses_kg, tyre_stiffnesses_n_per_m, body_mass_matrix) -> np.ndarray:
+    """θ = (Mw_F/kT_F, Mb_FF/kT_F, Mb_FR/kT_F, Mw_R/kT_R, Mb_RF/kT_R, Mb_RR/kT_R)."""
+    mw = np.asarray(axle_masses_kg, dtype=float)
+    kt = np.asarray(tyre_stiffnesses_n_per_m, dtype=float)
+    mb = np.asarray(body_mass_matrix, dtype=float)
+    if mw.shape != (2,) or kt.shape != (2,) or mb.shape != (2, 2):
+        raise ValueError("axle_masses_kg, tyre_stiffnesses_n_per_m: 2 values; body_mass_matrix: 2 x 2")
+    return np.array([mw[0], mb[0, 0], mb[0, 1], mw[1], mb[1, 0], mb[1, 1]]) / np.repeat(kt, 3)
+
+
+def calibrated_cp(theta, j: int, axle_acc, axle_snap, body_snap_front, body_snap_rear) -> np.ndarray:
+    """ü_cp,j = a_w,j + α_j ä_w,j + β_jF ä_yF + β_jR ä_yR  [m/s²] with θ (order COEFFICIENTS)."""
+    a, bf, br = np.asarray(theta, dtype=float)[3 * j:3 * j + 3]
+    return (np.asarray(axle_acc) + a * np.asarray(axle_snap) + bf * np.asarray(body_snap_front)
+            + br * np.asarray(body_snap_rear))
+
+
+# ---------------------------------------------------------------------------
+# noise
+# ---------------------------------------------------------------------------
+
+def _noise_band(fs_hz: float, config: CalibrationConfig) -> tuple:
+    if config.noise_band_hz is not None:
+        return tuple(config.noise_band_hz)
+    return (max(5.0 * config.cutoff_hz, 100.0), 0.45 * fs_hz)
+
+
+def white_noise_psd(x, fs_hz: float, band_hz: tuple) -> float:
+    """One-sided PSD level ((m/s²)²/Hz) of x in band_hz: the median of a Welch estimate there
+    (the median ignores a few lines of vibration; the vehicle's response is far below)."""
+    from scipy import signal
+
+    x = np.asarray(x, dtype=float)
+    lo, hi = band_hz
+    if hi >= 0.5 * fs_hz or x.size < 256:
+        raise ValueError(f"noise band {band_hz!r} Hz: needs fs > {2 * hi:g} Hz and >= 256 samples")
+    f, p = signal.welch(x - x.mean(), fs_hz, nperseg=min(1024, x.size))
+    sel = (f >= lo) & (f <= hi)
+    return float(np.median(p[sel]))
+
+
+def filtered_noise_covariance(psd: float, fs_hz: float, deriv: DerivativeConfig, lag_s: float = 0.0) -> np.ndarray:
+    """E[n_p(t) n_q(t + lag)] for p, q ∈ (0: filtered value, 1: filtered second derivative) of
+    white noise of one-sided PSD ``psd`` after ``band_limited_derivatives`` (zero-phase
+    Butterworth of amplitude gain G = 1/(1 + (f/fc)^(2 order)), np.gradient twice:
+    −(sin(ω dt)/dt)²):  ∫₀^{fs/2} psd G² D_p D_q cos(2π f lag) df."""
+    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
+    dt = 1.0 / fs_hz
+    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
+    d2 = -(np.sin(2 * np.pi * f * dt) / dt) ** 2
+    w = psd * G * G * np.cos(2 * np.pi * f * lag_s)
+    D = (np.ones_like(f), d2)
+    out = np.empty((2, 2))
+    for p in range(2):
+        for q in range(2):
+            out[p, q] = np.trapezoid(w * D[p] * D[q], f)
+    return out
+
+
+def _regressor_noise(psd, tau_s: float, fs_hz: float, deriv: DerivativeConfig):
+    """(Σ 6×6, s 6): noise covariance of the columns of X and of X with y (module docstring)."""
+    r = [filtered_noise_covariance(p, fs_hz, deriv) for p in psd]
+    rl = [filtered_noise_covariance(p, fs_hz, deriv, tau_s) for p in psd]
+    wF, yF, wR, yR = range(4)
+    S = np.zeros((6, 6))
+    S[0, 0] = r[wF][1, 1]
+    S[3, 3] = r[wR][1, 1]
+    S[1, 1] = S[4, 4] = r[yF][1, 1]
+    S[2, 2] = S[5, 5] = r[yR][1, 1]
+    # column 2 = −ä_yF(t−τ), column 5 = +ä_yF(t): E = −R(τ)
+    S[1, 4] = S[4, 1] = -rl[yF][1, 1]
+    S[2, 5] = S[5, 2] = -rl[yR][1, 1]
+    s = np.zeros(6)
+    s[0] = -r[wF][1, 0]   # (−ä_wF(t−τ)) · (a_wF(t−τ))
+    s[3] = -r[wR][1, 0]   # (ä_wR(t)) · (−a_wR(t))
+    return S, s
+
+
+# ---------------------------------------------------------------------------
+# one stretch
+# ---------------------------------------------------------------------------
+
+def _refused(reason, tau=float("nan"), source="", duration=0.0, n=0, snr=float("nan"), psd=()):
+    return Stretch(False, reason, float(tau), source, float(duration), int(n), float(snr), tuple(psd),
+                   np.zeros((0, 6, 6)), np.zeros((0, 6)), np.zeros(0))
+
+
+def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float, *,
+                       tau_s: Optional[float] = None, speed_mps: Optional[float] = None,
+                       wheelbase_m: Optional[float] = None, noise_psd=None,
+                       config: CalibrationConfig = CalibrationConfig()) -> Stretch:
+    """Reduce one contiguous stretch of common road to block statistics.
+
+    t_s: uniform sample times (s); the four accelerations (m/s², gravity and bias may be in);
+    throughout the stretch neither axle may be on anything but the common road (not on the
+    bridge). τ: ``tau_s`` if given ('given'), else ``wheelbase_m / speed_mps`` ('speed'), else
+    with ``speed_mps`` None and ``wheelbase_m`` given, τ is searched by cross-correlation of the
+    two axle accelerations within 0.33–2.97 s ('xcorr').
+    noise_psd: per channel white-noise PSD levels ((m/s²)²/Hz, CHANNELS order), None =
+    measured (``white_noise_psd``), 0 = no correction. Data problems give a refused Stretch
+    with a reason; bad arguments raise ValueError.
+    """
+    if not isinstance(config, CalibrationConfig):
+        raise ValueError(f"config={config!r}: must be a CalibrationConfig")
+    t = np.asarray(t_s, dtype=float)
+    chans = [np.asarray(a, dtype=float) for a in (axle_front, body_front, axle_rear, body_rear)]
+    if t.ndim != 1 or any(a.shape != t.shape for a in chans):
+        raise ValueError(f"t_s and the four accelerations: 1-D of equal length, got {t.shape}, "
+                         f"{[a.shape for a in chans]}")
+    if not (np.isfinite(fs_hz) and fs_hz > 2 * config.cutoff_hz):
+        raise ValueError(f"fs_hz={fs_hz!r}: must be finite and > 2 cutoff_hz = {2 * config.cutoff_hz:g}")
+    if t.size < 16:
+        return _refused(f"too short: {t.size} samples")
+    if not (np.all(np.isfinite(t)) and all(np.all(np.isfinite(a)) for a in chans)):
+        return _refused("non-finite samples")
+    # τ
+    if tau_s is not None:
+        tau, source = float(tau_s), "given"
+    elif speed_mps is not None and wheelbase_m is not None:
+        tau, source = float(wheelbase_m) / float(speed_mps), "speed"
+    elif wheelbase_m is not None:
+        tau, source = None, "xcorr"
+    else:
+        raise ValueError("tau_s, or wheelbase_m (with speed_mps unless τ is to be searched): required")
+    if source == "xcorr":
+        # the axle accelerations share the road; search 0.3–3 s around the midpoint 1.65 s
+        tau0, frac = 1.65, 0.8
+        if t[-1] - t[0] < 2 * tau0 * (1 + frac):
+            return _refused(f"too short to search τ: {t[-1] - t[0]:.2f} s", source=source)
+        tau, _peak = estimate_delay(t, chans[0], chans[2], tau0, fs_hz, TwoAxleConfig(tau_search_frac=frac))
+    if not (np.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau={tau!r}: must be finite and > 0 s")
+    usable = (t[-1] - t[0]) - tau - 2 * config.edge_s
+    if usable < config.min_duration_s:
+        return _refused(f"too short: {max(usable, 0):.2f} s of road usable after τ = {tau:.2f} s and the "
+                        f"edges, need {config.min_duration_s:g} s", tau, source, max(usable, 0.0), t.size)
+    deriv = config.derivative()
+    sig = [band_limited_derivatives(a, fs_hz, deriv) for a in chans]
+    if noise_psd is None:
+        band = _noise_band(fs_hz, config)
+        psd = tuple(white_noise_psd(a, fs_hz, band) for a in chans)
+    else:
+        psd = tuple(float(p) for p in np.broadcast_to(np.asarray(noise_psd, dtype=float), (4,)))
+        if not all(np.isfinite(p) and p >= 0 for p in psd):
+            raise ValueError(f"noise_psd={noise_psd!r}: must be finite and >= 0")
+    # road excitation against noise, in the calibration band
+    te = t[(t >= t[0] + tau + config.edge_s) & (t <= t[-1] - config.edge_s)]
+    keep = (t >= te[0]) & (t <= te[-1])
+    rms = [float(np.std(sig[k][0][keep])) for k in (0, 2)]
+    noise_rms = [np.sqrt(filtered_noise_covariance(psd[k], fs_hz, deriv)[0, 0]) for k in (0, 2)]
+    snr = min(r / n if n > 0 else np.inf for r, n in zip(rms, noise_rms))
+    if min(rms) < config.min_axle_rms_mps2 or snr < config.min_snr:
+        return _refused(f"too smooth: axle accelerations {min(rms):.2g} m/s² RMS in 0-{config.cutoff_hz:g} Hz, "
+                        f"{snr:.2g}x their noise (need {config.min_axle_rms_mps2:g} m/s² and {config.min_snr:g}x)",
+                        tau, source, usable, te.size, snr, psd)
+    wF, yF, wR, yR = sig
+
+    def late(s):   # the front (or any) signal at t − τ: cubic spline through the record
+        return delay(t, s, tau, te)
+
+    def now(s):
+        return s[keep]
+
+    X = np.column_stack([-late(wF[2]), -late(yF[2]), -late(yR[2]), now(wR[2]), now(yF[2]), now(yR[2])])
+    y = late(wF[0]) - now(wR[0])
+    # offsets and slopes differ per channel (gravity, bias, detrend): project out [1, t]
+    N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
+    Q, _ = np.linalg.qr(N)
+    X = X - Q @ (Q.T @ X)
+    y = y - Q @ (Q.T @ y)
+    S, s = _regressor_noise(psd, tau, fs_hz, deriv)
+    nb = max(1, int(np.floor((te[-1] - te[0]) / config.block_s)))
+    edges = np.linspace(0, te.size, nb + 1).astype(int)
+    H = np.empty((nb, 6, 6))
+    g = np.empty((nb, 6))
+    yy = np.empty(nb)
+    for b in range(nb):
+        sl = slice(edges[b], edges[b + 1])
+        n = edges[b + 1] - edges[b]
+        H[b] = X[sl].T @ X[sl] - n * S
+        g[b] = X[sl].T @ y[sl] - n * s
+        yy[b] = y[sl] @ y[sl]
+    return Stretch(True, "", float(tau), source, float(te[-1] - te[0]), int(te.size), float(snr), psd, H, g, yy)
+
+
+# ---------------------------------------------------------------------------
+# combination
+# ---------------------------------------------------------------------------
+
+def combine(stretches: Sequence[Stretch], config: CalibrationConfig = CalibrationConfig()) -> Calibration:
+    """θ and its covariance from the blocks of every valid stretch (module docstring)."""
+    used = [s for s in stretches if s.valid]
+    nan6 = np.full(6, np.nan)
+    if not used:
+        why = "; ".join(sorted({s.reason for s in stretches})) or "no stretches"
+        return Calibration(nan6, np.full((6, 6), np.nan), False, f"no usable road ({why})", 0, 0.0,
+                           nan6, nan6)
+    H = np.concatenate([s.H for s in used])
+    g = np.concatenate([s.g for s in used])
+    yy = float(sum(s.yy.sum() for s in used))
+    K = H.shape[0]
+    duration = float(sum(s.duration_s for s in used))
+    A, b = H.sum(axis=0), g.sum(axis=0)
+    # Jacobi scaling: the columns differ by 10⁴ in size
+    d = np.sqrt(np.clip(np.diag(A), 1e-300, None))
+    As = A / np.outer(d, d)
+    try:
+        theta = np.linalg.solve(As, b / d) / d
+    except np.linalg.LinAlgError:
+        return Calibration(nan6, np.full((6, 6), np.nan), False, "singular design (no excitation)", K,
+                           duration, nan6, nan6)
+    # sensitivities: singular values of X diag|θ| over ‖y‖ (relative change of the residual
+    # per relative change of a combination of coefficients)
+    scale = np.abs(theta)
+    ref = np.array([scale[0], scale[1], max(scale[1], scale[5]), scale[3], max(scale[1], scale[5]), scale[5]])
+    ref = np.where(ref > 0, ref, 1.0)
+    M = A * np.outer(ref, ref) / max(yy, 1e-300)
+    ev, evec = np.linalg.eigh(0.5 * (M + M.T))
+    sens = np.sqrt(np.clip(ev, 0.0, None))
+    weakest = evec[:, 0]
+    scores = g - np.einsum("kij,j->ki", H, theta)
+    meat = scores.T @ scores * (K / max(K - 1, 1))
+    Ainv = np.linalg.inv(As) / np.outer(d, d)
+    cov = Ainv @ meat @ Ainv.T
+    cov = 0.5 * (cov + cov.T) + np.diag((config.relative_floor * ref) ** 2)
+    rel = np.sqrt(np.diag(cov))[[0, 1, 3, 5]] / np.maximum(np.abs(theta[[0, 1, 3, 5]]), 1e-300)
+    if sens[0] < config.min_sensitivity:
+        combo = " ".join(f"{w:+.2f} {n}" for w, n in zip(weakest, COEFFICIENTS) if abs(w) >= 0.1)
+        reason = (f"not identifiable: the combination ({combo}) changes the rear-front residual by only "
+                  f"{sens[0]:.1e} of the road signal per 100 % (alike, uncoupled axles?)")
+        ok = False
+    elif K < config.min_blocks:
+        reason, ok = f"not enough road: {K} blocks of {config.block_s:g} s, need {config.min_blocks}", False
+    elif np.max(rel) > config.max_relative_sigma:
+        worst = ("alpha_F", "beta_FF", "alpha_R", "beta_RR")[int(np.argmax(rel))]
+        reason, ok = (f"not enough road: {worst} known to {100 * np.max(rel):.1f} %, need "
+                      f"{100 * config.max_relative_sigma:g} %"), False
+    else:
+        reason, ok = "", True
+    return Calibration(theta, cov, ok, reason, K, duration, sens, weakest)
+
+
+def calibrate(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float,
+              config: CalibrationConfig = CalibrationConfig(), **kw) -> Calibration:
+    """One stretch in, coefficients out (``stretch_statistics`` then ``combine``)."""
+    st = stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz, config=config, **kw)
+    return combine([st], config)
+
+
+# ---------------------------------------------------------------------------
+# physical parameters
+# ---------------------------------------------------------------------------
+
+def _physical(theta, mw, l):
+    kF, kR = mw[0] / theta[0], mw[1] / theta[3]
+    mb_ff, mb_fr, mb_rf, mb_rr = kF * theta[1], kF * theta[2], kR * theta[4], kR * theta[5]
+    off = 0.5 * (mb_fr + mb_rf)
+    M = mb_ff + mb_rr + 2 * off
+    b = l * (mb_ff + off) / M
+    a = l - b
+    J = M * a * b - l * l * off
+    return np.array([kF, kR, M, a, J, mb_fr - mb_rf])
+
+
+PHYSICAL = ("tyre_stiffness_front_n_per_m", "tyre_stiffness_rear_n_per_m", "body_mass_kg",
+            "front_axle_to_cg_m", "pitch_inertia_kg_m2", "mb_asymmetry_kg")
+
+
+def physical_parameters(cal: Calibration, axle_masses_kg, wheelbase_m: float, n_draws: int = 4000,
+                        seed: int = 0) -> dict:
+    """Name → (value, σ) of kT_F, kT_R, M, a, J (and Mb_FR − Mb_RF, 0 for a consistent fit)
+    implied by θ given the axle masses and the wheelbase; σ by drawing θ from its covariance."""
+    mw = np.asarray(axle_masses_kg, dtype=float)
+    if mw.shape != (2,) or not np.all(mw > 0):
+        raise ValueError(f"axle_masses_kg={axle_masses_kg!r}: two values > 0")
+    if not (np.isfinite(wheelbase_m) and wheelbase_m > 0):
+        raise ValueError(f"wheelbase_m={wheelbase_m!r}: must be > 0")
+    value = _physical(cal.coefficients, mw, wheelbase_m)
+    draws = np.random.default_rng(seed).multivariate_normal(cal.coefficients, cal.covariance, n_draws)
+    sims = np.array([_physical(d, mw, wheelbase_m) for d in draws])
+    sigma = np.std(sims, axis=0)
+    return {k: (float(v), float(s)) for k, v, s in zip(PHYSICAL, value, sigma)}
