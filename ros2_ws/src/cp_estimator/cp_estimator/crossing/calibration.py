@@ -70,6 +70,7 @@ from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_deriv
 
 COEFFICIENTS = ("alpha_F", "beta_FF", "beta_FR", "alpha_R", "beta_RF", "beta_RR")
 CHANNELS = ("axle_front", "body_front", "axle_rear", "body_rear")
+TAU_REFINE_SAMPLES = 6.0  # ± the τ search of the identity residual around the cross-correlation τ
 
 
 @dataclass(frozen=True)
@@ -269,6 +270,49 @@ def _refused(reason, tau=float("nan"), source="", duration=0.0, n=0, snr=float("
                    np.zeros((0, 6, 6)), np.zeros((0, 6)), np.zeros(0))
 
 
+def _design(t, sig, tau, te, keep):
+    """X (n, 6), y (n,) of the identity at times te (module docstring), [1, t] projected out."""
+    wF, yF, wR, yR = sig
+
+    def late(x):   # a signal at t − τ: cubic spline through the record
+        return delay(t, x, tau, te)
+
+    X = np.column_stack([-late(wF[2]), -late(yF[2]), -late(yR[2]), wR[2][keep], yF[2][keep], yR[2][keep]])
+    y = late(wF[0]) - wR[0][keep]
+    # offsets and slopes differ per channel (gravity, bias, detrend): project out [1, t]
+    N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
+    Q, _ = np.linalg.qr(N)
+    return X - Q @ (Q.T @ X), y - Q @ (Q.T @ y)
+
+
+def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
+    """τ minimising the residual of the corrected fit, golden section on τ0 ± 2/fs."""
+    n = te.size
+
+    def energy(tau):
+        X, y = _design(t, sig, tau, te, keep)
+        A, b = X.T @ X - n * S, X.T @ y - n * s
+        d = np.sqrt(np.clip(np.diag(A), 1e-300, None))
+        th = np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
+        r = y - X @ th
+        return float(r @ r)
+
+    a, b = tau0 - TAU_REFINE_SAMPLES / fs_hz, tau0 + TAU_REFINE_SAMPLES / fs_hz
+    gr = (np.sqrt(5) - 1) / 2
+    c, d = b - gr * (b - a), a + gr * (b - a)
+    ec, ed = energy(c), energy(d)
+    for _ in range(22):
+        if ec < ed:
+            b, d, ed = d, c, ec
+            c = b - gr * (b - a)
+            ec = energy(c)
+        else:
+            a, c, ec = c, d, ed
+            d = a + gr * (b - a)
+            ed = energy(d)
+    return 0.5 * (a + b)
+
+
 def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float, *,
                        tau_s: Optional[float] = None, speed_mps: Optional[float] = None,
                        wheelbase_m: Optional[float] = None, noise_psd=None,
@@ -328,7 +372,7 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         if not all(np.isfinite(p) and p >= 0 for p in psd):
             raise ValueError(f"noise_psd={noise_psd!r}: must be finite and >= 0")
     # road excitation against noise, in the calibration band
-    te = t[(t >= t[0] + tau + config.edge_s) & (t <= t[-1] - config.edge_s)]
+    te = t[(t >= t[0] + tau + (TAU_REFINE_SAMPLES + 1) / fs_hz + config.edge_s) & (t <= t[-1] - config.edge_s)]
     keep = (t >= te[0]) & (t <= te[-1])
     rms = [float(np.std(sig[k][0][keep])) for k in (0, 2)]
     noise_rms = [np.sqrt(filtered_noise_covariance(psd[k], fs_hz, deriv)[0, 0]) for k in (0, 2)]
@@ -337,22 +381,13 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         return _refused(f"too smooth: axle accelerations {min(rms):.2g} m/s² RMS in 0-{config.cutoff_hz:g} Hz, "
                         f"{snr:.2g}x their noise (need {config.min_axle_rms_mps2:g} m/s² and {config.min_snr:g}x)",
                         tau, source, usable, te.size, snr, psd)
-    wF, yF, wR, yR = sig
-
-    def late(s):   # the front (or any) signal at t − τ: cubic spline through the record
-        return delay(t, s, tau, te)
-
-    def now(s):
-        return s[keep]
-
-    X = np.column_stack([-late(wF[2]), -late(yF[2]), -late(yR[2]), now(wR[2]), now(yF[2]), now(yR[2])])
-    y = late(wF[0]) - now(wR[0])
-    # offsets and slopes differ per channel (gravity, bias, detrend): project out [1, t]
-    N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
-    Q, _ = np.linalg.qr(N)
-    X = X - Q @ (Q.T @ X)
-    y = y - Q @ (Q.T @ y)
     S, s = _regressor_noise(psd, tau, fs_hz, deriv)
+    if source == "xcorr":
+        # the axle-to-axle delay is biased where the two axles respond differently; the
+        # identity's own residual is not: golden-section search of it within ±2 samples
+        tau = _refine_tau(t, sig, tau, te, keep, S, s, fs_hz)
+        source = "xcorr+residual"
+    X, y = _design(t, sig, tau, te, keep)
     nb = max(1, int(np.floor((te[-1] - te[0]) / config.block_s)))
     edges = np.linspace(0, te.size, nb + 1).astype(int)
     H = np.empty((nb, 6, 6))
@@ -464,3 +499,51 @@ def physical_parameters(cal: Calibration, axle_masses_kg, wheelbase_m: float, n_
     sims = np.array([_physical(d, mw, wheelbase_m) for d in draws])
     sigma = np.std(sims, axis=0)
     return {k: (float(v), float(s)) for k, v, s in zip(PHYSICAL, value, sigma)}
+
+
+class DriveCalibration:
+    """One vehicle's calibration over one drive (the payload is fixed between stops).
+
+    ``add`` a Stretch per stretch of road (the approach and run-out of each crossing, any
+    road between); refused stretches are kept with their reason only. ``enough_road``: the
+    combination is identified (``combine``); ``coefficients()`` the current Calibration.
+    ``new_drive()`` forgets everything (the payload may have changed).
+    """
+
+    def __init__(self, config: CalibrationConfig = CalibrationConfig()):
+        if not isinstance(config, CalibrationConfig):
+            raise ValueError(f"config={config!r}: must be a CalibrationConfig")
+        self.config = config
+        self._stretches: list = []
+        self.refused: list = []
+        self._result: Optional[Calibration] = None
+
+    def add(self, stretch: Stretch) -> bool:
+        """Take one stretch; False (and its reason in ``refused``) if it was refused."""
+        if not isinstance(stretch, Stretch):
+            raise ValueError(f"stretch={stretch!r}: must be a Stretch (stretch_statistics)")
+        self._result = None
+        if not stretch.valid:
+            self.refused.append(stretch.reason)
+            return False
+        self._stretches.append(stretch)
+        return True
+
+    @property
+    def road_s(self) -> float:
+        return float(sum(s.duration_s for s in self._stretches))
+
+    def coefficients(self) -> Calibration:
+        if self._result is None:
+            pending = self._stretches or [_refused("; ".join(self.refused) or "no road yet")]
+            self._result = combine(pending, self.config)
+        return self._result
+
+    @property
+    def enough_road(self) -> bool:
+        return self.coefficients().identified
+
+    def new_drive(self) -> None:
+        self._stretches.clear()
+        self.refused.clear()
+        self._result = None

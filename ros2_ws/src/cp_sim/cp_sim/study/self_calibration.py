@@ -1,0 +1,122 @@
+"""Self-calibration on the simulator's own truth (docs/self_calibration.md; no ROS).
+
+A HalfCar drives a long class-A approach (the bridge far ahead); the stretch where both axles
+are on the road and the start-from-rest transient has died out (``skip_s``: e^{-ζω t} of the
+body bounce ≈ e^{-18}) goes through ``crossing.calibration``. The truth is the model's own:
+θ = (Mw/kT, Mb/kT) from ``HalfCar.body_mass_matrix()``, and the CP the solver's contact point
+``cp_acc_mps2`` band-limited by the same filter as the estimate. The CP check runs over the
+whole record, bridge included (Eq. 5 holds anywhere), edges trimmed.
+
+    python -m cp_sim.study.self_calibration      # the table of the doc (~1 min, 1 process)
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from cp_estimator.crossing import calibration as cal
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives, low_pass
+from cp_sim.model.vbi import Crossing, Scenario, simulate
+from cp_sim.model.vehicle import HalfCar
+
+#: the study's vehicle: the default half car with a coupled body (dynamic index 0.8)
+BASE = HalfCar(dynamic_index=0.8)
+
+
+def true_coefficients(v: HalfCar) -> np.ndarray:
+    return cal.coefficients_from_parameters((v.axle_mass_kg,) * 2, v.tyre_stiffnesses_n_per_m,
+                                            v.body_mass_matrix())
+
+
+def with_payload(v: HalfCar, factor: float) -> HalfCar:
+    """Body mass × factor; J follows (same dynamic index, or explicit J × factor)."""
+    j = None if v.pitch_inertia_kg_m2 is None else v.pitch_inertia_kg_m2 * factor
+    return dataclasses.replace(v, body_mass_kg=v.body_mass_kg * factor, pitch_inertia_kg_m2=j)
+
+
+def drive(vehicle: HalfCar, speed_mps: float, road_m: float, noise: float = 0.0, seed: int = 0,
+          skip_s: float = 10.0) -> Crossing:
+    """A crossing whose front axle first drives skip + road_m (+ wheelbase) of approach."""
+    approach = speed_mps * skip_s + road_m + vehicle.wheelbase_m + 1.0
+    sc = Scenario(speed_mps=speed_mps, vehicle=vehicle, approach_m=approach, noise_ratio=noise,
+                  noise_seed=seed)
+    return simulate(sc)
+
+
+def road_mask(c: Crossing, skip_s: float = 10.0) -> np.ndarray:
+    """Both axles on the approach road (rear contact ≥ 1 m before the bridge), after skip_s."""
+    return (c.rear_x_m < -1.0) & (c.t_s > c.t_s[0] + skip_s)
+
+
+def measured(c: Crossing, m=slice(None)):
+    return (c.axle_acc_meas_mps2[m], c.body_acc_meas_mps2[m], c.rear_axle_acc_meas_mps2[m],
+            c.rear_body_acc_meas_mps2[m])
+
+
+def stretch(c: Crossing, skip_s: float = 10.0, tau_from: str = "speed",
+            config: cal.CalibrationConfig = cal.CalibrationConfig()) -> cal.Stretch:
+    m = road_mask(c, skip_s)
+    kw = dict(speed_mps=c.speed_mps) if tau_from == "speed" else {}
+    return cal.stretch_statistics(c.t_s[m], *measured(c, m), c.fs_hz, wheelbase_m=c.wheelbase_m,
+                                  config=config, **kw)
+
+
+def cp_errors(c: Crossing, theta, edge_s: float = 1.0,
+              deriv: DerivativeConfig = DerivativeConfig()) -> tuple:
+    """Relative RMS of (CP with θ − true CP) per axle, both band-limited by ``deriv``."""
+    sig = [band_limited_derivatives(a, c.fs_hz, deriv) for a in measured(c)]
+    wF, yF, wR, yR = sig
+    k = (c.t_s > c.t_s[0] + edge_s) & (c.t_s < c.t_s[-1] - edge_s)
+    out = []
+    for j, (w, true) in enumerate(((wF, c.cp_acc_mps2), (wR, c.rear_cp_acc_mps2))):
+        est = cal.calibrated_cp(theta, j, w[0], w[2], yF[2], yR[2])
+        ref = low_pass(true - np.mean(true), c.fs_hz, deriv)
+        e = (est - ref)[k]
+        e = e - e.mean()   # the estimate is offset-free (detrended), the truth's mean is not
+        out.append(float(np.sqrt(np.mean(e * e)) / np.std(ref[k])))
+    return tuple(out)
+
+
+def nominal(v: HalfCar) -> HalfCar:
+    """What the operator assumes: +50 % body mass (J with it), −14 % tyre stiffness."""
+    return dataclasses.replace(with_payload(v, 1.5), tyre_stiffness_n_per_m=v.tyre_stiffness_n_per_m * 0.86)
+
+
+def row(vehicle, speed, road_m, noise, seed=0, tau_from="speed"):
+    c = drive(vehicle, speed, road_m, noise, seed)
+    res = cal.combine([stretch(c, tau_from=tau_from)])
+    th = true_coefficients(vehicle)
+    return c, res, th
+
+
+def main() -> None:
+    print("| case | v m/s | road m | noise | coefficient | true | recovered ± σ | z |")
+    print("|---|---|---|---|---|---|---|---|")
+    cases = [("base", BASE, 10.0, 200.0, 0.0), ("base", BASE, 10.0, 200.0, 0.02),
+             ("base", BASE, 10.0, 400.0, 0.02), ("base", BASE, 5.0, 200.0, 0.02),
+             ("payload -50 %", with_payload(BASE, 0.5), 10.0, 400.0, 0.02),
+             ("payload +50 %", with_payload(BASE, 1.5), 10.0, 400.0, 0.02),
+             ("CG 1.6 m, J 0.7Mab", HalfCar(dynamic_index=0.7, front_axle_to_cg_m=1.6), 10.0, 400.0, 0.02),
+             ("dynamic index 1", HalfCar(), 10.0, 400.0, 0.02)]
+    summary = []
+    for name, v, speed, road_m, noise in cases:
+        c, res, th = row(v, speed, road_m, noise)
+        for k in (0, 1, 2, 5):
+            z = (res.coefficients[k] - th[k]) / res.sigma[k]
+            print(f"| {name} | {speed:g} | {road_m:g} | {100 * noise:g} % | {cal.COEFFICIENTS[k]} | {th[k]:.4e} | "
+                  f"{res.coefficients[k]:.4e} ± {res.sigma[k]:.1e} | {z:+.1f} |")
+        e_cal = cp_errors(c, res.coefficients)
+        e_nom = cp_errors(c, true_coefficients(nominal(v)))
+        e_true = cp_errors(c, th)
+        summary.append((name, speed, road_m, noise, res, e_cal, e_nom, e_true))
+    print("\n| case | v | road m | noise | identified | weakest sens. | CP rel RMS F/R: calibrated | nominal | true θ |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, speed, road_m, noise, res, e_cal, e_nom, e_true in summary:
+        print(f"| {name} | {speed:g} | {road_m:g} | {100 * noise:g} % | {res.identified} {res.reason[:60]} | "
+              f"{res.sensitivities[0]:.3g} | {e_cal[0]:.3f}/{e_cal[1]:.3f} | {e_nom[0]:.3f}/{e_nom[1]:.3f} | "
+              f"{e_true[0]:.3f}/{e_true[1]:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
