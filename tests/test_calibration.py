@@ -1,0 +1,184 @@
+"""Self-calibration of the CP coefficients from road driving (crossing.calibration), checked on
+the simulator's own truth (cp_sim.study.self_calibration; docs/self_calibration.md).
+
+Measured here (HalfCar dynamic index 0.8, 10 m/s, 200 m of class-A road after the start
+transient): noise-free every coefficient within 0.04 % (the derivative scheme's (2πf/fs)²),
+z ≤ 0.4 with the 0.1 % floor; 2 % noise: α ± 4.5 %, β_jj ± 0.3 %, all |z| < 1.5;
+payload ±50 % re-estimated per drive; dynamic index 1 (alike, uncoupled ends): refused as
+not identifiable.
+"""
+import numpy as np
+import pytest
+
+from cp_estimator.crossing import calibration as cal
+from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
+from cp_sim.model.vbi import Scenario, simulate
+from cp_sim.model.vehicle import HalfCar
+from cp_sim.study import self_calibration as study
+
+V = 10.0
+
+
+@pytest.fixture(scope="module")
+def clean():
+    return study.drive(study.BASE, V, 200.0)
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    return study.drive(study.BASE, V, 200.0, noise=0.02)
+
+
+def _z(res, truth):
+    return (res.coefficients - truth) / res.sigma
+
+
+def test_true_coefficients_are_the_models():
+    th = study.true_coefficients(HalfCar(dynamic_index=0.8))
+    Mb = HalfCar(dynamic_index=0.8).body_mass_matrix()
+    assert th[0] == pytest.approx(1100 / 3.5e6) and th[3] == th[0]
+    assert th[[1, 2, 4, 5]] == pytest.approx(np.array([Mb[0, 0], Mb[0, 1], Mb[1, 0], Mb[1, 1]]) / 3.5e6)
+    assert th[2] > 0.1 * th[1]  # coupled body: Mb off-diagonal
+
+
+def test_noise_free_recovers_the_model_within_its_uncertainty(clean):
+    res = cal.combine([study.stretch(clean)])
+    truth = study.true_coefficients(study.BASE)
+    assert res.identified, res.reason
+    assert np.all(np.abs(_z(res, truth)) < 2.0)
+    assert res.coefficients == pytest.approx(truth, rel=1e-3)
+    assert res.sensitivities[0] > 0.05
+
+
+def test_two_percent_noise_recovers_within_two_sigma(noisy):
+    res = cal.combine([study.stretch(noisy)])
+    truth = study.true_coefficients(study.BASE)
+    z = _z(res, truth)
+    assert np.all(np.abs(z) < 2.0), z
+    rel = res.sigma / np.abs(truth)
+    assert rel[0] < 0.08 and rel[1] < 0.01 and rel[5] < 0.01   # α weakest, β_jj to < 1 %
+    # errors-in-variables: plain least squares (no noise correction) is biased on α
+    st0 = cal.stretch_statistics(*_road(noisy), noisy.fs_hz, speed_mps=V, wheelbase_m=4.0,
+                                 noise_psd=0.0)
+    plain = cal.combine([st0])
+    assert abs(plain.coefficients[0] / truth[0] - 1) > abs(res.coefficients[0] / truth[0] - 1)
+
+
+def _road(c, t0=None, t1=None):
+    m = study.road_mask(c)
+    if t0 is not None:
+        m &= (c.t_s >= t0) & (c.t_s < t1)
+    return (c.t_s[m],) + study.measured(c, m)
+
+
+def test_calibrated_cp_matches_the_true_cp_and_the_nominal_does_not(noisy):
+    res = cal.combine([study.stretch(noisy)])
+    e_cal = study.cp_errors(noisy, res.coefficients)
+    e_nom = study.cp_errors(noisy, study.true_coefficients(study.nominal(study.BASE)))
+    assert max(e_cal) < 0.06 and min(e_nom) > 0.3
+
+
+def test_tau_from_the_cross_correlation(clean):
+    st = study.stretch(clean, tau_from="xcorr")
+    assert st.tau_source == "xcorr+residual"
+    assert st.tau_s == pytest.approx(4.0 / V, abs=2e-6)
+    res = cal.combine([st])
+    assert np.all(np.abs(_z(res, study.true_coefficients(study.BASE))) < 2.0)
+
+
+def test_too_short_and_too_smooth_are_refused_with_a_reason(clean):
+    t, *acc = _road(clean, clean.t_s[0] + 11.0, clean.t_s[0] + 13.0)  # 2 s − τ − edges
+    st = cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0)
+    assert not st.valid and st.reason.startswith("too short") and "need 2 s" in st.reason
+    smooth = simulate(Scenario(speed_mps=V, vehicle=study.BASE, road=None, approach_m=40.0))
+    m = smooth.rear_x_m < -1.0
+    st2 = cal.stretch_statistics(smooth.t_s[m], *study.measured(smooth, m), smooth.fs_hz,
+                                 speed_mps=V, wheelbase_m=4.0)
+    assert not st2.valid and st2.reason.startswith("too smooth")
+    res = cal.combine([st, st2])
+    assert not res.identified and "no usable road" in res.reason and "too smooth" in res.reason
+
+
+def test_alike_uncoupled_axles_are_not_identifiable():
+    c = study.drive(HalfCar(), V, 200.0)   # dynamic index 1, CG midway: two equal quarter cars
+    res = cal.combine([study.stretch(c)])
+    assert not res.identified and res.reason.startswith("not identifiable")
+    assert res.sensitivities[0] < cal.CalibrationConfig().min_sensitivity
+    w = res.weakest_combination
+    assert abs(w[0]) > 0.2 and w[0] == pytest.approx(w[3], abs=0.05)   # common α: a null direction
+
+
+def test_payload_is_re_estimated_per_drive():
+    drive = cal.DriveCalibration()
+    found = {}
+    for f in (0.5, 1.5):
+        v = study.with_payload(study.BASE, f)
+        c = study.drive(v, V, 300.0, noise=0.02, seed=3)
+        drive.new_drive()
+        # the road in 3 stretches, as the approaches of three crossings would give it
+        t = c.t_s[study.road_mask(c)]
+        cuts = np.linspace(t[0], t[-1], 4)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            tt, *acc = _road(c, a, b)
+            assert drive.add(cal.stretch_statistics(tt, *acc, c.fs_hz, speed_mps=V, wheelbase_m=4.0))
+        res = drive.coefficients()
+        truth = study.true_coefficients(v)
+        assert np.all(np.abs(_z(res, truth)) < 2.5), _z(res, truth)
+        found[f] = res
+    ratio = found[1.5].coefficients[1] / found[0.5].coefficients[1]
+    assert ratio == pytest.approx(3.0, rel=0.02)
+
+
+def test_drive_calibration_needs_enough_road(clean):
+    drive = cal.DriveCalibration()
+    assert not drive.enough_road and "no road yet" in drive.coefficients().reason
+    t, *acc = _road(clean, clean.t_s[0] + 10.0, clean.t_s[0] + 11.0)
+    assert not drive.add(cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0))
+    assert drive.refused and drive.refused[0].startswith("too short")
+    t, *acc = _road(clean, clean.t_s[0] + 10.0, clean.t_s[0] + 14.0)
+    assert drive.add(cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0))
+    assert not drive.enough_road and "not enough road" in drive.coefficients().reason
+    t, *acc = _road(clean, clean.t_s[0] + 14.0, clean.t_s[0] + 30.0)
+    drive.add(cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0))
+    assert drive.enough_road and drive.road_s > 15.0
+
+
+def test_physical_parameters_given_the_axle_masses(clean):
+    res = cal.combine([study.stretch(clean)])
+    p = cal.physical_parameters(res, (1100.0, 1100.0), 4.0, n_draws=500)
+    v = study.BASE
+    assert p["tyre_stiffness_front_n_per_m"][0] == pytest.approx(3.5e6, rel=2e-3)
+    assert p["body_mass_kg"][0] == pytest.approx(v.body_mass_kg, rel=2e-3)
+    assert p["front_axle_to_cg_m"][0] == pytest.approx(v.a_m, abs=0.01)
+    assert p["pitch_inertia_kg_m2"][0] == pytest.approx(v.pitch_inertia, rel=0.01)
+    assert abs(p["mb_asymmetry_kg"][0]) < 3 * p["mb_asymmetry_kg"][1] + 1.0
+
+
+def test_noise_covariance_matches_filtered_white_noise():
+    rng = np.random.default_rng(1)
+    fs, n, sd = 2000.0, 400_000, 0.01
+    deriv = DerivativeConfig(cutoff_hz=20.0)
+    x = rng.normal(0.0, sd, n)
+    a, _, s = band_limited_derivatives(x, fs, deriv)
+    psd = sd * sd / (0.5 * fs)
+    assert cal.white_noise_psd(x, fs, (100.0, 900.0)) == pytest.approx(psd, rel=0.05)
+    r = cal.filtered_noise_covariance(psd, fs, deriv)
+    k = slice(5000, n - 5000)
+    assert np.var(s[k]) == pytest.approx(r[1, 1], rel=0.03)
+    assert np.mean(a[k] * s[k]) == pytest.approx(r[0, 1], rel=0.05)
+    lag = 40
+    rl = cal.filtered_noise_covariance(psd, fs, deriv, lag / fs)
+    assert np.mean(s[k][lag:] * s[k][:-lag]) == pytest.approx(rl[1, 1], rel=0.1, abs=0.02 * r[1, 1])
+
+
+def test_bad_arguments_raise():
+    t = np.arange(1000) / 2000.0
+    z = np.zeros_like(t)
+    with pytest.raises(ValueError, match="tau_s, or wheelbase_m"):
+        cal.stretch_statistics(t, z, z, z, z, 2000.0)
+    with pytest.raises(ValueError, match="equal length"):
+        cal.stretch_statistics(t, z[:-1], z, z, z, 2000.0, tau_s=0.4)
+    with pytest.raises(ValueError, match="min_blocks"):
+        cal.CalibrationConfig(min_blocks=1)
+    with pytest.raises(ValueError, match="must be 0"):
+        cal.combine([]).axle(2)
