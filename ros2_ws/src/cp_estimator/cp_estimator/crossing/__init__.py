@@ -3,4 +3,5 @@ analysis grid), ``gnss`` (fixes to along-bridge distance), ``segmentation`` (str
 crossings), ``recording`` (a recording at hand all at once through that cut: the fleet
 trials), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-6),
 ``pipeline`` (one crossing's CP spectrum and f1), ``two_axle`` (the road cancelled between two
-axles on one track), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""
+axles on one track), ``calibration`` (the per-axle CP coefficients α = Mw/kT,
+β = Mb/kT self-calibrated from road driving, rear CP = front CP delayed), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""

@@ -28,7 +28,9 @@ relative singular values of the design (columns scaled by |θ|, y by its norm) a
 (``sensitivities``): a combination whose 100 % change moves the residual by less than
 ``min_sensitivity`` of the road signal is NOT identified, and the result says so and which.
 Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 2e-4 (common
-α, common β: not identified); 0.8 → 0.12 at 10 m/s, 0.009 at 2 m/s.
+α, common β: not identified); 0.8 → 0.12 at 10 m/s, 0.009 at 2 m/s. The weak direction
+also makes θ sensitive to τ: δτ/τ = 1e-4 moves α by 6 % at 10 m/s, 32 % at 2 m/s, so a
+speedometer's τ is not good enough and τ from the data ('xcorr+residual') is the practical one.
 
 Noise. The snap ä of a noisy acceleration is a noisy regressor: plain least squares is
 biased towards zero along weak directions (×0.74 on α at 10 m/s with 2 % noise, ×4 at
@@ -48,10 +50,12 @@ K/(K−1), s_b = g_b − H_b θ the block's score, plus a relative floor
 approach and run-out of each crossing, any road) combine by concatenating their blocks
 (``combine``), each with its own τ, offsets and noise level.
 
-τ. From ``speed_mps`` and ``wheelbase_m`` when the speed is trusted ('speed'); otherwise
-from the two axle accelerations by the product's two-axle delay estimator
-(``two_axle.estimate_delay``: cross-correlation peak, parabolic and golden-section
-refinement; 'xcorr').
+τ. Given ('given'), from ``speed_mps`` and ``wheelbase_m`` ('speed'), or from the data: the
+product's two-axle delay estimator on the two axle accelerations (``two_axle.estimate_delay``:
+cross-correlation peak, parabolic and golden-section refinement), then a golden-section
+search of the identity's own residual within ±6 samples ('xcorr+residual'; the axle-to-axle
+delay alone is biased where the two axles respond differently). The τ uncertainty is not
+in the covariance.
 
 Physical parameters (``physical_parameters``): with the axle masses known, kT_j = Mw_j/α_j
 and Mb[j, k] = kT_j β_jk; then M = Σ Mb (the four entries), b = l (Mb_FF + Mb_FR)/M,

@@ -95,6 +95,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     cases = [("base", BASE, 10.0, 200.0, 0.0), ("base", BASE, 10.0, 200.0, 0.02),
              ("base", BASE, 10.0, 400.0, 0.02), ("base", BASE, 5.0, 200.0, 0.02),
+             ("base", BASE, 2.0, 100.0, 0.0), ("base", BASE, 2.0, 100.0, 0.02),
              ("payload -50 %", with_payload(BASE, 0.5), 10.0, 400.0, 0.02),
              ("payload +50 %", with_payload(BASE, 1.5), 10.0, 400.0, 0.02),
              ("CG 1.6 m, J 0.7Mab", HalfCar(dynamic_index=0.7, front_axle_to_cg_m=1.6), 10.0, 400.0, 0.02),
@@ -107,7 +108,8 @@ def main() -> None:
             print(f"| {name} | {speed:g} | {road_m:g} | {100 * noise:g} % | {cal.COEFFICIENTS[k]} | {th[k]:.4e} | "
                   f"{res.coefficients[k]:.4e} ± {res.sigma[k]:.1e} | {z:+.1f} |")
         e_cal = cp_errors(c, res.coefficients)
-        e_nom = cp_errors(c, true_coefficients(nominal(v)))
+        # the operator's nominal is the same whatever the payload
+        e_nom = cp_errors(c, true_coefficients(nominal(BASE if name.startswith("payload") else v)))
         e_true = cp_errors(c, th)
         summary.append((name, speed, road_m, noise, res, e_cal, e_nom, e_true))
     print("\n| case | v | road m | noise | identified | weakest sens. | CP rel RMS F/R: calibrated | nominal | true θ |")
@@ -118,5 +120,35 @@ def main() -> None:
               f"{e_true[0]:.3f}/{e_true[1]:.3f} |")
 
 
+def road_needed(speeds=(5.0, 10.0, 20.0), roads=(50.0, 100.0, 200.0, 400.0), noise=0.02) -> None:
+    """σ(α)/α and σ(β_FF)/β_FF with 2 % noise against road length and speed (one seed)."""
+    print("\n| v m/s | road m | road s | σ(α_F)/α_F | σ(β_FF)/β_FF | weakest sens. | identified |")
+    print("|---|---|---|---|---|---|---|")
+    for v in speeds:
+        for r in roads:
+            c = drive(BASE, v, r, noise)
+            res = cal.combine([stretch(c)])
+            th = true_coefficients(BASE)
+            print(f"| {v:g} | {r:g} | {r / v:.0f} | {res.sigma[0] / th[0]:.3f} | {res.sigma[1] / th[1]:.4f} | "
+                  f"{res.sensitivities[0]:.3g} | {res.identified} |")
+
+
+def tau_sensitivity(speeds=(2.0, 10.0), rel=(1e-4, 1e-3)) -> None:
+    """What a τ off by rel·τ does to α (noise-free, 200 m): the speed must be that good."""
+    print("\n| v m/s | δτ/τ | δτ ms | α/α_true | β_FF/β_FF,true |")
+    print("|---|---|---|---|---|")
+    th = true_coefficients(BASE)
+    for v in speeds:
+        c = drive(BASE, v, 200.0 if v > 5 else 100.0)
+        m = road_mask(c)
+        for e in rel:
+            tau = c.wheelbase_m / v * (1 + e)
+            res = cal.combine([cal.stretch_statistics(c.t_s[m], *measured(c, m), c.fs_hz, tau_s=tau)])
+            print(f"| {v:g} | {e:g} | {1e3 * tau * e / (1 + e):.3f} | {res.coefficients[0] / th[0]:.3f} | "
+                  f"{res.coefficients[1] / th[1]:.4f} |")
+
+
 if __name__ == "__main__":
     main()
+    road_needed()
+    tau_sensitivity()
