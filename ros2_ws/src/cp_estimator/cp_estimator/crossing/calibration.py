@@ -52,7 +52,7 @@ approach and run-out of each crossing, any road) combine by concatenating their 
 
 τ. Given ('given'), from ``speed_mps`` and ``wheelbase_m`` ('speed'), or from the data: the
 product's two-axle delay estimator on the two axle accelerations (``two_axle.estimate_delay``:
-cross-correlation peak, parabolic and golden-section refinement), then a golden-section
+cross-correlation peak, parabolic and golden-section refinement), then a bounded (Brent)
 search of the identity's own residual within ±6 samples ('xcorr+residual'; the axle-to-axle
 delay alone is biased where the two axles respond differently). The τ uncertainty is not
 in the covariance.
@@ -290,7 +290,7 @@ def _design(t, sig, tau, te, keep):
 
 
 def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
-    """τ minimising the residual of the corrected fit, golden section on τ0 ± 2/fs."""
+    """τ minimising the residual of the corrected fit on τ0 ± TAU_REFINE_SAMPLES/fs (bounded Brent)."""
     n = te.size
 
     def energy(tau):
@@ -301,20 +301,12 @@ def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
         r = y - X @ th
         return float(r @ r)
 
-    a, b = tau0 - TAU_REFINE_SAMPLES / fs_hz, tau0 + TAU_REFINE_SAMPLES / fs_hz
-    gr = (np.sqrt(5) - 1) / 2
-    c, d = b - gr * (b - a), a + gr * (b - a)
-    ec, ed = energy(c), energy(d)
-    for _ in range(22):
-        if ec < ed:
-            b, d, ed = d, c, ec
-            c = b - gr * (b - a)
-            ec = energy(c)
-        else:
-            a, c, ec = c, d, ed
-            d = a + gr * (b - a)
-            ed = energy(d)
-    return 0.5 * (a + b)
+    from scipy.optimize import minimize_scalar
+
+    half = TAU_REFINE_SAMPLES / fs_hz
+    opt = minimize_scalar(energy, bounds=(tau0 - half, tau0 + half), method="bounded",
+                          options={"xatol": 1e-4 / fs_hz})
+    return float(opt.x)
 
 
 def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float, *,
@@ -388,7 +380,7 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
     S, s = _regressor_noise(psd, tau, fs_hz, deriv)
     if source == "xcorr":
         # the axle-to-axle delay is biased where the two axles respond differently; the
-        # identity's own residual is not: golden-section search of it within ±2 samples
+        # identity's own residual is not: minimised within ±TAU_REFINE_SAMPLES
         tau = _refine_tau(t, sig, tau, te, keep, S, s, fs_hz)
         source = "xcorr+residual"
     X, y = _design(t, sig, tau, te, keep)
