@@ -47,7 +47,7 @@ def test_noise_free_recovers_the_model_within_its_uncertainty(clean):
     assert res.identified, res.reason
     assert np.all(np.abs(_z(res, truth)) < 2.0)
     assert res.coefficients == pytest.approx(truth, rel=1e-3)
-    assert res.sensitivities[0] > 0.05
+    assert res.sensitivities[0] > 3 * cal.CalibrationConfig().min_sensitivity
 
 
 def test_two_percent_noise_recovers_within_two_sigma(noisy):

@@ -13,7 +13,7 @@ The equation. Off the bridge both axles run over one road, the rear τ = wheelba
 ü_cp,R(t) = ü_cp,F(t − τ). Written out, LINEAR in θ with a known non-zero right-hand side
     −α_F ä_wF(t−τ) − β_FF ä_yF(t−τ) − β_FR ä_yR(t−τ) + α_R ä_wR(t) + β_RF ä_yF(t) + β_RR ä_yR(t)
         = a_wF(t − τ) − a_wR(t)                                                  (X θ = y)
-All signals get ONE zero-phase low-pass (``cutoff_hz``) before differentiating: a common
+All signals get ONE zero-phase low-pass (``cutoff_hz``, 15 Hz) before differentiating: a common
 LTI filter commutes with the identity, so it holds exactly for the filtered signals. A
 constant and a slope per stretch are projected out (gravity, sensor bias and the linear
 detrend differ between the four channels).
@@ -24,11 +24,12 @@ CG midway) the rear records are the front records delayed, and X θ = y only fix
 DIFFERENCES α_R − α_F, β_RR − β_FF (and β_FR, β_RF): the common part is a null direction.
 It is the body's pitch–bounce coupling (J ≠ M a b, a ≠ b, unequal axles) that makes the
 rear accelerations carry a front-road component which only the true θ cancels. So the
-relative singular values of the design (columns scaled by |θ|, y by its norm) are reported
+relative singular values of the design (columns scaled by |θ|, over the norm of the rear
+axle acceleration; not of y, which vanishes with the null direction) are reported
 (``sensitivities``): a combination whose 100 % change moves the residual by less than
-``min_sensitivity`` of the road signal is NOT identified, and the result says so and which.
-Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 2e-4 (common
-α, common β: not identified); 0.8 → 0.12 at 10 m/s, 0.009 at 2 m/s. The weak direction
+``min_sensitivity`` of the rear axle acceleration is NOT identified, and the result says so and which.
+Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 0 (common α,
+common β: not identified); 0.9 → 0.005; 0.8 → 0.010 at 10 m/s, 0.003 at 2 m/s. The weak direction
 also makes θ sensitive to τ: δτ/τ = 1e-4 moves α by 6 % at 10 m/s, 32 % at 2 m/s, so a
 speedometer's τ is not good enough and τ from the data ('xcorr+residual') is the practical one.
 
@@ -81,8 +82,10 @@ TAU_REFINE_SAMPLES = 6.0  # ± the τ search of the identity residual around the
 class CalibrationConfig:
     """Settings of the self-calibration (module docstring).
 
-    cutoff_hz: the common low-pass before differentiating (below the 30 Hz of the CP: the
-        snap's noise grows as f⁵ with the band; 20 Hz keeps the 11 Hz axle hop at gain 0.96).
+    cutoff_hz: the common low-pass before differentiating, below the 30 Hz of the CP: the
+        snap's noise grows as f⁵ with the band (σ(α)/α at 10 m/s, 200 m, 2 % noise, median
+        of 6 roads: 3.8 / 4.1 / 4.8 / 7.6 / 13 % at 12 / 15 / 20 / 25 / 30 Hz). 15 Hz keeps
+        the 11.35 Hz axle hop at gain 0.9; the identity holds for any common filter.
     block_s: length of the blocks of the sandwich covariance (longer than the ringing).
     edge_s: trimmed at each end of a stretch (filter end effects).
     min_duration_s: a stretch with less usable time (after τ and edges) is refused.
@@ -92,13 +95,14 @@ class CalibrationConfig:
         max(5 cutoff, 100 Hz) to 0.45 fs; needs fs ≳ 500 Hz, else pass ``noise_psd``).
     relative_floor: relative systematic uncertainty added to every coefficient.
     min_sensitivity: weakest relative singular value for the coefficients to count as
-        identified (below it the identity cannot tell the combination apart).
+        identified: below it an unmodelled residual of 0.1 % of the axle acceleration (which
+        the covariance cannot see) moves that combination by more than 30 %.
     max_relative_sigma: the CP coefficients count as determined when every diagonal one
         (α_j, β_jj) has σ/|value| below this.
     min_blocks: fewer blocks in a combination: not enough road.
     """
 
-    cutoff_hz: float = 20.0
+    cutoff_hz: float = 15.0
     block_s: float = 1.0
     edge_s: float = 0.25
     min_duration_s: float = 2.0
@@ -106,7 +110,7 @@ class CalibrationConfig:
     min_axle_rms_mps2: float = 1e-3
     noise_band_hz: Optional[tuple] = None
     relative_floor: float = 1e-3
-    min_sensitivity: float = 0.01
+    min_sensitivity: float = 0.003
     max_relative_sigma: float = 0.05
     min_blocks: int = 8
 
@@ -136,7 +140,8 @@ class Stretch:
     """One stretch of road reduced to per-block statistics (nothing refers back to samples).
 
     valid False: refused, with ``reason``; the arrays are then empty. H (K, 6, 6) and g
-    (K, 6): the noise-corrected XᵀX and Xᵀy of each block; yy (K,): yᵀy; noise_psd: the
+    (K, 6): the noise-corrected XᵀX and Xᵀy of each block; aa (K,): Σ a_wR² (the road signal
+    the sensitivities are relative to; not yᵀy, which vanishes for alike axles); noise_psd: the
     white-noise PSD level used per channel ((m/s²)²/Hz, order of CHANNELS); snr: the axle
     accelerations' band RMS over their noise RMS (the smaller of the two).
     """
@@ -151,7 +156,7 @@ class Stretch:
     noise_psd: tuple
     H: np.ndarray = field(repr=False)
     g: np.ndarray = field(repr=False)
-    yy: np.ndarray = field(repr=False)
+    aa: np.ndarray = field(repr=False)
 
 
 @dataclass(frozen=True)
@@ -388,14 +393,15 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
     edges = np.linspace(0, te.size, nb + 1).astype(int)
     H = np.empty((nb, 6, 6))
     g = np.empty((nb, 6))
-    yy = np.empty(nb)
+    aa = np.empty(nb)
+    aw = sig[2][0][keep] - sig[2][0][keep].mean()   # the rear axle's road signal
     for b in range(nb):
         sl = slice(edges[b], edges[b + 1])
         n = edges[b + 1] - edges[b]
         H[b] = X[sl].T @ X[sl] - n * S
         g[b] = X[sl].T @ y[sl] - n * s
-        yy[b] = y[sl] @ y[sl]
-    return Stretch(True, "", float(tau), source, float(te[-1] - te[0]), int(te.size), float(snr), psd, H, g, yy)
+        aa[b] = aw[sl] @ aw[sl]
+    return Stretch(True, "", float(tau), source, float(te[-1] - te[0]), int(te.size), float(snr), psd, H, g, aa)
 
 
 # ---------------------------------------------------------------------------
@@ -412,7 +418,7 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
                            nan6, nan6)
     H = np.concatenate([s.H for s in used])
     g = np.concatenate([s.g for s in used])
-    yy = float(sum(s.yy.sum() for s in used))
+    aa = float(sum(s.aa.sum() for s in used))
     K = H.shape[0]
     duration = float(sum(s.duration_s for s in used))
     A, b = H.sum(axis=0), g.sum(axis=0)
@@ -424,12 +430,12 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
     except np.linalg.LinAlgError:
         return Calibration(nan6, np.full((6, 6), np.nan), False, "singular design (no excitation)", K,
                            duration, nan6, nan6)
-    # sensitivities: singular values of X diag|θ| over ‖y‖ (relative change of the residual
-    # per relative change of a combination of coefficients)
+    # sensitivities: singular values of X diag|θ| over ‖a_wR‖ (change of the residual, in
+    # units of the road signal, per relative change of a combination of coefficients)
     scale = np.abs(theta)
     ref = np.array([scale[0], scale[1], max(scale[1], scale[5]), scale[3], max(scale[1], scale[5]), scale[5]])
     ref = np.where(ref > 0, ref, 1.0)
-    M = A * np.outer(ref, ref) / max(yy, 1e-300)
+    M = A * np.outer(ref, ref) / max(aa, 1e-300)
     ev, evec = np.linalg.eigh(0.5 * (M + M.T))
     sens = np.sqrt(np.clip(ev, 0.0, None))
     weakest = evec[:, 0]
@@ -442,7 +448,7 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
     if sens[0] < config.min_sensitivity:
         combo = " ".join(f"{w:+.2f} {n}" for w, n in zip(weakest, COEFFICIENTS) if abs(w) >= 0.1)
         reason = (f"not identifiable: the combination ({combo}) changes the rear-front residual by only "
-                  f"{sens[0]:.1e} of the road signal per 100 % (alike, uncoupled axles?)")
+                  f"{sens[0]:.1e} of the axle acceleration per 100 % (alike, uncoupled axles?)")
         ok = False
     elif K < config.min_blocks:
         reason, ok = f"not enough road: {K} blocks of {config.block_s:g} s, need {config.min_blocks}", False

@@ -17,6 +17,7 @@ import numpy as np
 
 from cp_estimator.crossing import calibration as cal
 from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives, low_pass
+from cp_sim.model.road import RoadParams
 from cp_sim.model.vbi import Crossing, Scenario, simulate
 from cp_sim.model.vehicle import HalfCar
 
@@ -36,11 +37,11 @@ def with_payload(v: HalfCar, factor: float) -> HalfCar:
 
 
 def drive(vehicle: HalfCar, speed_mps: float, road_m: float, noise: float = 0.0, seed: int = 0,
-          skip_s: float = 10.0) -> Crossing:
+          skip_s: float = 10.0, road_seed: int = 0) -> Crossing:
     """A crossing whose front axle first drives skip + road_m (+ wheelbase) of approach."""
     approach = speed_mps * skip_s + road_m + vehicle.wheelbase_m + 1.0
     sc = Scenario(speed_mps=speed_mps, vehicle=vehicle, approach_m=approach, noise_ratio=noise,
-                  noise_seed=seed)
+                  noise_seed=seed, road=RoadParams(seed=road_seed))
     return simulate(sc)
 
 
@@ -148,7 +149,49 @@ def tau_sensitivity(speeds=(2.0, 10.0), rel=(1e-4, 1e-3)) -> None:
                   f"{res.coefficients[1] / th[1]:.4f} |")
 
 
+def coverage(cases=((10.0, 200.0, "speed"), (10.0, 200.0, "xcorr"), (5.0, 200.0, "speed"),
+                    (20.0, 400.0, "speed")), n_seeds: int = 12, noise: float = 0.02) -> None:
+    """Is σ honest? z = (est − true)/σ over independent roads and noise draws."""
+    print("\n| v m/s | road m | τ | seeds | RMS z α_F / β_FF / β_FR / β_RR | share |z| < 2 (all six) |")
+    print("|---|---|---|---|---|---|")
+    th = true_coefficients(BASE)
+    for v, r, tau_from in cases:
+        z = []
+        for k in range(n_seeds):
+            c = drive(BASE, v, r, noise, seed=100 + k, road_seed=k)
+            res = cal.combine([stretch(c, tau_from=tau_from)])
+            z.append((res.coefficients - th) / res.sigma)
+        z = np.array(z)
+        rms = np.sqrt(np.mean(z * z, axis=0))
+        print(f"| {v:g} | {r:g} | {tau_from} | {n_seeds} | {rms[0]:.2f} / {rms[1]:.2f} / {rms[2]:.2f} / {rms[5]:.2f} | "
+              f"{np.mean(np.abs(z) < 2):.2f} |")
+
+
+def crossings_needed(speed_mps: float = 10.0, n_crossings: int = 8, margin_s: float = 5.0,
+                     noise: float = 0.02, payload: float = 1.0) -> None:
+    """Only what the segmenter keeps: the last ``margin_s`` before each crossing's entry
+    (different roads), accumulated by one DriveCalibration."""
+    v = with_payload(BASE, payload)
+    th = true_coefficients(v)
+    drive_cal = cal.DriveCalibration()
+    print(f"\n| crossings ({speed_mps:g} m/s, payload ×{payload:g}) | road s | σ(α_F)/α_F | σ(β_FF)/β_FF | "
+          "max |z| | enough_road |")
+    print("|---|---|---|---|---|---|")
+    for k in range(n_crossings):
+        c = drive(v, speed_mps, margin_s * speed_mps, noise, seed=200 + k, road_seed=50 + k)
+        t_entry = c.t_s[np.argmax(c.x_m >= 0.0)]
+        m = (c.t_s >= t_entry - margin_s) & (c.t_s < t_entry)
+        drive_cal.add(cal.stretch_statistics(c.t_s[m], *measured(c, m), c.fs_hz, wheelbase_m=c.wheelbase_m,
+                                             speed_mps=speed_mps))
+        res = drive_cal.coefficients()
+        z = np.max(np.abs((res.coefficients - th) / res.sigma))
+        print(f"| {k + 1} | {drive_cal.road_s:.1f} | {res.sigma[0] / th[0]:.3f} | {res.sigma[1] / th[1]:.4f} | "
+              f"{z:.1f} | {drive_cal.enough_road} |")
+
+
 if __name__ == "__main__":
     main()
     road_needed()
     tau_sensitivity()
+    coverage()
+    crossings_needed()
