@@ -182,3 +182,49 @@ def test_bad_arguments_raise():
         cal.CalibrationConfig(min_blocks=1)
     with pytest.raises(ValueError, match="must be 0"):
         cal.combine([]).axle(2)
+
+
+def _unequal_half_car(t, h_front, h_rear, mw, kt, kv, cv, Mb):
+    """Accelerations (wF, yF, wR, yR) of a half car with unequal axles driven by the two
+    contact-point displacements (scipy lsim; independent of cp_sim, whose HalfCar has equal
+    axles). DOFs (yF, yR, wF, wR); the identity needs nothing but this model."""
+    from scipy import signal
+    M = np.zeros((4, 4)); M[:2, :2] = Mb; M[2, 2], M[3, 3] = mw   # noqa: E702
+    K = np.zeros((4, 4)); C = np.zeros((4, 4))                     # noqa: E702
+    for j, (b, w) in enumerate(((0, 2), (1, 3))):
+        for S, k in ((K, kv[j]), (C, cv[j])):
+            S[b, b] += k; S[w, w] += k; S[b, w] -= k; S[w, b] -= k  # noqa: E702
+        K[w, w] += kt[j]
+    F = np.zeros((4, 2)); F[2, 0], F[3, 1] = kt                    # noqa: E702
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-Mi @ K, -Mi @ C]])
+    B = np.vstack([np.zeros((4, 2)), Mi @ F])
+    Cout, D = np.hstack([-Mi @ K, -Mi @ C]), Mi @ F
+    _, acc, _ = signal.lsim((A, B, Cout, D), np.column_stack([h_front, h_rear]), t)
+    return acc[:, 2], acc[:, 0], acc[:, 3], acc[:, 1]
+
+
+def test_unequal_axles_per_axle_coefficients():
+    fs, tau_n = 2000.0, 800                       # τ = 0.4 s: 4 m at 10 m/s
+    t = np.arange(int(40 * fs)) / fs
+    rng = np.random.default_rng(7)
+    from scipy import signal
+    sos = signal.butter(4, (0.5, 25.0), "bandpass", fs=fs, output="sos")
+    road = signal.sosfiltfilt(sos, rng.normal(0, 1, t.size + tau_n)) * 2e-3   # ~mm road
+    h_front, h_rear = road[tau_n:], road[:-tau_n]                            # rear = front delayed
+    mw, kt = (900.0, 1300.0), (3.0e6, 4.8e6)
+    l, a, M = 4.0, 1.7, 16000.0
+    Mb = M * np.outer([l - a, a], [l - a, a]) / l**2 + 0.75 * M * a * (l - a) * np.outer([1, -1], [1, -1]) / l**2
+    acc = _unequal_half_car(t, h_front, h_rear, mw, kt, (1.8e6, 2.4e6), (3.5e4, 4.5e4), Mb)
+    k = t > 10.0                                  # the start from rest has died out
+    noise = [a_ + rng.normal(0, 0.01 * np.std(a_), a_.size) for a_ in acc]
+    truth = cal.coefficients_from_parameters(mw, kt, Mb)
+    for sig in (acc, noise):
+        res = cal.calibrate(t[k], *(s[k] for s in sig), fs, tau_s=tau_n / fs)
+        z = (res.coefficients - truth) / res.sigma
+        assert res.identified, res.reason
+        assert np.all(np.abs(z) < 2.5), z
+    assert truth[0] != pytest.approx(truth[3], rel=0.1)   # the two axles really differ
+    p = cal.physical_parameters(res, mw, l, n_draws=500)
+    assert p["tyre_stiffness_rear_n_per_m"][0] == pytest.approx(kt[1], abs=3 * p["tyre_stiffness_rear_n_per_m"][1])
+    assert p["body_mass_kg"][0] == pytest.approx(M, abs=3 * p["body_mass_kg"][1])
