@@ -45,7 +45,7 @@ sheet). Shared channels: a_wF in y and ä_wF, a_wR in y and ä_wR (same instant)
 
 Uncertainty. The rows are not independent (the response rings for ~1/(ζω)), so the
 covariance is the cluster-robust sandwich over ``block_s`` blocks, A⁻¹(Σ_b s_b s_bᵀ)A⁻¹
-K/(K−1), s_b = g_b − H_b θ the block's score, plus a relative floor
+K/(K−6), s_b = g_b − H_b θ the block's score, plus a relative floor
 (``relative_floor``: the derivative scheme's (2πf/fs)² and the solver's own error,
 0.04 % measured). Per block only H_b, g_b are kept, so stretches of one drive (the
 approach and run-out of each crossing, any road) combine by concatenating their blocks
@@ -440,7 +440,9 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
     sens = np.sqrt(np.clip(ev, 0.0, None))
     weakest = evec[:, 0]
     scores = g - np.einsum("kij,j->ki", H, theta)
-    meat = scores.T @ scores * (K / max(K - 1, 1))
+    # small-sample factor K/(K − p) (the sandwich is low with few blocks: RMS z of α over 20
+    # roads 1.37 with K/(K − 1))
+    meat = scores.T @ scores * (K / max(K - 6, 1))
     Ainv = np.linalg.inv(As) / np.outer(d, d)
     cov = Ainv @ meat @ Ainv.T
     cov = 0.5 * (cov + cov.T) + np.diag((config.relative_floor * ref) ** 2)
