@@ -171,6 +171,16 @@ def test_noise_covariance_matches_filtered_white_noise():
     assert np.mean(s[k][lag:] * s[k][:-lag]) == pytest.approx(rl[1, 1], rel=0.1, abs=0.02 * r[1, 1])
 
 
+def test_noise_not_measurable_at_a_low_rate_is_refused(clean):
+    t, *acc = _road(clean)
+    st = cal.stretch_statistics(t[::10], *(a[::10] for a in acc), 200.0, speed_mps=V, wheelbase_m=4.0)
+    assert not st.valid and st.reason.startswith("noise not measurable")
+    st2 = cal.stretch_statistics(t[::10], *(a[::10] for a in acc), 200.0, speed_mps=V, wheelbase_m=4.0,
+                                 noise_psd=0.0)
+    assert st2.valid and cal.combine([st2]).coefficients[1] == pytest.approx(
+        study.true_coefficients(study.BASE)[1], rel=0.01)
+
+
 def test_bad_arguments_raise():
     t = np.arange(1000) / 2000.0
     z = np.zeros_like(t)

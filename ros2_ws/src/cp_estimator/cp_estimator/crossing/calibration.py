@@ -367,6 +367,9 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
     sig = [band_limited_derivatives(a, fs_hz, deriv) for a in chans]
     if noise_psd is None:
         band = _noise_band(fs_hz, config)
+        if not band[0] < band[1] < 0.5 * fs_hz:
+            return _refused(f"noise not measurable: band {band[0]:g}-{band[1]:g} Hz at fs = {fs_hz:g} Hz "
+                            "(pass noise_psd from the data sheet)", tau, source, usable, t.size)
         psd = tuple(white_noise_psd(a, fs_hz, band) for a in chans)
     else:
         psd = tuple(float(p) for p in np.broadcast_to(np.asarray(noise_psd, dtype=float), (4,)))
