@@ -86,6 +86,21 @@ def test_tau_from_the_cross_correlation(clean):
     assert np.all(np.abs(_z(res, study.true_coefficients(study.BASE))) < 2.0)
 
 
+def test_a_speed_error_is_fitted_away(clean):
+    # τ from a speed 0.1 % off: held, α is off by half; fitted (Gauss-Newton on τ), it is not
+    t, *acc = _road(clean)
+    tau = 4.0 / V * 1.001
+    truth = study.true_coefficients(study.BASE)
+    held = cal.CalibrationConfig(fit_tau=False)
+    r0 = cal.combine([cal.stretch_statistics(t, *acc, clean.fs_hz, tau_s=tau, config=held)], held)
+    assert abs(r0.coefficients[0] / truth[0] - 1) > 0.3
+    st = cal.stretch_statistics(t, *acc, clean.fs_hz, tau_s=tau)
+    assert st.tau_free and st.tau_start_s == tau
+    assert st.tau_s == pytest.approx(4.0 / V, abs=1e-6)
+    res = cal.combine([st])
+    assert np.all(np.abs(_z(res, truth)) < 2.0) and res.tau_sigma_s[0] > 0
+
+
 def test_too_short_and_too_smooth_are_refused_with_a_reason(clean):
     t, *acc = _road(clean, clean.t_s[0] + 11.0, clean.t_s[0] + 13.0)  # 2 s − τ − edges
     st = cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0)

@@ -100,6 +100,9 @@ class CalibrationConfig:
     max_relative_sigma: the CP coefficients count as determined when every diagonal one
         (α_j, β_jj) has σ/|value| below this.
     min_blocks: fewer blocks in a combination: not enough road.
+    fit_tau: τ is corrected per stretch with θ (Gauss-Newton on the column ċ_F(t − τ),
+        iterated, within ±TAU_REFINE_SAMPLES), and that column stays in the fit so σ(θ)
+        includes τ's uncertainty.
     """
 
     cutoff_hz: float = 15.0
@@ -113,6 +116,7 @@ class CalibrationConfig:
     min_sensitivity: float = 0.003
     max_relative_sigma: float = 0.05
     min_blocks: int = 8
+    fit_tau: bool = True
 
     def __post_init__(self) -> None:
         for name in ("cutoff_hz", "block_s", "min_duration_s", "min_snr", "min_sensitivity",
@@ -139,8 +143,11 @@ class CalibrationConfig:
 class Stretch:
     """One stretch of road reduced to per-block statistics (nothing refers back to samples).
 
-    valid False: refused, with ``reason``; the arrays are then empty. H (K, 6, 6) and g
-    (K, 6): the noise-corrected XᵀX and Xᵀy of each block; aa (K,): Σ a_wR² (the road signal
+    valid False: refused, with ``reason``; the arrays are then empty. H (K, 7, 7) and g
+    (K, 7): the noise-corrected XᵀX and Xᵀy of each block, the 7th column the τ correction's
+    (``tau_free``; zeros when τ is held, e.g. the stretch alone gave no θ to linearise at);
+    tau_s the τ used, tau_start_s the one it started from (given, speed or cross-correlation:
+    their difference is the speed error the identity saw); aa (K,): Σ a_wR² (the road signal
     the sensitivities are relative to; not yᵀy, which vanishes for alike axles); noise_psd: the
     white-noise PSD level used per channel ((m/s²)²/Hz, order of CHANNELS); snr: the axle
     accelerations' band RMS over their noise RMS (the smaller of the two).
@@ -157,6 +164,8 @@ class Stretch:
     H: np.ndarray = field(repr=False)
     g: np.ndarray = field(repr=False)
     aa: np.ndarray = field(repr=False)
+    tau_free: bool = False
+    tau_start_s: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -166,7 +175,9 @@ class Calibration:
     identified: every combination is determined (weakest sensitivity ≥ min_sensitivity) and
     the diagonal coefficients within max_relative_sigma; otherwise ``reason`` says which.
     sensitivities: relative singular values of the design, ascending; weakest_combination:
-    the unit vector (in relative units θ_k/|θ_k|) of the smallest one.
+    the unit vector (in relative units θ_k/|θ_k|) of the smallest one. tau_corrections_s,
+    tau_sigma_s: per valid stretch, the fitted δτ (the stretch's τ + δτ fits best) and its σ
+    (0, 0 where τ was held).
     """
 
     coefficients: np.ndarray
@@ -177,6 +188,8 @@ class Calibration:
     duration_s: float
     sensitivities: np.ndarray
     weakest_combination: np.ndarray
+    tau_corrections_s: tuple = ()
+    tau_sigma_s: tuple = ()
 
     @property
     def sigma(self) -> np.ndarray:
@@ -276,7 +289,7 @@ def _regressor_noise(psd, tau_s: float, fs_hz: float, deriv: DerivativeConfig):
 
 def _refused(reason, tau=float("nan"), source="", duration=0.0, n=0, snr=float("nan"), psd=()):
     return Stretch(False, reason, float(tau), source, float(duration), int(n), float(snr), tuple(psd),
-                   np.zeros((0, 6, 6)), np.zeros((0, 6)), np.zeros(0))
+                   np.zeros((0, 7, 7)), np.zeros((0, 7)), np.zeros(0))
 
 
 def _design(t, sig, tau, te, keep):
@@ -294,15 +307,45 @@ def _design(t, sig, tau, te, keep):
     return X - Q @ (Q.T @ X), y - Q @ (Q.T @ y)
 
 
+def _solve_scaled(A, b):
+    """A⁻¹ b with Jacobi scaling (the columns differ by 10⁴ in size); least squares if singular."""
+    d = np.sqrt(np.clip(np.abs(np.diag(A)), 1e-300, None))
+    return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
+
+
+def _tau_column(t, sig, tau, te, X, y, S, s, psd, fs_hz, deriv):
+    """(ċ_F(t − τ) at te with [1, t] projected out, its noise variance), linearised at this
+    stretch's own θ; (None, 0) when that θ is not physical (the stretch alone is too weak).
+
+    Xθ − y = c_R(t) − c_F(t − τ); with τ + δτ it gains ċ_F(t − τ) δτ: the Gauss-Newton column.
+    Its noise is uncorrelated with the others at zero lag (odd total derivative order)."""
+    n = te.size
+    th = _solve_scaled(X.T @ X - n * S, X.T @ y - n * s)
+    if not (np.all(np.isfinite(th)) and th[0] > 0 and th[1] > 0):
+        return None, 0.0
+    wF, yF, wR, yR = sig
+    cF = wF[0] + th[0] * wF[2] + th[1] * yF[2] + th[2] * yR[2]
+    col = delay(t, np.gradient(cF, 1.0 / fs_hz, edge_order=2), tau, te)
+    N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
+    Q, _ = np.linalg.qr(N)
+    col = col - Q @ (Q.T @ col)
+    # noise: ∫ G² |D1|² (psd_wF |1 + α D2|² + (psd_yF β_FF² + psd_yR β_FR²) D2²) df
+    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
+    dt = 1.0 / fs_hz
+    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
+    d1 = np.sin(2 * np.pi * f * dt) / dt
+    d2 = -d1 * d1
+    w = G * G * d1 * d1 * (psd[0] * (1 + th[0] * d2) ** 2 + (psd[1] * th[1] ** 2 + psd[3] * th[2] ** 2) * d2 * d2)
+    return col, float(np.trapezoid(w, f))
+
+
 def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
     """τ minimising the residual of the corrected fit on τ0 ± TAU_REFINE_SAMPLES/fs (bounded Brent)."""
     n = te.size
 
     def energy(tau):
         X, y = _design(t, sig, tau, te, keep)
-        A, b = X.T @ X - n * S, X.T @ y - n * s
-        d = np.sqrt(np.clip(np.diag(A), 1e-300, None))
-        th = np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
+        th = _solve_scaled(X.T @ X - n * S, X.T @ y - n * s)
         r = y - X @ th
         return float(r @ r)
 
@@ -392,10 +435,33 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         tau = _refine_tau(t, sig, tau, te, keep, S, s, fs_hz)
         source = "xcorr+residual"
     X, y = _design(t, sig, tau, te, keep)
+    col, var7 = None, 0.0
+    tau_start = tau
+    for _ in range(5 if config.fit_tau else 0):
+        # Gauss-Newton on τ within this stretch: the linear step is exact only for small δτ
+        # (a 1e-3 speed error at 10 m/s gives a step within 10 % of the truth), so iterate
+        col, var7 = _tau_column(t, sig, tau, te, X, y, S, s, psd, fs_hz, deriv)
+        if col is None:
+            break
+        Xa = np.column_stack([X, col])
+        Sa = np.pad(S, ((0, 1), (0, 1)))
+        Sa[6, 6] = var7
+        step = _solve_scaled(Xa.T @ Xa - te.size * Sa, Xa.T @ y - te.size * np.append(s, 0.0))[6]
+        new_tau = float(np.clip(tau + step, tau_start - TAU_REFINE_SAMPLES / fs_hz,
+                                tau_start + TAU_REFINE_SAMPLES / fs_hz))
+        if not np.isfinite(new_tau) or abs(new_tau - tau) < 0.01 / fs_hz:
+            break
+        tau = new_tau
+        X, y = _design(t, sig, tau, te, keep)
+    tau_free = col is not None
+    X = np.column_stack([X, col if tau_free else np.zeros(te.size)])
+    S = np.pad(S, ((0, 1), (0, 1)))
+    S[6, 6] = var7
+    s = np.append(s, 0.0)
     nb = max(1, int(np.floor((te[-1] - te[0]) / config.block_s)))
     edges = np.linspace(0, te.size, nb + 1).astype(int)
-    H = np.empty((nb, 6, 6))
-    g = np.empty((nb, 6))
+    H = np.empty((nb, 7, 7))
+    g = np.empty((nb, 7))
     aa = np.empty(nb)
     aw = sig[2][0][keep] - sig[2][0][keep].mean()   # the rear axle's road signal
     for b in range(nb):
@@ -404,7 +470,8 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         H[b] = X[sl].T @ X[sl] - n * S
         g[b] = X[sl].T @ y[sl] - n * s
         aa[b] = aw[sl] @ aw[sl]
-    return Stretch(True, "", float(tau), source, float(te[-1] - te[0]), int(te.size), float(snr), psd, H, g, aa)
+    return Stretch(True, "", float(tau), source, float(te[-1] - te[0]), int(te.size), float(snr), psd, H, g, aa, tau_free,
+                   float(tau_start))
 
 
 # ---------------------------------------------------------------------------
@@ -419,36 +486,56 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
         why = "; ".join(sorted({s.reason for s in stretches})) or "no stretches"
         return Calibration(nan6, np.full((6, 6), np.nan), False, f"no usable road ({why})", 0, 0.0,
                            nan6, nan6)
-    H = np.concatenate([s.H for s in used])
-    g = np.concatenate([s.g for s in used])
-    aa = float(sum(s.aa.sum() for s in used))
-    K = H.shape[0]
-    duration = float(sum(s.duration_s for s in used))
-    A, b = H.sum(axis=0), g.sum(axis=0)
-    # Jacobi scaling: the columns differ by 10⁴ in size
-    d = np.sqrt(np.clip(np.diag(A), 1e-300, None))
-    As = A / np.outer(d, d)
-    try:
-        theta = np.linalg.solve(As, b / d) / d
-    except np.linalg.LinAlgError:
+    # parameters: θ (6) and one τ correction per stretch whose τ is free
+    free = [i for i, st in enumerate(used) if st.tau_free]
+    p = 6 + len(free)
+    A, b = np.zeros((p, p)), np.zeros(p)
+    blocks = []   # (global indices, H_b, g_b)
+    for i, st in enumerate(used):
+        sel = list(range(7)) if st.tau_free else list(range(6))
+        idx = list(range(6)) + ([6 + free.index(i)] if st.tau_free else [])
+        for Hb, gb in zip(st.H, st.g):
+            Hs, gs = Hb[np.ix_(sel, sel)], gb[sel]
+            A[np.ix_(idx, idx)] += Hs
+            b[idx] += gs
+            blocks.append((idx, Hs, gs))
+    aa = float(sum(st.aa.sum() for st in used))
+    K = len(blocks)
+    duration = float(sum(st.duration_s for st in used))
+    full = _solve_scaled(A, b)
+    if not np.all(np.isfinite(full)):
         return Calibration(nan6, np.full((6, 6), np.nan), False, "singular design (no excitation)", K,
                            duration, nan6, nan6)
+    theta = full[:6]
+    dtau = np.zeros(len(used))
+    dtau[free] = full[6:]
     # sensitivities: singular values of X diag|θ| over ‖a_wR‖ (change of the residual, in
     # units of the road signal, per relative change of a combination of coefficients)
     scale = np.abs(theta)
     ref = np.array([scale[0], scale[1], max(scale[1], scale[5]), scale[3], max(scale[1], scale[5]), scale[5]])
     ref = np.where(ref > 0, ref, 1.0)
-    M = A * np.outer(ref, ref) / max(aa, 1e-300)
+    # on θ with the τ corrections profiled out (Schur complement; A_ττ is diagonal)
+    Att = np.diag(A)[6:]
+    Ath = A[:6, 6:] / np.where(Att > 0, Att, np.inf)
+    Ared = A[:6, :6] - Ath @ A[6:, :6]
+    M = Ared * np.outer(ref, ref) / max(aa, 1e-300)
     ev, evec = np.linalg.eigh(0.5 * (M + M.T))
     sens = np.sqrt(np.clip(ev, 0.0, None))
     weakest = evec[:, 0]
-    scores = g - np.einsum("kij,j->ki", H, theta)
+    meat = np.zeros((p, p))
+    for idx, Hs, gs in blocks:
+        sc = np.zeros(p)
+        sc[idx] = gs - Hs @ full[idx]
+        meat += np.outer(sc, sc)
     # small-sample factor K/(K − p) (the sandwich is low with few blocks: RMS z of α over 20
     # roads 1.37 with K/(K − 1))
-    meat = scores.T @ scores * (K / max(K - 6, 1))
-    Ainv = np.linalg.inv(As) / np.outer(d, d)
-    cov = Ainv @ meat @ Ainv.T
-    cov = 0.5 * (cov + cov.T) + np.diag((config.relative_floor * ref) ** 2)
+    meat *= K / max(K - p, 1)
+    d = np.sqrt(np.clip(np.abs(np.diag(A)), 1e-300, None))
+    Ainv = np.linalg.pinv(A / np.outer(d, d)) / np.outer(d, d)
+    cov_full = Ainv @ meat @ Ainv.T
+    cov = 0.5 * (cov_full[:6, :6] + cov_full[:6, :6].T) + np.diag((config.relative_floor * ref) ** 2)
+    sig_tau = np.zeros(len(used))
+    sig_tau[free] = np.sqrt(np.clip(np.diag(cov_full)[6:], 0.0, None))
     rel = np.sqrt(np.diag(cov))[[0, 1, 3, 5]] / np.maximum(np.abs(theta[[0, 1, 3, 5]]), 1e-300)
     if sens[0] < config.min_sensitivity:
         combo = " ".join(f"{w:+.2f} {n}" for w, n in zip(weakest, COEFFICIENTS) if abs(w) >= 0.1)
@@ -463,7 +550,8 @@ def combine(stretches: Sequence[Stretch], config: CalibrationConfig = Calibratio
                       f"{100 * config.max_relative_sigma:g} %"), False
     else:
         reason, ok = "", True
-    return Calibration(theta, cov, ok, reason, K, duration, sens, weakest)
+    return Calibration(theta, cov, ok, reason, K, duration, sens, weakest,
+                       tuple(float(x) for x in dtau), tuple(float(x) for x in sig_tau))
 
 
 def calibrate(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float,
