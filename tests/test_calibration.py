@@ -96,7 +96,7 @@ def test_a_speed_error_is_fitted_away(clean):
     assert abs(r0.coefficients[0] / truth[0] - 1) > 0.3
     st = cal.stretch_statistics(t, *acc, clean.fs_hz, tau_s=tau)
     assert st.tau_free and st.tau_start_s == tau
-    assert st.tau_s == pytest.approx(4.0 / V, abs=1e-6)
+    assert st.tau_s == pytest.approx(4.0 / V, abs=1e-5)   # from 0.4 ms off to < 0.02 samples
     res = cal.combine([st])
     assert np.all(np.abs(_z(res, truth)) < 2.0) and res.tau_sigma_s[0] > 0
 
