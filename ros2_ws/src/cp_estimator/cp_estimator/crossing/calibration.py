@@ -246,15 +246,22 @@ def white_noise_psd(x, fs_hz: float, band_hz: tuple) -> float:
     return float(np.median(p[sel]))
 
 
+def _noise_grid(fs_hz: float, deriv: DerivativeConfig):
+    """(f, G, D1) on 0 … fs/2: the zero-phase Butterworth's amplitude gain and np.gradient's
+    first-derivative gain sin(ω dt)/dt (its second derivative is −D1²)."""
+    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
+    dt = 1.0 / fs_hz
+    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
+    return f, G, np.sin(2 * np.pi * f * dt) / dt
+
+
 def filtered_noise_covariance(psd: float, fs_hz: float, deriv: DerivativeConfig, lag_s: float = 0.0) -> np.ndarray:
     """E[n_p(t) n_q(t + lag)] for p, q ∈ (0: filtered value, 1: filtered second derivative) of
     white noise of one-sided PSD ``psd`` after ``band_limited_derivatives`` (zero-phase
     Butterworth of amplitude gain G = 1/(1 + (f/fc)^(2 order)), np.gradient twice:
     −(sin(ω dt)/dt)²):  ∫₀^{fs/2} psd G² D_p D_q cos(2π f lag) df."""
-    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
-    dt = 1.0 / fs_hz
-    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
-    d2 = -(np.sin(2 * np.pi * f * dt) / dt) ** 2
+    f, G, d1 = _noise_grid(fs_hz, deriv)
+    d2 = -d1 * d1
     w = psd * G * G * np.cos(2 * np.pi * f * lag_s)
     D = (np.ones_like(f), d2)
     out = np.empty((2, 2))
@@ -301,10 +308,15 @@ def _design(t, sig, tau, te, keep):
 
     X = np.column_stack([-late(wF[2]), -late(yF[2]), -late(yR[2]), wR[2][keep], yF[2][keep], yR[2][keep]])
     y = late(wF[0]) - wR[0][keep]
-    # offsets and slopes differ per channel (gravity, bias, detrend): project out [1, t]
+    return _without_line(te, X), _without_line(te, y)
+
+
+def _without_line(te, a):
+    """a with its least-squares [1, t] part removed (offsets and slopes differ per channel:
+    gravity, bias, detrend)."""
     N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
     Q, _ = np.linalg.qr(N)
-    return X - Q @ (Q.T @ X), y - Q @ (Q.T @ y)
+    return a - Q @ (Q.T @ a)
 
 
 def _solve_scaled(A, b):
@@ -325,15 +337,9 @@ def _tau_column(t, sig, tau, te, X, y, S, s, psd, fs_hz, deriv):
         return None, 0.0
     wF, yF, wR, yR = sig
     cF = wF[0] + th[0] * wF[2] + th[1] * yF[2] + th[2] * yR[2]
-    col = delay(t, np.gradient(cF, 1.0 / fs_hz, edge_order=2), tau, te)
-    N = np.column_stack([np.ones_like(te), (te - te.mean()) / max(te[-1] - te[0], 1e-9)])
-    Q, _ = np.linalg.qr(N)
-    col = col - Q @ (Q.T @ col)
+    col = _without_line(te, delay(t, np.gradient(cF, 1.0 / fs_hz, edge_order=2), tau, te))
     # noise: ∫ G² |D1|² (psd_wF |1 + α D2|² + (psd_yF β_FF² + psd_yR β_FR²) D2²) df
-    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
-    dt = 1.0 / fs_hz
-    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
-    d1 = np.sin(2 * np.pi * f * dt) / dt
+    f, G, d1 = _noise_grid(fs_hz, deriv)
     d2 = -d1 * d1
     w = G * G * d1 * d1 * (psd[0] * (1 + th[0] * d2) ** 2 + (psd[1] * th[1] ** 2 + psd[3] * th[2] ** 2) * d2 * d2)
     return col, float(np.trapezoid(w, f))

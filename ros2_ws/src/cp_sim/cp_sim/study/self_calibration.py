@@ -137,7 +137,7 @@ def road_needed(speeds=(5.0, 10.0, 20.0), roads=(50.0, 100.0, 200.0, 400.0), noi
 def tau_sensitivity(speeds=(2.0, 10.0), rel=(1e-4, 1e-3)) -> None:
     """What a τ off by rel·τ does to α (noise-free, 200 m at 10 m/s, 100 m at 2 m/s): held
     (fit_tau False: the speed must be that good) and with the τ correction fitted."""
-    print("\n| v m/s | δτ/τ | δτ ms | α/α_true, τ held | α/α_true, τ fitted | fitted δτ ± σ ms |")
+    print("\n| v m/s | δτ/τ | δτ ms | α/α_true, τ held | α/α_true, τ fitted | fitted τ − true, ms (σ) |")
     print("|---|---|---|---|---|---|")
     th = true_coefficients(BASE)
     held = cal.CalibrationConfig(fit_tau=False)
@@ -148,10 +148,11 @@ def tau_sensitivity(speeds=(2.0, 10.0), rel=(1e-4, 1e-3)) -> None:
             tau = c.wheelbase_m / v * (1 + e)
             args = (c.t_s[m], *measured(c, m), c.fs_hz)
             r0 = cal.combine([cal.stretch_statistics(*args, tau_s=tau, config=held)], held)
-            r1 = cal.combine([cal.stretch_statistics(*args, tau_s=tau)])
+            st = cal.stretch_statistics(*args, tau_s=tau)
+            r1 = cal.combine([st])
             print(f"| {v:g} | {e:g} | {1e3 * tau * e / (1 + e):.3f} | {r0.coefficients[0] / th[0]:.3f} | "
-                  f"{r1.coefficients[0] / th[0]:.3f} | {1e3 * r1.tau_corrections_s[0]:+.3f} ± "
-                  f"{1e3 * r1.tau_sigma_s[0]:.3f} |")
+                  f"{r1.coefficients[0] / th[0]:.3f} | {1e3 * (st.tau_s - c.wheelbase_m / v):+.4f} "
+                  f"({1e3 * r1.tau_sigma_s[0]:.4f}) |")
 
 
 def coverage(cases=((10.0, 200.0, "speed"), (10.0, 200.0, "xcorr"), (5.0, 200.0, "speed"),
