@@ -12,6 +12,7 @@ import pytest
 
 from cp_estimator.crossing import calibration as cal
 from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
+from cp_estimator.signal import noise_floor
 from cp_sim.model.vbi import Scenario, simulate
 from cp_sim.model.vehicle import HalfCar
 from cp_sim.study import self_calibration as study
@@ -176,13 +177,13 @@ def test_noise_covariance_matches_filtered_white_noise():
     x = rng.normal(0.0, sd, n)
     a, _, s = band_limited_derivatives(x, fs, deriv)
     psd = sd * sd / (0.5 * fs)
-    assert cal.white_noise_psd(x, fs, (100.0, 900.0)) == pytest.approx(psd, rel=0.05)
-    r = cal.filtered_noise_covariance(psd, fs, deriv)
+    assert noise_floor.white_noise_psd(x, fs, (100.0, 900.0)) == pytest.approx(psd, rel=0.05)
+    r = noise_floor.filtered_noise_covariance(psd, fs, deriv)
     k = slice(5000, n - 5000)
     assert np.var(s[k]) == pytest.approx(r[1, 1], rel=0.03)
     assert np.mean(a[k] * s[k]) == pytest.approx(r[0, 1], rel=0.05)
     lag = 40
-    rl = cal.filtered_noise_covariance(psd, fs, deriv, lag / fs)
+    rl = noise_floor.filtered_noise_covariance(psd, fs, deriv, lag / fs)
     assert np.mean(s[k][lag:] * s[k][:-lag]) == pytest.approx(rl[1, 1], rel=0.1, abs=0.02 * r[1, 1])
 
 

@@ -72,6 +72,7 @@ import numpy as np
 
 from cp_estimator.crossing.two_axle import TwoAxleConfig, delay, estimate_delay
 from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
+from cp_estimator.signal.noise_floor import filtered_noise_covariance, noise_grid, white_noise_psd
 
 COEFFICIENTS = ("alpha_F", "beta_FF", "beta_FR", "alpha_R", "beta_RF", "beta_RR")
 CHANNELS = ("axle_front", "body_front", "axle_rear", "body_rear")
@@ -232,45 +233,6 @@ def _noise_band(fs_hz: float, config: CalibrationConfig) -> tuple:
     return (max(5.0 * config.cutoff_hz, 100.0), 0.45 * fs_hz)
 
 
-def white_noise_psd(x, fs_hz: float, band_hz: tuple) -> float:
-    """One-sided PSD level ((m/s²)²/Hz) of x in band_hz: the median of a Welch estimate there
-    (the median ignores a few lines of vibration; the vehicle's response is far below)."""
-    from scipy import signal
-
-    x = np.asarray(x, dtype=float)
-    lo, hi = band_hz
-    if hi >= 0.5 * fs_hz or x.size < 256:
-        raise ValueError(f"noise band {band_hz!r} Hz: needs fs > {2 * hi:g} Hz and >= 256 samples")
-    f, p = signal.welch(x - x.mean(), fs_hz, nperseg=min(1024, x.size))
-    sel = (f >= lo) & (f <= hi)
-    return float(np.median(p[sel]))
-
-
-def _noise_grid(fs_hz: float, deriv: DerivativeConfig):
-    """(f, G, D1) on 0 … fs/2: the zero-phase Butterworth's amplitude gain and np.gradient's
-    first-derivative gain sin(ω dt)/dt (its second derivative is −D1²)."""
-    f = np.linspace(0.0, 0.5 * fs_hz, 20001)
-    dt = 1.0 / fs_hz
-    G = 1.0 / (1.0 + (f / deriv.cutoff_hz) ** (2 * deriv.filter_order))
-    return f, G, np.sin(2 * np.pi * f * dt) / dt
-
-
-def filtered_noise_covariance(psd: float, fs_hz: float, deriv: DerivativeConfig, lag_s: float = 0.0) -> np.ndarray:
-    """E[n_p(t) n_q(t + lag)] for p, q ∈ (0: filtered value, 1: filtered second derivative) of
-    white noise of one-sided PSD ``psd`` after ``band_limited_derivatives`` (zero-phase
-    Butterworth of amplitude gain G = 1/(1 + (f/fc)^(2 order)), np.gradient twice:
-    −(sin(ω dt)/dt)²):  ∫₀^{fs/2} psd G² D_p D_q cos(2π f lag) df."""
-    f, G, d1 = _noise_grid(fs_hz, deriv)
-    d2 = -d1 * d1
-    w = psd * G * G * np.cos(2 * np.pi * f * lag_s)
-    D = (np.ones_like(f), d2)
-    out = np.empty((2, 2))
-    for p in range(2):
-        for q in range(2):
-            out[p, q] = np.trapezoid(w * D[p] * D[q], f)
-    return out
-
-
 def _regressor_noise(psd, tau_s: float, fs_hz: float, deriv: DerivativeConfig):
     """(Σ 6×6, s 6): noise covariance of the columns of X and of X with y (module docstring)."""
     r = [filtered_noise_covariance(p, fs_hz, deriv) for p in psd]
@@ -339,7 +301,7 @@ def _tau_column(t, sig, tau, te, X, y, S, s, psd, fs_hz, deriv):
     cF = wF[0] + th[0] * wF[2] + th[1] * yF[2] + th[2] * yR[2]
     col = _without_line(te, delay(t, np.gradient(cF, 1.0 / fs_hz, edge_order=2), tau, te))
     # noise: ∫ G² |D1|² (psd_wF |1 + α D2|² + (psd_yF β_FF² + psd_yR β_FR²) D2²) df
-    f, G, d1 = _noise_grid(fs_hz, deriv)
+    f, G, d1 = noise_grid(fs_hz, deriv)
     d2 = -d1 * d1
     w = G * G * d1 * d1 * (psd[0] * (1 + th[0] * d2) ** 2 + (psd[1] * th[1] ** 2 + psd[3] * th[2] ** 2) * d2 * d2)
     return col, float(np.trapezoid(w, f))
