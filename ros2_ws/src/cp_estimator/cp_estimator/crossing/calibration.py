@@ -10,7 +10,8 @@ Adding them and differentiating twice (ä = d²a/dt² of a measured acceleration
 Nothing else of the vehicle (suspension, damping) enters: θ is all the CP needs.
 
 The equation. Off the bridge both axles run over one road, the rear τ = wheelbase / v later:
-ü_cp,R(t) = ü_cp,F(t − τ). Written out, LINEAR in θ with a known non-zero right-hand side
+ü_cp,R(t) = ü_cp,F(t − τ). Written out, LINEAR in θ (the right-hand side is non-zero unless
+the rear records are the front ones delayed: see identifiability)
     −α_F ä_wF(t−τ) − β_FF ä_yF(t−τ) − β_FR ä_yR(t−τ) + α_R ä_wR(t) + β_RF ä_yF(t) + β_RR ä_yR(t)
         = a_wF(t − τ) − a_wR(t)                                                  (X θ = y)
 All signals get ONE zero-phase low-pass (``cutoff_hz``, 15 Hz) before differentiating: a common
@@ -27,15 +28,15 @@ rear accelerations carry a front-road component which only the true θ cancels. 
 relative singular values of the design (columns scaled by |θ|, over the norm of the rear
 axle acceleration; not of y, which vanishes with the null direction) are reported
 (``sensitivities``): a combination whose 100 % change moves the residual by less than
-``min_sensitivity`` of the rear axle acceleration is NOT identified, and the result says so and which.
-Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 0 (common α,
-common β: not identified); 0.9 → 0.005; 0.8 → 0.010 at 10 m/s, 0.003 at 2 m/s. The weak direction
-also makes θ sensitive to τ: δτ/τ = 1e-4 moves α by 6 % at 10 m/s, 32 % at 2 m/s, so a
-speedometer's τ is not good enough and τ from the data ('xcorr+residual') is the practical one.
+``min_sensitivity`` of the rear axle acceleration is NOT identified, and the result says
+so and which. Measured on cp_sim (docs/self_calibration.md): dynamic index 1 → weakest 0
+(common α, common β: not identified); 0.9 → 0.005; 0.8 → 0.010 at 10 m/s, 0.003 at 2 m/s.
+The weak direction also makes θ sensitive to τ: a τ held 1e-4 off moves α by 1 % at
+10 m/s and 32 % at 2 m/s, 1e-3 off by −49 % / +260 %: τ is therefore fitted (below).
 
 Noise. The snap ä of a noisy acceleration is a noisy regressor: plain least squares is
-biased towards zero along weak directions (×0.74 on α at 10 m/s with 2 % noise, ×4 at
-2 m/s: the weak direction amplifies it). So the errors-in-variables are corrected
+biased along weak directions (2 % noise, 15 Hz band: β_FF −0.8 % at 5 m/s, 4× its scatter;
+with a 25 Hz band α ×0.74 at 10 m/s and ×4 at 2 m/s). So the errors-in-variables are corrected
 (Fuller's corrected least squares): θ = (XᵀX − n Σ)⁻¹ (Xᵀy − n s), where Σ, s are the
 noise (co)variances of the regressors and of y, propagated exactly through the same
 filter and differentiator from each channel's white-noise PSD level (``noise_psd``:
@@ -45,7 +46,8 @@ sheet). Shared channels: a_wF in y and ä_wF, a_wR in y and ä_wR (same instant)
 
 Uncertainty. The rows are not independent (the response rings for ~1/(ζω)), so the
 covariance is the cluster-robust sandwich over ``block_s`` blocks, A⁻¹(Σ_b s_b s_bᵀ)A⁻¹
-K/(K−6), s_b = g_b − H_b θ the block's score, plus a relative floor
+K/(K−p) (p = 6 + the τ corrections; K/(K−1) left σ(α) 30 % low), s_b = g_b − H_b θ the
+block's score, plus a relative floor
 (``relative_floor``: the derivative scheme's (2πf/fs)² and the solver's own error,
 0.04 % measured). Per block only H_b, g_b are kept, so stretches of one drive (the
 approach and run-out of each crossing, any road) combine by concatenating their blocks
@@ -55,8 +57,10 @@ approach and run-out of each crossing, any road) combine by concatenating their 
 product's two-axle delay estimator on the two axle accelerations (``two_axle.estimate_delay``:
 cross-correlation peak, parabolic and golden-section refinement), then a bounded (Brent)
 search of the identity's own residual within ±6 samples ('xcorr+residual'; the axle-to-axle
-delay alone is biased where the two axles respond differently). The τ uncertainty is not
-in the covariance.
+delay alone is biased where the two axles respond differently). From that start τ is fitted
+with θ (``fit_tau``): with τ + δτ the residual gains ċ_F(t − τ) δτ (the front CP's jerk at
+the stretch's own θ), a Gauss-Newton column, iterated within ±6 samples and then kept in
+the fit, so σ(θ) carries τ's uncertainty (a 1e-3 speed error is removed entirely).
 
 Physical parameters (``physical_parameters``): with the axle masses known, kT_j = Mw_j/α_j
 and Mb[j, k] = kT_j β_jk; then M = Σ Mb (the four entries), b = l (Mb_FF + Mb_FR)/M,
