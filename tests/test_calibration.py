@@ -3,7 +3,7 @@ the simulator's own truth (cp_sim.study.self_calibration; docs/self_calibration.
 
 Measured here (HalfCar dynamic index 0.8, 10 m/s, 200 m of class-A road after the start
 transient): noise-free every coefficient within 0.04 % (the derivative scheme's (2πf/fs)²),
-z ≤ 0.4 with the 0.1 % floor; 2 % noise: α ± 3.3 %, β_jj ± 0.23 %, all |z| ≤ 0.4;
+z ≤ 0.4 with the 0.1 % floor; 2 % noise: α ± 4.1 %, β_jj ± 0.28 %, all |z| ≤ 0.4;
 payload ±50 % re-estimated per drive; dynamic index 1 (alike, uncoupled ends): refused as
 not identifiable.
 """
