@@ -15,6 +15,11 @@ samples shorter each call, as live crossings are (per-length caches miss).
 it calls them (medians over the same repeats, so they add up to about the
 whole): where the time of one crossing goes.
 
+"alternatives_ms" times the analysis's own code against the library call it
+stands for: the four offset removals of a crossing (``remove_offset``, a closed
+form) against ``scipy.signal.detrend``, and the three spectra from every D-th
+sample (``spectrum.decimation_step``) against the same from every sample.
+
 Timings on a shared machine are noisy: compare medians taken in the same run
 (bench/bench_startup.py --ref REV runs this against another revision).
 """
@@ -93,6 +98,31 @@ def stage_times(t, body, axle, repeats=REPEATS):
     }
 
 
+def alternative_times(t, body, axle, repeats=REPEATS):
+    """Median ms of the analysis's own code and of the library call it stands for."""
+    from scipy import signal
+
+    from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
+    from cp_estimator.signal.derivatives import remove_offset
+    from cp_estimator.signal.spectrum import identify_frequency
+
+    fs = 1.0 / float(np.median(np.diff(t)))
+    cfg = PipelineConfig()
+    est = process_crossing(t, body, axle, 1.0, cfg)
+    signals = (est.cp_acc_mps2, est.axle_acc_mps2, est.body_acc_mps2)
+    limit = cfg.derivative.band_limit()
+    # the pipeline removes the offset of each channel once per derivative band
+    return {
+        "remove_offset_x4": _median_ms(lambda: [remove_offset(x) for x in (axle, body, axle, body)], repeats),
+        "scipy_signal_detrend_x4": _median_ms(
+            lambda: [signal.detrend(x, type="linear") for x in (axle, body, axle, body)], repeats),
+        "spectra_x3": _median_ms(lambda: [identify_frequency(x, fs, cfg.spectrum, limit) for x in signals],
+                                 repeats),
+        "spectra_x3_every_sample": _median_ms(lambda: [identify_frequency(x, fs, cfg.spectrum) for x in signals],
+                                              repeats),
+    }
+
+
 def run(repeats=REPEATS):
     from cp_estimator.crossing.pipeline import PipelineConfig, process_crossing
 
@@ -116,7 +146,7 @@ def run(repeats=REPEATS):
             "valid": bool(r.valid),
         }
     # Live crossings differ in length by a few samples, so per-length caches
-    # (FFT plans, chirp-z plan) miss: the same crossing cut 3 samples shorter each call.
+    # (FFT plans, the window) miss: the same crossing cut 3 samples shorter each call.
     times = []
     for i in range(repeats):
         k = t.size - 3 * (i + 1)
@@ -126,7 +156,7 @@ def run(repeats=REPEATS):
     out["default_new_length_each_call"] = {"median_s": round(float(np.median(times)), 4),
                                            "max_s": round(float(np.max(times)), 4)}
     # A fleet's crossings differ in speed, so in length by more than that: a crossing of a
-    # length not seen before (FFT lengths, the chirp-z plan, the window are new) against the
+    # length not seen before (FFT lengths, the window are new) against the
     # same crossing again (its caches hit), for lengths 0.95 ... 0.6 of this one
     first, again = [], []       # ms
     for frac in (0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6):
@@ -140,6 +170,7 @@ def run(repeats=REPEATS):
         "again_median_s": round(float(np.median(again)) * 1e-3, 4),
         "extra_ms_per_new_length": [round(a - b, 2) for a, b in zip(first, again)]}
     out["stages_ms"] = stage_times(t, body, axle, repeats)
+    out["alternatives_ms"] = alternative_times(t, body, axle, repeats)
     return out
 
 

@@ -92,66 +92,29 @@ def test_cutoff_above_nyquist_raises():
         band_limited_derivatives(np.zeros(100), 50.0)
 
 
-# --- the numpy implementation equals the scipy reference it replaced --------
-# (scipy stays a test dependency; the product no longer imports it on this path)
+# --- the scheme: the forward-backward Butterworth, then central differences -------------
 
-def _scipy_reference(x, fs, config):
-    """The previous implementation: scipy detrend + polyfit end padding + sosfiltfilt."""
-    from scipy import signal
-
-    from cp_estimator.signal.derivatives import _pad
-
-    x0 = signal.detrend(x, type=config.detrend)
-    sos = signal.butter(config.filter_order, config.cutoff_hz, btype="low", fs=fs, output="sos")
-    n_fit = int(round(config.end_fit_s * fs))
-    n_pad = int(round(config.pad_cycles * fs / config.cutoff_hz))
-    n_pad = min(n_pad, x0.size - 1)
-    k_fit, k_res, k_ext = np.arange(n_fit, dtype=float), np.arange(n_pad + 1.0), np.arange(-n_pad, 0.0)
-    P = np.polynomial.polynomial
-    ends = []
-    for seg in (x0, x0[::-1]):
-        c = P.polyfit(k_fit, seg[:n_fit], config.end_fit_degree)
-        res = seg[: n_pad + 1] - P.polyval(k_res, c)
-        ends.append(2.0 * res[0] - res[n_pad:0:-1] + P.polyval(k_ext, c))
-    xp = np.concatenate([ends[0], x0, ends[1][::-1]])
-    assert np.allclose(xp, _pad(x0, fs, config), rtol=0, atol=1e-12 * np.abs(xp).max())
-    xf = signal.sosfiltfilt(sos, xp, padtype=None)
-    d1 = np.gradient(xf, 1 / fs, edge_order=2)
-    d2 = np.gradient(d1, 1 / fs, edge_order=2)
-    return xf[n_pad : n_pad + x.size], d1[n_pad : n_pad + x.size], d2[n_pad : n_pad + x.size]
-
-
-# measured max |new − scipy| / max |scipy| for d²: 1.0e-12 at 30 Hz, 1.6e-13 at
-# 300 Hz, 1.5e-10 at 5 Hz (a 25 000-sample impulse response; both implementations
-# lose digits as the poles approach z = 1, and 1/dt² amplifies it in d²)
-@pytest.mark.parametrize("cutoff_hz, order, n, rtol", [(30.0, 4, 20000, 1e-11), (300.0, 4, 20000, 1e-11),
-                                                        (30.0, 2, 20000, 1e-11), (30.0, 8, 20000, 1e-11),
-                                                        (30.0, 4, 3000, 1e-11), (5.0, 4, 20000, 1e-9)])
-def test_butter_path_equals_scipy_sosfiltfilt_to_round_off(cutoff_hz, order, n, rtol):
-    rng = np.random.default_rng(7)
-    x = _truth(T[:n])[0] + 9.81 + 0.02 * rng.standard_normal(n)
-    cfg = DerivativeConfig(cutoff_hz=cutoff_hz, filter_order=order)
-    for got, ref in zip(band_limited_derivatives(x, FS, cfg), _scipy_reference(x, FS, cfg)):
-        assert np.max(np.abs(got - ref)) < rtol * np.max(np.abs(ref))
-
-
-@pytest.mark.parametrize("n", [5, 40, 700, 6000, 30400])
-def test_zero_phase_filter_equals_sosfiltfilt_both_code_paths(n):
-    # n < 4·len(h): two passes; longer: one FFT pair + end correction
-    from scipy import signal
-
-    from cp_estimator.signal.derivatives import _butter_impulse, _zero_phase
-
-    rng = np.random.default_rng(n)
-    x = np.cumsum(rng.standard_normal(n)) * 0.01 + rng.standard_normal(n) + 5.0
-    for order, fc in ((4, 30.0), (4, 300.0), (1, 30.0), (12, 30.0), (4, 800.0)):
-        ref = signal.sosfiltfilt(signal.butter(order, fc, fs=FS, output="sos"), x, padtype=None)
-        assert np.max(np.abs(_zero_phase(x, order, fc, FS) - ref)) < 1e-12 * np.max(np.abs(ref))
-        h = _butter_impulse(order, fc, FS)[0]
-        imp = np.zeros(h.size)
-        imp[0] = 1.0
-        h_ref = signal.sosfilt(signal.butter(order, fc, fs=FS, output="sos"), imp)
-        assert np.max(np.abs(h - h_ref)) < 1e-12 * np.max(np.abs(h_ref))
+@pytest.mark.parametrize("cutoff_hz, order", [(30.0, 4), (300.0, 4), (30.0, 2), (30.0, 8), (5.0, 4)])
+@pytest.mark.parametrize("ratio", [0.2, 1.0, 2.0])
+def test_a_sine_comes_out_scaled_by_the_zero_phase_gain_and_differentiated(cutoff_hz, order, ratio):
+    """Away from the ends, a sine at f = ratio x cutoff comes out of the band limit scaled by
+    the digital Butterworth's squared gain 1 / (1 + (tan(pi f/fs) / tan(pi fc/fs))^(2n))
+    (0.5 at the cut-off) with no phase shift, and its derivatives are np.gradient's central
+    differences of it (a factor sin(w dt) / (w dt) each). Measured: within 3e-11."""
+    t = T[:20000]
+    cfg = DerivativeConfig(cutoff_hz=cutoff_hz, filter_order=order, detrend="none")
+    f = ratio * cutoff_hz
+    w, dt = 2 * np.pi * f, 1 / FS
+    x = np.sin(w * t + 0.3)
+    gain = 1 / (1 + (np.tan(np.pi * f / FS) / np.tan(np.pi * cutoff_hz / FS)) ** (2 * order))
+    c = np.sin(w * dt) / (w * dt)
+    xf, d1, d2 = band_limited_derivatives(x, FS, cfg)
+    trim = int(FS * max(1.0, 15.0 / cutoff_hz))       # 1 s, or 15 periods of the cut-off
+    inner = slice(trim, -trim)
+    assert np.max(np.abs(xf - gain * x)[inner]) < 1e-9
+    assert np.max(np.abs(d1 - gain * c * w * np.cos(w * t + 0.3))[inner]) < 1e-9 * w
+    assert np.max(np.abs(d2 + gain * c * c * w * w * x)[inner]) < 1e-9 * w * w
+    assert np.max(np.abs(low_pass(x, FS, cfg) - gain * x)[inner]) < 1e-9
 
 
 def test_remove_offset_equals_scipy_detrend():
@@ -164,38 +127,3 @@ def test_remove_offset_equals_scipy_detrend():
             assert np.allclose(remove_offset(x, mode), signal.detrend(x, type=mode), rtol=0, atol=1e-12)
     x2 = rng.standard_normal((3, 500)) + 1.0  # along the last axis, like scipy
     assert np.allclose(remove_offset(x2), signal.detrend(x2, type="linear"), rtol=0, atol=1e-12)
-
-
-def test_default_analysis_does_not_import_scipy():
-    # a fresh replay pays ~0.5 s for scipy.signal: the default pipeline must not need it
-    import subprocess
-    import sys
-
-    code = (
-        "import sys, numpy as np\n"
-        "from cp_estimator.crossing.pipeline import process_crossing\n"
-        "t = np.arange(6000) / 2000.0\n"
-        "x = 9.81 + np.sin(2 * np.pi * 5.66 * t) + 0.01 * np.sin(2 * np.pi * 300 * t)\n"
-        "r = process_crossing(t, 0.5 * x, x, 2.0)\n"
-        "assert r.valid, r.reason\n"
-        "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]", out.stdout
-
-
-def test_end_fit_matrices_are_numpy_polynomials_to_the_bit():
-    """The end padding's Vandermonde matrices come from np.vander (no numpy.polynomial import);
-    they must be polyvander's exactly, and the fit matrix must solve polyfit's problem."""
-    from cp_estimator.signal.derivatives import _end_fit_matrices
-    n_fit, n_pad, degree = 400, 1333, 3
-    fit, v_res, v_ext = _end_fit_matrices(n_fit, n_pad, degree)
-    pv = np.polynomial.polynomial.polyvander
-    assert np.array_equal(v_res, pv(np.arange(n_pad + 1, dtype=float), degree))
-    assert np.array_equal(v_ext, pv(np.arange(-n_pad, 0, dtype=float), degree))
-    y = np.random.default_rng(0).standard_normal(n_fit)
-    k = np.arange(n_fit, dtype=float)
-    want = np.polynomial.polynomial.polyfit(k, y, degree)
-    # the fitted curves, not the coefficients (k**3 reaches 6e7: the coefficients are
-    # ill-conditioned, the fit is not); measured 3e-11 apart on unit-variance data
-    assert np.abs(pv(k, degree) @ (fit @ y) - pv(k, degree) @ want).max() <= 1e-9

@@ -68,42 +68,11 @@ def test_bad_config(kw):
         SpectrumConfig(**kw)
 
 
-# --- the scipy-free fast paths equal the scipy reference to round-off -------
-
-def test_next_fast_len_matches_scipy():
-    from scipy import fft as sp_fft
-
-    from cp_estimator.signal.spectrum import next_fast_len_real
-
-    targets = list(range(1, 2000)) + [8 * 30000, 8 * 30001, 8 * 29999, 1234567, 10**7 + 1]
-    for n in targets:
-        assert next_fast_len_real(n) == sp_fft.next_fast_len(n, real=True), n
-
-
-def test_local_maxima_match_scipy_find_peaks_with_plateaus():
-    from scipy import signal
-
-    from cp_estimator.signal.spectrum import _local_maxima
-
-    rng = np.random.default_rng(3)
-    for n in (1, 2, 3, 4, 17, 1000):
-        x = rng.standard_normal(n)
-        for y in (x, np.round(2 * x) / 2):  # rounding makes flat-topped peaks
-            assert np.array_equal(_local_maxima(y), signal.find_peaks(y)[0])
-
-
-def test_hann_window_matches_scipy():
-    from scipy import signal
-
-    from cp_estimator.signal.spectrum import _window
-
-    for n in (1, 2, 8, 30000):
-        assert np.allclose(_window("hann", n), signal.get_window("hann", n, fftbins=False), rtol=0, atol=1e-15)
-
+# --- the lines are those of the padded rfft, on its grid -------------------------------
 
 @pytest.mark.parametrize("n", [3000, 15000, 30000, 31234])
 def test_band_limited_spectrum_equals_padded_rfft(n):
-    # the chirp-z band equals the first lines of the 8x padded rfft, on the same grid
+    # the band's lines are the first lines of the 8x padded rfft, on the same grid
     from scipy import fft as sp_fft
     from scipy import signal
 

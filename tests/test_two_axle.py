@@ -77,6 +77,22 @@ def test_config_validation():
         two_axle_residual(np.arange(10.0), np.zeros(10), np.zeros(10), 0.0, 4.0, FS)
 
 
+def test_delay_is_the_signal_earlier_and_nan_outside_the_record():
+    """delay(t, y, τ, t_eval) = y(t_eval − τ) by the spline (a 30 Hz-limited CP sampled at 2 kHz
+    is smooth on the grid), NaN where t_eval − τ falls outside the record: estimate_delay and
+    the residual drop those samples rather than extrapolate."""
+    from cp_estimator.crossing.two_axle import delay
+    t = np.arange(0, 3.0, 1 / FS)
+    y = np.sin(2 * np.pi * 5.66 * t) + 0.3 * np.cos(2 * np.pi * 17.0 * t)
+    tau = 0.123456
+    te = np.array([-0.01, 0.0, 0.05, tau + 1e-9, 1.5, 2.9, t[-1] + tau - 1e-9, t[-1] + tau + 0.001])
+    got = delay(t, y, tau, te)
+    inside = (te - tau >= t[0]) & (te - tau <= t[-1])
+    assert np.array_equal(np.isnan(got), ~inside)
+    want = np.sin(2 * np.pi * 5.66 * (te - tau)) + 0.3 * np.cos(2 * np.pi * 17.0 * (te - tau))
+    assert np.max(np.abs(got - want)[inside]) < 1e-6
+
+
 def test_simulator_truth_road_share_reduced():
     """HalfCar on the class-A road: the residual of the TRUE CPs minus the residual of the
     TRUE bridge accelerations under the tyres (= what is left of the road) is ≥ 30× smaller

@@ -42,10 +42,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from cp_estimator.signal.filters import zero_phase_butter
-from cp_estimator.signal.cubic_spline import CubicSpline
-from cp_estimator.signal.derivatives import DerivativeConfig, low_pass
+from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.signal.spectrum import FrequencyEstimate, Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
 
 

@@ -48,13 +48,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
+from scipy.interpolate import CubicSpline
 
 from cp_estimator.signal.filters import zero_phase_butter
-from cp_estimator.signal.cubic_spline import CubicSpline
-
-# scipy.signal (~1.5 s to import with scipy 1.17) is imported where a fit first filters, so
-# that a replay or node that never fits a mode does not pay for it at start-up; the spline is
-# cubic_spline's (numpy only, instead of scipy.interpolate's ~0.7 s)
 
 GRAVITY_MPS2 = 9.80665
 
@@ -119,7 +116,6 @@ def _sdof_coefficients(fs: float, f_hz: float, zeta: float) -> tuple[np.ndarray,
 
 
 def _sdof(p: np.ndarray, fs: float, f_hz: float, zeta: float) -> np.ndarray:
-    from scipy import signal
     b, a = _sdof_coefficients(fs, f_hz, zeta)
     return signal.lfilter(b, a, p)
 

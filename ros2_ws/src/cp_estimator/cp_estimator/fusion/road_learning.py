@@ -42,8 +42,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
-from cp_estimator.signal.cubic_spline import CubicSpline
 from cp_estimator.signal.derivatives import DerivativeConfig, low_pass
 
 

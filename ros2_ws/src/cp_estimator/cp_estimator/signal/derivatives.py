@@ -51,38 +51,36 @@ full-record NRMSE 1.8 % → 0.37 % clean, 2.2 % → 1.3 % with 2 % noise.
 Fit windows of 10–120 samples and degrees 2–4 were tried; cubic over 40–60
 samples (at 2 kHz) was best; pad_cycles 1–6 made no difference.
 
-Default: zero-phase Butterworth (``sosfiltfilt``, order 4, end-fit + odd
-reflection pad; computed here without scipy, equal to it to ~1e-13, see
-``_zero_phase``) then ``np.gradient`` twice, cut-off 30 Hz (the measured
-optimum). Butterworth was kept over the equally accurate spectral scheme
-because it needs no FFT-length bookkeeping. 30 Hz keeps the paper's plotted band 0–20 Hz (gain 0.96 at 20 Hz, 0.9997 at the 11.35 Hz
-axle hop) and cuts the noise before 40 Hz (gain 0.09 at 40 Hz, 0.004 at
-60 Hz), as DESIGN.md asks. The in-band (1–20 Hz) spectrum used for peak
-search hardly depends on the cut-off once it is above the band.
+Default: zero-phase Butterworth (``scipy.signal.sosfiltfilt`` of ``butter(order,
+cutoff_hz, output='sos')``, over the end-fit + odd-reflection padded record) then
+``np.gradient`` twice, cut-off 30 Hz (the measured optimum). Butterworth was kept
+over the equally accurate spectral scheme because it needs no FFT-length
+bookkeeping. 30 Hz keeps the paper's plotted band 0–20 Hz (gain 0.96 at 20 Hz,
+0.9997 at the 11.35 Hz axle hop) and cuts the noise before 40 Hz (gain 0.09 at
+40 Hz, 0.004 at 60 Hz), as DESIGN.md asks. The in-band (1–20 Hz) spectrum used
+for peak search hardly depends on the cut-off once it is above the band.
 
 Offsets: REP-145 accelerometers report specific force, i.e. +g on z at rest,
 plus sensor bias. Before filtering, a least-squares straight line is removed
 (``detrend='linear'``): it takes out g, a constant bias and a slow bias drift.
 Removing the mean only (``'constant'``) is available. Over one crossing the
 true mean acceleration is Δv/T ≈ 0, so nothing physical in 1–20 Hz is lost.
+``remove_offset`` computes that line in closed form rather than by
+``scipy.signal.detrend``'s least-squares solve because ``bench/bench_pipeline.py``
+(``alternatives_ms``) measures 0.2–0.3 against 2–3 ms of CPU (11–12 ms wall on a
+loaded host) for the four removals of its 15 s crossing: a third more on the
+~7 ms analysis inside the ≤ 30 ms exit → report latency.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy import fft, signal
 
-from cp_estimator.signal.spectrum import BandLimit, next_fast_len_real
-
-# No scipy on the default path ('butter', any detrend): ``import scipy.signal``
-# is ~0.5 s of a fresh process (it pulls scipy.stats, interpolate, optimize),
-# more than a whole replay of the demo bag should take. The Butterworth is
-# designed in closed form and applied as its impulse response (cut where what
-# is left is < 1e-17 of it) by FFT convolution with the initial conditions of
-# ``scipy.signal.sosfiltfilt(..., padtype=None)``; tests/test_derivatives.py
-# checks it against scipy to round-off. 'savgol' imports scipy.signal when used.
+from cp_estimator.signal.filters import zero_phase_butter
+from cp_estimator.signal.spectrum import BandLimit
 
 METHODS = ("butter", "spectral", "savgol")
 DETRENDS = ("linear", "constant", "none")
@@ -200,28 +198,16 @@ def _extend(x: np.ndarray, n_pad: int, n_fit: int, degree: int) -> np.ndarray:
         return x
     if n_fit <= degree + 1 or n_fit > x.size:
         return _odd_pad(x, n_pad)
-    fit, v_res, v_ext = _end_fit_matrices(n_fit, n_pad, degree)
+    P = np.polynomial.polynomial
+    k_fit = np.arange(n_fit, dtype=float)
+    k_res = np.arange(n_pad + 1, dtype=float)
+    k_ext = np.arange(-n_pad, 0, dtype=float)
     ends = []
     for seg in (x, x[::-1]):
-        c = fit @ seg[:n_fit]
-        res = seg[: n_pad + 1] - v_res @ c
-        ends.append(2.0 * res[0] - res[n_pad:0:-1] + v_ext @ c)
+        c = P.polyfit(k_fit, seg[:n_fit], degree)
+        res = seg[: n_pad + 1] - P.polyval(k_res, c)
+        ends.append(2.0 * res[0] - res[n_pad:0:-1] + P.polyval(k_ext, c))
     return np.concatenate([ends[0], x, ends[1][::-1]])
-
-
-@lru_cache(maxsize=16)
-def _end_fit_matrices(n_fit: int, n_pad: int, degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares polynomial fit on k = 0…n_fit−1 as a matrix (the same fit
-    ``np.polynomial.polynomial.polyfit`` solves, to round-off) and the
-    Vandermonde matrices that evaluate it at the residual and extension points.
-    The same for every crossing, so cached. ``np.vander(..., increasing=True)`` is
-    ``polyvander`` to the bit, without importing numpy.polynomial (~5 ms of a replay)."""
-    def vander(k, deg):
-        return np.vander(k, deg + 1, increasing=True)
-    fit = np.linalg.pinv(vander(np.arange(n_fit, dtype=float), degree))
-    v_res = vander(np.arange(n_pad + 1, dtype=float), degree)
-    v_ext = vander(np.arange(-n_pad, 0, dtype=float), degree)
-    return fit, v_res, v_ext
 
 
 def _pad_samples(fs_hz: float, config: DerivativeConfig) -> int:
@@ -233,119 +219,9 @@ def _pad(x: np.ndarray, fs_hz: float, config: DerivativeConfig) -> np.ndarray:
     return _extend(x, _pad_samples(fs_hz, config), n_fit, int(config.end_fit_degree))
 
 
-# Truncate the impulse response where the rest of its |h| sum is below this
-# fraction of the whole: far below float64 round-off of the filtered signal.
-_IMPULSE_TAIL = 1e-17
-
-
-@lru_cache(maxsize=32)
-def _butter_impulse(order: int, cutoff_hz: float, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Impulse response h of the digital Butterworth low-pass and its tail sums.
-
-    A Butterworth has |H|² = 1/(1 + (f/fc)^(2n)); run forward and backward its
-    gain is |H|², i.e. exactly 0.5 at fc = cutoff_hz. Design as
-    ``scipy.signal.butter(order, cutoff_hz, fs=fs_hz)``: analog poles on a
-    circle of the pre-warped radius 2 fs tan(π fc/fs), bilinear transform, all
-    n zeros at z = −1, unit gain at DC. h is cut where the remaining tail is
-    < _IMPULSE_TAIL of Σ|h| or at the decay bound below, whichever is first
-    (at 30 Hz / 2 kHz, order 4: ~1700 samples; at 300 Hz: ~200).
-    tail[k] = Σ_{j>k} h[j] is what a constant input from −∞ (the steady-state
-    initial condition of sosfiltfilt) adds to output sample k.
-    """
-    warped = 2.0 * fs_hz * math.tan(math.pi * cutoff_hz / fs_hz)
-    k = np.arange(order)
-    s_poles = warped * np.exp(1j * np.pi * (2 * k + order + 1) / (2 * order))
-    z_poles = (2.0 * fs_hz + s_poles) / (2.0 * fs_hz - s_poles)
-    gain = float(np.prod(1.0 - z_poles).real) / 2.0**order  # unit DC gain
-    # Length: n poles of radius ≤ ρ decay at worst like x^(n−1)/(n−1)! e^(−x),
-    # x = k(1 − ρ) (an n-fold pole); take x where that is < 1e-20.
-    decay = -math.log(float(np.abs(z_poles).max()))
-    x = 45.0
-    while (order - 1) * math.log(x) - math.lgamma(order) - x > math.log(1e-20):
-        x += 5.0
-    m_len = int(math.ceil(x / decay)) + 8 * order
-    # Sample H(z) = gain (1 + z⁻¹)^n / Π(1 − p z⁻¹) on an FFT grid ≥ 2 m_len long
-    # and invert: the part of h beyond the grid that aliases back is < 1e-20,
-    # and this is O(m log m), cheap enough to redo when fs changes by a hair
-    # from one crossing to the next (fs is 1/median Δt of the stamps).
-    n_grid = next_fast_len_real(2 * m_len)
-    zinv = np.exp(-2j * np.pi * np.arange(n_grid) / n_grid)
-    den = np.ones(n_grid, dtype=complex)
-    for p in z_poles:
-        den *= 1.0 - p * zinv
-    h = np.fft.ifft(gain * (1.0 + zinv) ** order / den).real[:m_len].copy()
-    cum_abs = np.cumsum(np.abs(h)[::-1])[::-1]
-    m_keep = int(np.searchsorted(-cum_abs, -_IMPULSE_TAIL * cum_abs[0])) + 1
-    h = h[:m_keep].copy()
-    tail = np.append(np.cumsum(h[::-1])[::-1][1:], 0.0)
-    return h, tail
-
-
-@lru_cache(maxsize=8)
-def _impulse_rfft(order: int, cutoff_hz: float, fs_hz: float, n_fft: int) -> tuple[np.ndarray, np.ndarray]:
-    """rfft of h and of its tail sums at length n_fft (axle and body of one
-    crossing have the same length, so the second channel is a cache hit)."""
-    h, tail = _butter_impulse(order, cutoff_hz, fs_hz)
-    return np.fft.rfft(h, n_fft), np.fft.rfft(tail, n_fft)
-
-
-def _conv_len(target: int) -> int:
-    """FFT length ≥ target for the long convolutions: a 2^a 3^b 5^c multiple of 256.
-
-    Any length ≥ target gives the same result; a coarse set of lengths lets the
-    next crossing (a few samples longer or shorter) reuse the cached rfft of h
-    (``_impulse_rfft``) at ≤ 7 % more transform length.
-    """
-    return 256 * next_fast_len_real(-(-int(target) // 256))
-
-
-def _conv_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Full linear convolution of two short arrays by FFT (np.convolve is O(len²))."""
-    n = a.size + b.size - 1
-    n_fft = next_fast_len_real(n)
-    return np.fft.irfft(np.fft.rfft(a, n_fft) * np.fft.rfft(b, n_fft), n_fft)[:n]
-
-
-def _causal(x: np.ndarray, order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
-    """Butterworth run forward over x, started in the steady state of x[0].
-
-    Equals ``sosfilt(sos, x, zi=sosfilt_zi(sos) * x[0])``: that zi is the state
-    left by x[0] held from −∞, i.e. y[k] = Σ_{j≤k} h[j] x[k−j] + x[0] tail[k].
-    The convolution is circular of length ≥ n + len(h) − 1 so nothing wraps.
-    """
-    h, tail = _butter_impulse(order, cutoff_hz, fs_hz)
-    n = x.size
-    n_fft = _conv_len(n + h.size - 1)
-    y = np.fft.irfft(np.fft.rfft(x, n_fft) * _impulse_rfft(order, cutoff_hz, fs_hz, n_fft)[0], n_fft)[:n]
-    k = min(h.size, n)
-    y[:k] += x[0] * tail[:k]
-    return y
-
-
-def _zero_phase(x: np.ndarray, order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
-    """Forward-backward Butterworth: ``sosfiltfilt(sos, x, padtype=None)``.
-
-    Both passes in one FFT pair. With y_f = h ∗ x + x[0]·tail (the forward
-    pass continued past the end, support n + M − 1), the backward pass is
-        z[i] = Σ_j h[j] ŷ[i + j],  ŷ = y_f on [0, n), y_f[n−1] after
-    (it starts in the steady state of its first sample, y[n−1]). Σ_j h[j] y_f[i+j]
-    is irfft(Y_f · conj(H)); ŷ − y_f is non-zero only past the end, so the rest
-    is a correction to the last M − 1 outputs from two short convolutions.
-    """
-    h, tail = _butter_impulse(order, cutoff_hz, fs_hz)
-    n, m = x.size, h.size
-    if n < 4 * m:  # short record: the plain two passes
-        y = _causal(x, order, cutoff_hz, fs_hz)
-        return _causal(y[::-1], order, cutoff_hz, fs_hz)[::-1]
-    n_fft = _conv_len(n + m - 1)
-    hf, tf = _impulse_rfft(order, cutoff_hz, fs_hz, n_fft)
-    yf = np.fft.rfft(x, n_fft) * hf + x[0] * tf
-    z = np.fft.irfft(yf * np.conj(hf), n_fft)[:n]
-    # y_f[n−1 … n+m−2] from the last m samples (x[0]·tail is 0 there: n ≥ 4m)
-    y_end = _conv_small(x[n - m :], h)[m - 1 :]
-    d = y_end[0] - y_end[1:]  # ŷ − y_f at n … n+m−2
-    z[n - m + 1 :] += _conv_small(d, h[::-1])[: m - 1]
-    return z
+def _low_pass_padded(xp: np.ndarray, fs_hz: float, config: DerivativeConfig) -> np.ndarray:
+    """The zero-phase Butterworth low-pass of an already padded record (no further padding)."""
+    return zero_phase_butter(xp, fs_hz, (0.0, config.cutoff_hz), config.filter_order, padtype=None)
 
 
 def _butter_gain_sq(f_hz: np.ndarray, order: int, cutoff_hz: float) -> np.ndarray:
@@ -356,8 +232,6 @@ def _butter_gain_sq(f_hz: np.ndarray, order: int, cutoff_hz: float) -> np.ndarra
 @lru_cache(maxsize=32)
 def savgol_window(cutoff_hz: float, fs_hz: float, polyorder: int) -> int:
     """Odd window length whose Savitzky–Golay smoothing gain is 0.5 at cutoff_hz."""
-    from scipy import signal
-
     f = np.array([cutoff_hz])
     best, best_err = polyorder + 3 - (polyorder % 2), np.inf
     w = polyorder + 2 + (polyorder + 1) % 2  # smallest odd window > polyorder
@@ -394,7 +268,7 @@ def band_limited_derivatives(
     if config.method == "butter":
         xp = _pad(x0, fs_hz, config)
         k = (xp.size - x0.size) // 2
-        xf = _zero_phase(xp, int(config.filter_order), float(config.cutoff_hz), float(fs_hz))
+        xf = _low_pass_padded(xp, fs_hz, config)
         d1 = np.gradient(xf, dt, edge_order=2)
         d2 = np.gradient(d1, dt, edge_order=2)
         sl = slice(k, k + x0.size)
@@ -403,7 +277,7 @@ def band_limited_derivatives(
     if config.method == "spectral":
         xp = _pad(x0, fs_hz, config)
         k = (xp.size - x0.size) // 2
-        n = next_fast_len_real(xp.size)
+        n = fft.next_fast_len(xp.size, real=True)
         spec = np.fft.rfft(xp, n)
         f = np.fft.rfftfreq(n, dt)
         spec = spec * _butter_gain_sq(f, int(config.filter_order), config.cutoff_hz)
@@ -415,8 +289,6 @@ def band_limited_derivatives(
         return xf, d1, d2
 
     # savgol: polynomial fits in a sliding window; mode='interp' fits the ends.
-    from scipy import signal
-
     w = savgol_window(float(config.cutoff_hz), float(fs_hz), int(config.savgol_polyorder))
     w = min(w, x0.size - (1 - x0.size % 2))
     p = int(config.savgol_polyorder)
@@ -434,4 +306,4 @@ def low_pass(x: np.ndarray, fs_hz: float, config: DerivativeConfig = DerivativeC
     x = np.asarray(x, dtype=float)
     xp = _pad(x, fs_hz, config)
     k = (xp.size - x.size) // 2
-    return _zero_phase(xp, int(config.filter_order), float(config.cutoff_hz), float(fs_hz))[k : k + x.size].copy()
+    return _low_pass_padded(xp, fs_hz, config)[k : k + x.size].copy()

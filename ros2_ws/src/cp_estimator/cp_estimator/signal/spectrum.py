@@ -3,10 +3,10 @@
 Spectrum: x is windowed (``scipy.signal.get_window`` names, Hann by default),
 zero-padded to ≥ ``zero_pad_factor`` × N samples and transformed:
     A(f) = 2 |FFT(w·x)| / Σw        (single-sided amplitude, window gain undone)
-For identification only the lines up to the band / plot top are computed (a
-chirp-z transform on the padded grid: same lines, 4× cheaper at N = 30 000);
-of a signal the caller knows to be band-limited (the pipeline's, low-passed at
-30 Hz) from every D-th sample (`decimation_step`: the same lines to ~1e-8).
+For identification only the lines up to the band / plot top are kept; of a
+signal the caller knows to be band-limited (the pipeline's, low-passed at
+30 Hz) they are computed from every D-th sample (`decimation_step`: the same
+lines to ~1e-8).
 The resolution of one crossing is 1/T = fs/N (v/L: 0.13 Hz at 2 m/s on 15 m);
 zero padding only interpolates the spectrum between those bins, it does not
 resolve closer peaks. The peak is then refined by a parabola through the
@@ -44,13 +44,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-
-# No scipy at import time, and none on the default path (Hann window, peak
-# search): ``import scipy.signal`` costs ~0.5 s of a fresh replay process and
-# pulls scipy.stats/interpolate/optimize. The FFTs are numpy's pocketfft (the
-# same library scipy.fft wraps); scipy.signal is imported only for windows
-# other than Hann.
-_HANN_NAMES = ("hann", "hanning")
+from scipy import fft, signal
 
 
 @dataclass(frozen=True)
@@ -132,95 +126,9 @@ class FrequencyEstimate:
 
 @lru_cache(maxsize=16)
 def _window(name, n: int) -> np.ndarray:
-    if isinstance(name, str) and name.lower() in _HANN_NAMES:
-        # scipy.signal.get_window('hann', n, fftbins=False): the symmetric Hann
-        # 0.5 − 0.5 cos(2πk/(n−1)); np.hanning is that formula.
-        return np.hanning(n)
-    from scipy import signal
-
+    """``scipy.signal.get_window(name, n, fftbins=False)`` (symmetric), cached: the three
+    spectra of a crossing share it. Shared: not to be modified."""
     return signal.get_window(name, n, fftbins=False)
-
-
-@lru_cache(maxsize=64)
-def next_fast_len_real(target: int) -> int:
-    """Smallest 2^a 3^b 5^c ≥ target: ``scipy.fft.next_fast_len(target, real=True)``.
-
-    The zero-padded grid f_k = k fs / nfft must stay the one the tests and
-    reports were made with, so nfft is chosen by scipy's rule exactly.
-    """
-    target = int(target)
-    if target <= 6:
-        return max(target, 1)
-    best = 1 << (target - 1).bit_length()  # a power of 2 ≥ target
-    p5 = 1
-    while p5 < best:
-        p35 = p5
-        while p35 < best:
-            # smallest 2^a with 2^a · p35 ≥ target
-            q = -(-target // p35)
-            p2 = 1 << (q - 1).bit_length()
-            n = p2 * p35
-            if n < best:
-                best = n
-            p35 *= 3
-        p5 *= 5
-    return best
-
-
-# Transform length from which `_zoom_rfft` convolves in real arithmetic. Below it numpy's
-# complex fft/ifft pair is faster (half the calls; measured crossover at L ≈ 7 800–8 800:
-# 1 500 samples 0.08 against 0.11 ms, 30 000 samples 3.7 against 2.3 ms).
-_REAL_CONVOLUTION_MIN_L = 8192
-
-
-@lru_cache(maxsize=8)
-def _zoom_plan(n_max: int, nfft: int, m: int) -> tuple[int, np.ndarray, object]:
-    """Bluestein (chirp-z) plan for the first m bins of an nfft-point DFT of n ≤ n_max samples.
-
-    X[k] = Σ x[j] W^{jk}, W = e^{−2πi/nfft}; with jk = (j² + k² − (k−j)²)/2,
-    X[k] = c[k] Σ (x[j] c[j]) c*[k−j], c[j] = e^{−iπ j²/nfft}: one circular
-    convolution of length L ≥ n + m − 1 instead of an nfft-point transform.
-    j² is reduced mod 2·nfft in integers so the chirp phase is exact for any n.
-    The kernel b holds c* at every lag −(n_max−1) … m−1, so one plan serves every
-    record length up to n_max: the caller passes n_max = nfft // zero_pad_factor,
-    and the next crossing, a few samples longer or shorter, is a cache hit.
-    Returns (L, c, the kernel's transform): fft(b), or (rfft(Re b), rfft(Im b)) from
-    _REAL_CONVOLUTION_MIN_L on (see `_zoom_rfft`).
-    """
-    big = max(n_max, m)
-    j = np.arange(big, dtype=np.int64)
-    chirp = np.exp((-1j * np.pi / nfft) * ((j * j) % (2 * nfft)))
-    L = next_fast_len_real(n_max + m - 1)
-    b = np.zeros(L, dtype=complex)
-    b[:m] = np.conj(chirp[:m])
-    b[L - n_max + 1 :] = np.conj(chirp[1:n_max][::-1])
-    if L >= _REAL_CONVOLUTION_MIN_L:
-        return L, chirp, (np.fft.rfft(b.real), np.fft.rfft(b.imag))
-    return L, chirp, np.fft.fft(b)
-
-
-def _zoom_rfft(x: np.ndarray, nfft: int, m: int, n_max: int) -> np.ndarray:
-    """First m bins of rfft(x, nfft) (x real, len(x) ≤ n_max ≤ nfft), by chirp-z.
-
-    Long records: the complex circular convolution a ⊛ b (a = x c) in real arithmetic. It is
-    bilinear, so
-        a ⊛ b = (ar ⊛ br − ai ⊛ bi) + i (ar ⊛ bi + ai ⊛ br),
-    and each real ⊛ is irfft(rfft · rfft), summed before inverting: two real forward and two
-    real inverse transforms of length L. numpy's complex transform costs ~3× a real one of
-    the same length (measured at L = 36 000: 1.8 against 0.56 ms). The same result to
-    round-off either way (tests/test_spectrum.py covers both).
-    """
-    n = x.size
-    L, chirp, kernel = _zoom_plan(n_max, nfft, m)
-    c = chirp[:n]
-    if not isinstance(kernel, tuple):
-        return np.fft.ifft(np.fft.fft(x * c, L) * kernel)[:m] * chirp[:m]
-    br, bi = kernel
-    ar = np.fft.rfft(x * c.real, L)
-    ai = np.fft.rfft(x * c.imag, L)
-    re = np.fft.irfft(ar * br - ai * bi, L)[:m]
-    im = np.fft.irfft(ar * bi + ai * br, L)[:m]
-    return (re + 1j * im) * chirp[:m]
 
 
 @dataclass(frozen=True)
@@ -275,14 +183,13 @@ def amplitude_spectrum(
 
     max_hz=None: the whole grid 0 … fs/2. Otherwise only the grid lines up to
     max_hz (plus the next one, so a search up to max_hz has one line of
-    context), same f_k = k fs/nfft and, to round-off, the same values: they are
-    computed by a chirp-z transform when that is cheaper than the padded rfft
-    (at the default 8× padding and a 20 Hz top at 2 kHz: ~7× fewer points).
+    context), same f_k = k fs/nfft.
 
     band_limit (with max_hz): x is known to be band-limited so; the lines are then computed
     from every D-th sample (`decimation_step`: D = 4 for the pipeline's 30 Hz signals at
-    2 kHz; the three spectra of a crossing in `bench_pipeline` 1.7 against 4.2–4.5 ms on fast
-    hours), on the same grid, equal to the full-rate lines to ~1e-8 of the peak (see there).
+    2 kHz; the three spectra of `bench_pipeline`'s crossing 1.3–2.1 against 6.7–7.5 ms of CPU
+    from every sample, its ``alternatives_ms``), on the same grid, equal to the full-rate lines
+    to ~1e-8 of the peak (see there).
     """
     if not (np.isfinite(fs_hz) and fs_hz > 0.0):
         raise ValueError(f"fs_hz={fs_hz!r}: must be finite and > 0 Hz")
@@ -291,48 +198,21 @@ def amplitude_spectrum(
         raise ValueError(f"x: must be 1-D with at least 4 samples, got shape {x.shape}")
     n = x.size
     w = _window(config.window, n)
-    nfft = next_fast_len_real(config.zero_pad_factor * n)
+    nfft = fft.next_fast_len(config.zero_pad_factor * n, real=True)
     n_full = nfft // 2 + 1
     m = n_full
     step = 1
     if max_hz is not None:
         m = min(n_full, int(math.floor(max_hz * nfft / fs_hz)) + 2)
         step = decimation_step(fs_hz, nfft, (m - 1) * fs_hz / nfft, band_limit)
-    # the transform: nfft points of x, or nfft/step points of every step-th sample (the same
-    # lines: see decimation_step); n_max ≥ the samples, as nfft ≥ zero_pad_factor · n
-    n_t, n_max = nfft, nfft // config.zero_pad_factor
+    # nfft points of x, or nfft/step points of every step-th sample: the same lines (see
+    # decimation_step)
     if step > 1:
         w, x = w[::step], x[::step]
-        n_t, n_max = nfft // step, -(-n_max // step)
-    # chirp-z costs two complex transforms of length ≈ n + m (about four real
-    # ones) against one real transform of nfft: take it when 4 (n + m) ≤ nfft
-    # (default 8× padding, 20 Hz top: 32 768 vs 240 000 points, 4.3× faster).
-    if 4 * (x.size + m) <= n_t:
-        spec = _zoom_rfft(w * x, n_t, m, n_max)
-    else:
-        spec = np.fft.rfft(w * x, n_t)[:m]
+    spec = np.fft.rfft(w * x, nfft // step)[:m]
     amp = np.abs(spec) * (2.0 / w.sum())
     f = np.arange(amp.size) * (fs_hz / nfft)
     return Spectrum(frequencies_hz=f, amplitude=amp, resolution_hz=fs_hz / n, n_samples=n)
-
-
-def _local_maxima(x: np.ndarray) -> np.ndarray:
-    """Indices of local maxima: ``scipy.signal.find_peaks(x)[0]`` with no conditions.
-
-    Same rule as scipy: a sample (or a flat run of equal samples) higher than
-    both neighbours, not touching either end; a flat run gives its middle
-    index (left + right) // 2.
-    """
-    if x.size < 3:
-        return np.zeros(0, dtype=np.intp)
-    # compress runs of equal values, then strict maxima of the run values
-    start = np.flatnonzero(np.concatenate(([True], x[1:] != x[:-1])))
-    end = np.concatenate((start[1:], [x.size])) - 1
-    v = x[start]
-    if v.size < 3:
-        return np.zeros(0, dtype=np.intp)
-    peak = np.flatnonzero((v[1:-1] > v[:-2]) & (v[1:-1] > v[2:])) + 1
-    return ((start[peak] + end[peak]) // 2).astype(np.intp)
 
 
 def _parabolic_log(f: np.ndarray, a: np.ndarray, i: int) -> float:
@@ -376,8 +256,7 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
     # local maxima with one sample of context either side of the band, so that
     # a peak exactly on an edge is still seen as a peak
     lo_c, hi_c = max(lo - 1, 0), min(hi + 1, a.size)
-    pk = _local_maxima(a[lo_c:hi_c])
-    pk = pk + lo_c
+    pk = signal.find_peaks(a[lo_c:hi_c])[0] + lo_c
     pk = pk[(pk >= lo) & (pk < hi)]
     median = float(np.median(band))
     i_max = lo + int(np.argmax(band))
