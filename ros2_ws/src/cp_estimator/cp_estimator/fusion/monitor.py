@@ -156,7 +156,7 @@ def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
     The live node calls it at start, so that the first crossing's report does not wait for
     first calls (into numpy, the filter designs at the nominal rate): ~3 ms of the ~10 ms a
     fresh process's first analysis of the bench crossing takes over the next ones (24 against
-    21 ms, in-process, 5 pairs). The rest is per length (the chirp-z plan and the transforms at
+    21 ms, in-process, 5 pairs). The rest is per length (the FFT plans and the transforms at
     the crossing's own size), paid by any crossing of a new length. Pure: no baseline, fusion
     or state is touched (the caller's monitor never sees this crossing)."""
     t0 = time.perf_counter()

@@ -368,11 +368,9 @@ def main(args=None):
         return 2
     node = None
     try:
-        # what the analysis and the fusion import when first used (numpy's lazy submodules
-        # ~25 ms, scipy.signal for the band-pass ~0.9 s): a replay saves it where unused, the
-        # live node pays it here, not in the latency of its first crossing
+        # numpy's lazy submodules the analysis touches when first used (~25 ms): paid here,
+        # not in the latency of the first crossing (scipy comes with the analysis modules)
         import numpy.fft, numpy.ma  # noqa: F401,E401
-        import scipy.signal  # noqa: F401
         node = Estimator()
         executor = make_executor()
         executor.add_node(node)

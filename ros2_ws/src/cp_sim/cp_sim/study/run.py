@@ -258,7 +258,7 @@ def analyse_crossing(c, reference, cfg: StudyConfig, profile_cache: Optional[dic
         cp = est.cp_acc_mps2
         # control for pooling: the CP itself (no road subtraction) in the method's band
         # band_of reads the band plus 2 lines: a spectrum to fs/n (≥ 8 lines) past its top
-        # is enough, and by chirp-z much cheaper than the full grid (same values)
+        # is enough, and cheaper than the full grid (same values)
         band_cp = band_of(amplitude_spectrum(cp, fs, rsc.spectrum, max_hz=rsc.spectrum.band_high_hz + fs / cp.size,
                                              band_limit=limit), rsc.spectrum)
         if reference is not None:
