@@ -86,7 +86,8 @@ def test_closed_form_bilinear_equals_scipy(fs, f_hz):
 
 
 @pytest.mark.parametrize("tau", [None, 0.6])
-def test_blocked_profile_equals_one_candidate_at_a_time(tau):
+@pytest.mark.parametrize("trim", [0.0, 0.1])
+def test_blocked_profile_equals_one_candidate_at_a_time(tau, trim):
     """modal_profile (blocks of candidates, one spline per block) against the plain loop it
     replaced: per f, scipy's bilinear SDOF, its own CubicSpline, the second derivative."""
     from scipy.interpolate import CubicSpline
@@ -98,14 +99,17 @@ def test_blocked_profile_equals_one_candidate_at_a_time(tau):
     tr = t if tau is None else t[: t.size - int(tau * fs)] + tau
     r = rng.normal(size=tr.size)
     f_grid = np.linspace(4.0, 8.0, 70)      # three blocks, the last one partial
-    got = modal_profile(t, xs, Ps, tr, r, f_grid, L, tau)
+    cfg = ModalFitConfig(edge_trim_s=trim)
+    got = modal_profile(t, xs, Ps, tr, r, f_grid, L, tau, cfg)
 
-    cfg = ModalFitConfig()
+    if trim:    # the residual's ends are left out before the band-pass, the model is not cut
+        keep = (tr >= tr[0] + trim) & (tr <= tr[-1] - trim)
+        tr, r = tr[keep], r[keep]
     sos = signal.butter(4, cfg.band_hz, btype="band", fs=fs, output="sos")
     rb = signal.sosfiltfilt(sos, r - r.mean())
     p = sum(mode_shape(x, L) * P for x, P in zip(xs, Ps))
     if tau is None:
-        ph_r = mode_shape(xs[0], L)
+        ph_r = mode_shape(np.interp(tr, t, xs[0]), L)
     else:
         ph_r = mode_shape(np.interp(tr, t, xs[1]), L)
         ph_f = mode_shape(np.interp(tr - tau, t, xs[0]), L)

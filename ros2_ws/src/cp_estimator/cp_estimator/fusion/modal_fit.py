@@ -29,6 +29,20 @@ mass and the sign are unknown),
 is the crossing's evidence. Summed over crossings (fusion.py) its peak is f1: the
 forcing, the modulation and the comb are in the model, not in the noise.
 
+Record ends: each axle's CP comes from band-limited 4th derivatives over the crossing's window
+(``process_crossing``), and its first and last ~3 periods of the 30 Hz band limit carry the
+derivatives' end transient, driven by the road (∝ the road's acceleration, so it grows with
+speed). The two-axle residual starts on the front CP's first samples (delayed by τ) and ends
+on the rear CP's last ones; a band-pass then smears that transient over the record. Measured
+(half car, class A, 2 % noise, 8–15 m/s, docs/traffic_speeds.md): the residual's 3–12 Hz
+energy is ≈ the bridge's (brick-wall DFT), yet after the band-pass the error was 13–38 dB
+above the bridge, 70–90 % of it in the first or last tenth of the record, and the fit
+explained 1–4 % (peaks anywhere in the band: "band edge at 4.00 Hz"). Leaving
+``edge_trim_s`` = 3 / cutoff_hz (0.1 s) out at each end before the band-pass: 58–97 %
+explained, single crossings within 1 % in most cases, as with CPs computed over a window
+0.1–0.2 s longer on each side (simulator data; the segmenter does not keep that much after
+the exit). The model still starts at rest at the entry; only the comparison is shorter.
+
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
 low).
@@ -45,10 +59,11 @@ One crossing within 2 %: 74–93 % at 2–3 m/s, falling to ~0 at 8–10 m/s (do
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.signal.filters import zero_phase_butter
 from cp_estimator.signal.cubic_spline import CubicSpline
 
@@ -71,6 +86,8 @@ class ModalFitConfig:
         profile is then taken at x + δ. 0 (default) disables the search: tried with ±6 m,
         it did not help (two-axle, 2 m position error, road 1: +1.39 % vs +1.33 % without;
         road 4: invalid vs +1.79 %) — δ trades off against f within one crossing.
+    edge_trim_s: the first and last this many seconds of the residual are left out of the
+        comparison (module docstring: Record ends); the model still starts at rest at the entry.
     """
 
     band_hz: tuple = (3.0, 12.0)
@@ -78,12 +95,16 @@ class ModalFitConfig:
     position_search_m: float = 0.0
     position_step_m: float = 0.5
     coarse_step_hz: float = 0.1
+    # 3 periods of the CP's band limit: the band-limited derivatives' end transient is over
+    edge_trim_s: float = field(default_factory=lambda: 3.0 / DerivativeConfig().cutoff_hz)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
             raise ValueError(f"position_search_m={self.position_search_m!r}: must be in [0, 50] m")
         if not (np.isfinite(self.position_step_m) and 0 < self.position_step_m <= 5):
             raise ValueError(f"position_step_m={self.position_step_m!r}: must be in (0, 5] m")
+        if not (np.isfinite(self.edge_trim_s) and 0 <= self.edge_trim_s <= 1):
+            raise ValueError(f"edge_trim_s={self.edge_trim_s!r}: must be in [0, 1] s")
         if not (np.isfinite(self.coarse_step_hz) and 0 < self.coarse_step_hz <= 1):
             raise ValueError(f"coarse_step_hz={self.coarse_step_hz!r}: must be in (0, 1] Hz")
         lo, hi = self.band_hz
@@ -141,6 +162,11 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)
     r = np.asarray(residual, dtype=float)
+    if config.edge_trim_s > 0:
+        # the CPs' own end transients (module docstring: Record ends) out before band-passing
+        keep = (tr >= tr[0] + config.edge_trim_s) & (tr <= tr[-1] - config.edge_trim_s)
+        if np.count_nonzero(keep) >= max(16, tr.size // 4):
+            tr, r = tr[keep], r[keep]
     rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
     er = float(rb @ rb)
     phis = [mode_shape(x, length_m) for x in x_axles]
