@@ -76,3 +76,27 @@ def test_a_short_urban_trial_gives_a_fused_estimate():
     assert sum(15.0 / c["speed_mps"] for c in tr["crossings"]) < 30.0
     assert st["valid"], st["reason"]
     assert abs(st["f1_hz"] / st["f_true_hz"] - 1) < 0.01
+
+
+def test_delay_estimate_ignores_end_transients_at_the_same_times():
+    """Two CPs = one road τ apart + a strong transient at the SAME times at both window ends (the
+    band-limited derivatives' edge): τ is found within 20 µs; the default trim is 3 periods of
+    the CP band limit."""
+    from cp_estimator.crossing.two_axle import TwoAxleConfig, estimate_delay
+    cfg = TwoAxleConfig()
+    assert cfg.edge_trim_s == pytest.approx(3.0 / cfg.derivative.cutoff_hz)
+    fs, v, d = 2000.0, 22.0, 4.0
+    tau = d / v
+    t = np.arange(0, (L + d) / v, 1 / fs)
+    rng = np.random.default_rng(5)
+    from cp_estimator.signal.filters import zero_phase_butter
+    tt = np.arange(-0.5, t[-1] + 0.5, 1 / fs)
+    road = zero_phase_butter(rng.normal(size=tt.size), fs, (0.5, 25.0))
+    front = np.interp(t, tt, road)
+    rear = np.interp(t - tau, tt, road)
+    edge = np.zeros_like(t)
+    n = int(0.05 * fs)
+    edge[:n] = 20 * np.std(front) * np.hanning(2 * n)[n:] * np.cos(2 * np.pi * 15 * t[:n])
+    edge[-n:] = 20 * np.std(front) * np.hanning(2 * n)[:n] * np.cos(2 * np.pi * 15 * t[-n:])
+    got, _ = estimate_delay(t, front + edge, rear + edge, tau * 1.05, fs, cfg)
+    assert abs(got - tau) < 20e-6

@@ -63,6 +63,10 @@ class TwoAxleConfig:
         strong band; the bridge's f1 is tiny next to it).
     spectrum: search band and validity rule applied to the compensated residual spectrum.
     min_residual_s: a residual shorter than this is invalid (too short to resolve f1).
+    edge_trim_periods: τ is estimated without the first and last this many periods of the CPs'
+        band limit (``derivative.cutoff_hz``): their end transients sit at the same times in
+        both CPs, not τ apart, and at 18–25 m/s pulled τ off by 0.2–0.3 ms (median; 8–70 µs
+        without them, docs/traffic_speeds.md). 0: the whole window.
     """
 
     tau_search_frac: float = 0.2
@@ -71,6 +75,11 @@ class TwoAxleConfig:
     spectrum: SpectrumConfig = field(default_factory=_method_band)
     derivative: DerivativeConfig = field(default_factory=DerivativeConfig)
     min_residual_s: float = 0.5
+    edge_trim_periods: float = 3.0
+
+    @property
+    def edge_trim_s(self) -> float:
+        return self.edge_trim_periods / self.derivative.cutoff_hz
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.tau_search_frac) and 0.0 < self.tau_search_frac < 0.9):
@@ -84,6 +93,8 @@ class TwoAxleConfig:
             raise ValueError(f"spectrum={self.spectrum!r}: must be a SpectrumConfig")
         if not isinstance(self.derivative, DerivativeConfig):
             raise ValueError(f"derivative={self.derivative!r}: must be a DerivativeConfig")
+        if not (np.isfinite(self.edge_trim_periods) and 0 <= self.edge_trim_periods <= 30):
+            raise ValueError(f"edge_trim_periods={self.edge_trim_periods!r}: must be in [0, 30]")
         if not (np.isfinite(self.min_residual_s) and self.min_residual_s > 0):
             raise ValueError(f"min_residual_s={self.min_residual_s!r}: must be > 0 s")
 
@@ -135,6 +146,12 @@ def estimate_delay(t_s, cp_front, cp_rear, tau0_s: float, fs_hz: float,
                    config: TwoAxleConfig = TwoAxleConfig()) -> tuple[float, float]:
     """τ (s) and the normalised cross-correlation peak (0–1) between rear and front CP."""
     t = np.asarray(t_s, dtype=float)
+    k = int(round(config.edge_trim_s * fs_hz))
+    max_lag = int(np.ceil(tau0_s * (1 + config.tau_search_frac) * fs_hz))
+    if k and t.size - 2 * k >= 2 * max_lag:
+        # the CPs' end transients out (config: edge_trim_periods), as long as the overlap at
+        # the largest lag searched stays at least as long as that lag
+        t, cp_front, cp_rear = t[k:-k], np.asarray(cp_front)[k:-k], np.asarray(cp_rear)[k:-k]
     f = _band_pass(np.asarray(cp_front, dtype=float), fs_hz, config.energy_band_hz)
     r = _band_pass(np.asarray(cp_rear, dtype=float), fs_hz, config.energy_band_hz)
     n = f.size

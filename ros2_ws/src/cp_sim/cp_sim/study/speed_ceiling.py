@@ -1,30 +1,34 @@
 """What limits a fast crossing: per-crossing measurements of the information a crossing carries
 about f1, per speed bin, next to the product's own residual (issue 21, item 5).
 
-One trial as in ``fleet_trials`` (the product's cut and ``BridgeMonitor``), and per crossing:
+One trial as in ``fleet_trials`` (the product's cut and ``BridgeMonitor``; position error 0,
+the same track), and per crossing:
 
-* record: T = L/v (one axle on the span), cycles of f1 in it (f1 T), FFT resolution v/L;
+* record: ``T_s`` = L/v (one axle on the span), ``cycles`` of f1 in it (f1 T), ``fft_res_hz``
+  v/L (a model fit is not limited by it);
 * ``truth_fit_pct`` — CEILING (simulator truth: exact position, true tyre force(s), no road,
-  no noise): the mode-1 output-error fit (``modal_fit.modal_profile``) of the noise-free bridge
-  acceleration under the tyre(s) (``Crossing.bridge_acc_at_contact_mps2``; two axles: the rear
-  minus the front delayed by the true τ = d/v), error of its peak in %;
-* ``f1_share`` — of the noise-free bridge acceleration under the (front) tyre while on the span,
-  the energy share within f1 ± 15 % of 1–30 Hz (the rest is the forced, quasi-static
-  response at multiples of v/L);
+  no noise): the mode-1 output-error fit (``modal_fit.modal_profile``, no trim) of the bridge's
+  share of the CP (``bridge_share_of_cp``: d²/dt² of the bridge deflection under the tyre,
+  band-limited like the CP; two axles: rear minus front delayed by the true τ = d/v), error of
+  its peak in %; ``truth_within_1pct`` the share of crossings within 1 %;
+* ``f1_share`` — of that bridge share while the front axle is on the span, the energy within
+  f1 ± 15 % of 1–30 Hz (the rest is the forced response to the moving load);
 * ``free_ratio`` — the bridge's free vibration after the (last) axle has left: midspan
-  acceleration RMS in the first 1/f1·5 s after exit over its RMS while loaded. It is real, but
-  under no tyre: the vehicle's sensors cannot see it (the run-out is rigid ground);
+  acceleration RMS over 5 periods of f1 after the exit over its RMS while loaded. Real, but
+  under no tyre: the vehicle's sensors are on rigid ground then and cannot see it;
 * ``road_hz`` — v·n_max (2.83 v Hz), the top of the road's temporal band;
-* ``snr_db`` — the product's residual (learned road or two-axle difference, as the fusion forms
-  it) against the truth of the same signal: 10 log10(E_bridge / E_rest) in ``band`` (3–12 Hz)
-  with E_rest the energy of residual − truth (road left over + noise); needs the exact
-  position to align the truth (position error 0), so it is a measurement of the product's
-  residual with simulator truth as the reference;
-* two axles: ``comb`` = 2|sin(π f1 τ)| at the true τ; ``tau_err_us`` the product's τ minus d/v;
-* the product: its single-crossing fit (f_res, valid) as the fusion records it.
+* ``snr_db`` / ``snr_inner_db`` — the product's residual (learned road, or the two-axle
+  difference as the fusion forms it) against the truth of the same signal:
+  10 log10(E_bridge / E_rest) in ``band`` (3–12 Hz, brick-wall DFT: a Butterworth skirt lets
+  the road at 12–30 Hz in), E_rest the energy of residual − truth (road left over, noise, the
+  CPs' end transients); inner: without the ends the modal fit leaves out (``edge_trim_s``);
+* two axles: ``comb`` = 2|sin(π f1 τ)| at the true τ; ``tau_err_us`` |product τ − d/v|;
+  ``snr_true_tau_db`` — CEILING: the inner SNR with the true τ instead of the estimated one;
+* the product: whether the crossing was used, its single-crossing fit (``single_valid_2pct``:
+  valid and within 2 %).
 
-``speed_table(rows, bins)`` makes the medians per speed bin; ``main`` prints it
-(``bench/bench_speed_ceiling.py``).
+``speed_table(rows, bins, f1)`` makes the medians per speed bin; ``format_table`` the Markdown
+(``bench/bench_speed_ceiling.py`` prints it; docs/traffic_speeds.md quotes it).
 """
 from __future__ import annotations
 
@@ -133,6 +137,7 @@ def crossing_rows(cfg, road_seed: int, band=(3.0, 12.0)) -> List[dict]:
     wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
     monitor = BridgeMonitor(PipelineConfig(), fc, {"b1": L}, wheelbase, baseline_crossings=3)
     f_grid = np.arange(0.5 * f1, 1.5 * f1 + 1e-9, 0.005 * f1)
+    trim_s = fc.modal.edge_trim_s
     rows, evid, start_ns = [], {}, 0
     for i, c in enumerate(crossings):
         out = crossing_evidence(monitor, c, 0.0, "b1", vehicle_of(cfg, i), i, start_ns, bp_cfg)
@@ -150,7 +155,7 @@ def crossing_rows(cfg, road_seed: int, band=(3.0, 12.0)) -> List[dict]:
                    used=bool(rec.get("used", False)), reason=str(rec.get("reason", "")),
                    f_res=float(rec.get("f_res", float("nan"))), res_valid=bool(rec.get("res_valid", False)),
                    comb=float("nan"), tau_err_us=float("nan"), snr_db=float("nan"),
-                   snr_true_tau_db=float("nan"))
+                   snr_true_tau_db=float("nan"), snr_inner_db=float("nan"))
         ev = out.evidence
         t_entry = float(np.interp(0.0, c.x_m, c.t_s))
         if c.wheelbase_m and ev.valid and ev.residual is not None and ev.residual.residual_mps2.size:
@@ -163,11 +168,12 @@ def crossing_rows(cfg, road_seed: int, band=(3.0, 12.0)) -> List[dict]:
             truth = np.interp(tt, c.t_s, bridge_share_of_cp(c, rear=True)) - \
                 np.interp(tt - tau, c.t_s, bridge_share_of_cp(c))
             row["snr_db"] = _snr_db(res.residual_mps2, truth, ev.fs_hz, band)
+            row["snr_inner_db"] = _snr_db(res.residual_mps2, truth, ev.fs_hz, band, trim_s)
             # CEILING: the same difference with the true delay d/v instead of the estimated one
             from cp_estimator.crossing.two_axle import delay
             r_true = np.asarray(ev.cp_rear)[-res.t_residual_s.size:] - delay(ev.t_s, ev.cp_front, tau, res.t_residual_s)
             ok = np.isfinite(r_true)
-            row["snr_true_tau_db"] = _snr_db(r_true[ok], truth[ok], ev.fs_hz, band)
+            row["snr_true_tau_db"] = _snr_db(r_true[ok], truth[ok], ev.fs_hz, band, trim_s)
         rows.append(row)
     # single axle: the learned-road residual of the crossings still in the window (leave one out)
     if not wheelbase:
@@ -183,17 +189,24 @@ def crossing_rows(cfg, road_seed: int, band=(3.0, 12.0)) -> List[dict]:
             tt = t_entry + np.arange(r.size) / rec["fs"]
             truth = np.interp(tt, c.t_s, bridge_share_of_cp(c))
             by_i[i]["snr_db"] = _snr_db(r, truth, rec["fs"], band)
+            by_i[i]["snr_inner_db"] = _snr_db(r, truth, rec["fs"], band, trim_s)
     return rows
 
 
-def _snr_db(residual, truth, fs, band):
+def _snr_db(residual, truth, fs, band, trim_s: float = 0.0):
+    """10 log10(E_truth / E_(residual − truth)) in band; trim_s: ends left out first (as the
+    modal fit leaves them out: ``ModalFitConfig.edge_trim_s``)."""
+    k = int(round(trim_s * fs))
+    residual, truth = np.asarray(residual, float), np.asarray(truth, float)
+    if k and residual.size > 4 * k:
+        residual, truth = residual[k:-k], truth[k:-k]
     eb = _band_energy(truth, fs, band)
-    er = _band_energy(np.asarray(residual) - truth, fs, band)
+    er = _band_energy(residual - truth, fs, band)
     return 10 * math.log10(eb / er) if eb > 0 and er > 0 else float("nan")
 
 
 COLUMNS = ("n", "T_s", "cycles", "fft_res_hz", "road_hz", "truth_fit_pct", "truth_within_1pct", "f1_share",
-           "free_ratio", "comb", "tau_err_us", "snr_db", "snr_true_tau_db", "used", "single_valid_2pct")
+           "free_ratio", "comb", "tau_err_us", "snr_db", "snr_inner_db", "snr_true_tau_db", "used", "single_valid_2pct")
 
 
 def speed_table(rows: List[dict], bins: Sequence[float], f1: float) -> List[dict]:
@@ -210,7 +223,7 @@ def speed_table(rows: List[dict], bins: Sequence[float], f1: float) -> List[dict
             a = a[np.isfinite(a)]
             return float(np.median(a)) if a.size else float("nan")
         row = dict(bin=f"{lo:g}-{hi:g}", n=len(rs))
-        for k in ("T_s", "cycles", "fft_res_hz", "road_hz", "f1_share", "free_ratio", "comb", "tau_err_us", "snr_db", "snr_true_tau_db"):
+        for k in ("T_s", "cycles", "fft_res_hz", "road_hz", "f1_share", "free_ratio", "comb", "tau_err_us", "snr_db", "snr_inner_db", "snr_true_tau_db"):
             row[k] = med(k)
         row["tau_err_us"] = float(np.nanmedian([abs(r["tau_err_us"]) for r in rs])) \
             if any(np.isfinite(r["tau_err_us"]) for r in rs) else float("nan")
