@@ -35,13 +35,14 @@ derivatives' end transient, driven by the road (∝ the road's acceleration, so 
 speed). The two-axle residual starts on the front CP's first samples (delayed by τ) and ends
 on the rear CP's last ones; a band-pass then smears that transient over the record. Measured
 (half car, class A, 2 % noise, 8–15 m/s, docs/traffic_speeds.md): the residual's 3–12 Hz
-energy is ≈ the bridge's (brick-wall DFT), yet after the band-pass the error was 13–38 dB
-above the bridge, 70–90 % of it in the first or last tenth of the record, and the fit
+energy is 0–7 dB above the bridge's (brick-wall DFT), yet after the band-pass the error was
+13–38 dB above the bridge, 89–93 % of it in the first or last tenth of the record, and the fit
 explained 1–4 % (peaks anywhere in the band: "band edge at 4.00 Hz"). Leaving
 ``edge_trim_s`` = 3 / cutoff_hz (0.1 s) out at each end before the band-pass: 58–97 %
-explained, single crossings within 1 % in most cases, as with CPs computed over a window
-0.1–0.2 s longer on each side (simulator data; the segmenter does not keep that much after
-the exit). The model still starts at rest at the entry; only the comparison is shorter.
+explained, 9 of 12 single crossings within 1 %, as with CPs computed over a window 0.1–0.2 s
+longer on each side (simulator data; the segment ends at the exit).
+Fused after 24 crossings at 8–15 m/s: 5/5 roads within 1 % (half car), 4/5 (quarter car);
+before: no estimate. The model still starts at rest at the entry; only the comparison is shorter.
 
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
@@ -56,6 +57,9 @@ quarter car (learned road, exact position) +0.05 % ± 0.14 % (max 0.36 %); two-a
 trials within 1 %), and the noise-free bridge acceleration under the tyre pooled that way
 scatters ±1.2 %: the gain comes from the model (the measured force), not cleaner data.
 One crossing within 2 %: 74–93 % at 2–3 m/s, falling to ~0 at 8–10 m/s (docs/fleet_trials.md).
+Those numbers are from before the record ends were left out (``edge_trim_s``); with it, 2–10
+m/s: half car (wander 0.2 m, position error 2 m) +0.29 … +0.75 % on 5 roads, single fits valid
+20/20; quarter car −0.18 … +0.09 %, 17/20 (docs/traffic_speeds.md).
 """
 from __future__ import annotations
 
