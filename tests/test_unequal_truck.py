@@ -217,7 +217,8 @@ def test_body_mass_matrix_is_the_simulators():
 
 
 def test_equal_axles_index_one_give_todays_numbers_exactly():
-    """Today's vehicle.* parameters as a two-axle body: bit for bit the quarter car's CP."""
+    """Today's vehicle.* parameters as a two-axle body: the quarter car's CP (Eq. 5 bit for bit;
+    the summed form through θ = Mw/kT, Mb/kT to rounding, the coupling an exact 0)."""
     from cp_estimator.crossing.cp_response import QuarterCar as EstQC, cp_eq5, cp_summed
     from cp_estimator.crossing.rigid_body_cp import TwoAxleVehicle, cp_eq5_per_axle, cp_rigid_body
     v = TwoAxleVehicle.from_quarter_car(EstQC(), 4.0)
@@ -228,7 +229,7 @@ def test_equal_axles_index_one_give_todays_numbers_exactly():
     rigid = cp_rigid_body(aw, sw, sv, v)
     eq5 = cp_eq5_per_axle(aw, jw, sw, av, jv, v)
     for j in (0, 1):
-        assert np.array_equal(rigid[j], cp_summed(aw[j], sw[j], sv[j], EstQC()))
+        assert np.allclose(rigid[j], cp_summed(aw[j], sw[j], sv[j], EstQC()), rtol=1e-13, atol=1e-13)
         assert np.array_equal(eq5[j], cp_eq5(aw[j], jw[j], sw[j], av[j], jv[j], EstQC()))
 
 

@@ -3,7 +3,8 @@
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
 # segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
-# life cycle), temperature = TemperatureConfig. Units are in the names.
+# life cycle), temperature = TemperatureConfig, calibration = DriveCalibrationConfig
+# (self-calibration of two-axle vehicles). Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
@@ -85,6 +86,13 @@ estimator:
     temperature:
       file: ''
       max_age_s: 600.0
+    calibration:
+      enabled: true
+      new_drive_gap_s: 600.0
+      min_road_s: 10.0
+      max_relative_sigma: 0.05
+      min_sensitivity: 0.003
+      min_blocks: 8
     clock:
       streams:
       - ''

@@ -12,7 +12,8 @@ registry of registry/bridges.py; ``gnss.registry_file`` is its deprecated older 
 ``baseline_crossings`` (the per-crossing f_cp drift of the report), ``alarm.*`` the
 `alarm.AlarmConfig` fields (the alarm's life cycle over the fusion's test: how it recovers) and
 ``temperature.*`` the `temperature.TemperatureConfig` fields (a weather series CSV, how old a
-reading may be). `build_configs` gives each registered bridge its own (PipelineConfig,
+reading may be), ``calibration.*`` the `drive_calibration.DriveCalibrationConfig` fields (the
+per-vehicle self-calibration of the CP coefficients). `build_configs` gives each registered bridge its own (PipelineConfig,
 FusionConfig): ``EstimatorConfig.per_bridge``.
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
@@ -35,6 +36,7 @@ from cp_msgs_py import topics
 from cp_msgs_py.cli import read_yaml
 
 from cp_estimator.crossing.cp_response import QuarterCar
+from cp_estimator.crossing.drive_calibration import DriveCalibrationConfig
 from cp_estimator.registry.bridges import Bridge, RegistryWarning, load_bridges
 from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.fusion.alarm import AlarmConfig
@@ -130,6 +132,17 @@ _DESCRIPTIONS = {
     "alarm.recovery_z": "... and the change's z below this (hysteresis: the test fires at fusion.z_alarm)",
     "temperature.file": "weather series CSV (time ISO-8601 or unix s, temperature_c[, bridge_id]) for "
                         "crossings without vehicle/temperature readings; '' = none",
+    "calibration.enabled": "self-calibrate each two-axle vehicle's CP coefficients from the road before "
+                           "each crossing (docs/self_calibration.md); false = registry/default parameters",
+    "calibration.new_drive_gap_s": "IMU silence (s) after which a vehicle's calibration starts over (a stop: "
+                                   "the payload may have changed)",
+    "calibration.min_road_s": "road (s, usable) before the calibrated coefficients are used, besides the "
+                              "identification's own tests",
+    "calibration.max_relative_sigma": "identified when sigma/|value| of alpha_F, beta_FF, alpha_R, beta_RR "
+                                      "are all below this",
+    "calibration.min_sensitivity": "identified when the weakest combination moves the residual by at least "
+                                   "this fraction of the axle acceleration (a symmetric vehicle: 0)",
+    "calibration.min_blocks": "identified with at least this many 1 s blocks of road",
     "temperature.max_age_s": "how far (s) from a crossing a temperature reading or the series' end may "
                              "be and still stand for it",
 }
@@ -161,7 +174,8 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     specs.append(_spec("fusion.band_high_hz", 0.0))
     for name in _FUSION_SCALARS:
         specs.append(_spec(f"fusion.{name}", 0.0 if name in _FUSION_DERIVED else getattr(fusion, name)))
-    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig)):
+    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig),
+                         ("calibration", DriveCalibrationConfig)):
         for f in dataclasses.fields(cls):
             specs.append(_spec(f"{section}.{f.name}", getattr(cls(), f.name)))
     specs.append(_spec("clock.streams", [""]))
@@ -196,6 +210,7 @@ class EstimatorConfig:
     alarm: AlarmConfig = dataclasses.field(default_factory=AlarmConfig)
     temperature: TemperatureConfig = dataclasses.field(default_factory=TemperatureConfig)
     temperature_series: TemperatureSeries | None = None   # temperature.file, loaded
+    calibration: DriveCalibrationConfig = dataclasses.field(default_factory=DriveCalibrationConfig)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -253,8 +268,11 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
                          {f.name: _cast(merged[f"temperature.{f.name}"], getattr(TemperatureConfig(), f.name))
                           for f in dataclasses.fields(TemperatureConfig)})
     series = load_series(temperature.file) if temperature.file else None
+    calibration = _build("calibration", DriveCalibrationConfig,
+                         {f.name: _cast(merged[f"calibration.{f.name}"], getattr(DriveCalibrationConfig(), f.name))
+                          for f in dataclasses.fields(DriveCalibrationConfig)})
     return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
-                           vehicles, known, per_bridge, alarm, temperature, series)
+                           vehicles, known, per_bridge, alarm, temperature, series, calibration)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -377,7 +395,8 @@ YAML_HEADER = """\
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
 # segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
-# life cycle), temperature = TemperatureConfig. Units are in the names.
+# life cycle), temperature = TemperatureConfig, calibration = DriveCalibrationConfig
+# (self-calibration of two-axle vehicles). Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \\
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml

@@ -23,9 +23,10 @@ from cp_estimator.crossing.segmentation import CrossingSegment
 PRODUCER = "cp_estimator"
 
 
-def analyse_segment(segment: CrossingSegment, config: PipelineConfig
+def analyse_segment(segment: CrossingSegment, config: PipelineConfig, **cp_kw
                     ) -> Tuple[CrossingReport, Optional[CrossingEstimate]]:
-    """Report (and estimate, when the data allowed one) for one crossing."""
+    """Report (and estimate, when the data allowed one) for one crossing; ``cp_kw``: the
+    calibrated CP's ``coefficients`` and ``other_body_acc`` (`pipeline.process_crossing`)."""
     base = dict(
         bridge_id=segment.bridge_id, crossing_index=segment.crossing_index,
         speed_mps=segment.speed_mps, n_samples=int(segment.t_s.size),
@@ -45,7 +46,7 @@ def analyse_segment(segment: CrossingSegment, config: PipelineConfig
     if not segment.complete:
         return CrossingReport(valid=False, reason=segment.reason, level=WARN, extra=extra, **base), None
     try:
-        est = process_crossing(segment.t_s, segment.body, segment.axle, segment.speed_mps, config)
+        est = process_crossing(segment.t_s, segment.body, segment.axle, segment.speed_mps, config, **cp_kw)
     except Exception as exc:  # a bug must not stop the node; it is reported as ERROR
         return CrossingReport(valid=False, reason=f"internal error: {exc.__class__.__name__}: {exc}",
                               level=ERROR, extra=extra, **base), None

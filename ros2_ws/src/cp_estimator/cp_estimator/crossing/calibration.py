@@ -74,11 +74,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+# θ from parameters and the CP from θ live with the rigid body (one formula for both)
+from cp_estimator.crossing.rigid_body_cp import COEFFICIENTS, calibrated_cp, coefficients_from_parameters  # noqa: F401
 from cp_estimator.crossing.two_axle import TwoAxleConfig, delay, estimate_delay
 from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives
 from cp_estimator.signal.noise_floor import filtered_noise_covariance, noise_grid, white_noise_psd
 
-COEFFICIENTS = ("alpha_F", "beta_FF", "beta_FR", "alpha_R", "beta_RF", "beta_RR")
 CHANNELS = ("axle_front", "body_front", "axle_rear", "body_rear")
 TAU_REFINE_SAMPLES = 6.0  # ± the τ search of the identity residual around the cross-correlation τ
 
@@ -208,23 +209,6 @@ class Calibration:
 
     def as_dict(self) -> dict:
         return {k: (float(v), float(s)) for k, v, s in zip(COEFFICIENTS, self.coefficients, self.sigma)}
-
-
-def coefficients_from_parameters(axle_masses_kg, tyre_stiffnesses_n_per_m, body_mass_matrix) -> np.ndarray:
-    """θ = (Mw_F/kT_F, Mb_FF/kT_F, Mb_FR/kT_F, Mw_R/kT_R, Mb_RF/kT_R, Mb_RR/kT_R)."""
-    mw = np.asarray(axle_masses_kg, dtype=float)
-    kt = np.asarray(tyre_stiffnesses_n_per_m, dtype=float)
-    mb = np.asarray(body_mass_matrix, dtype=float)
-    if mw.shape != (2,) or kt.shape != (2,) or mb.shape != (2, 2):
-        raise ValueError("axle_masses_kg, tyre_stiffnesses_n_per_m: 2 values; body_mass_matrix: 2 x 2")
-    return np.array([mw[0], mb[0, 0], mb[0, 1], mw[1], mb[1, 0], mb[1, 1]]) / np.repeat(kt, 3)
-
-
-def calibrated_cp(theta, j: int, axle_acc, axle_snap, body_snap_front, body_snap_rear) -> np.ndarray:
-    """ü_cp,j = a_w,j + α_j ä_w,j + β_jF ä_yF + β_jR ä_yR  [m/s²] with θ (order COEFFICIENTS)."""
-    a, bf, br = np.asarray(theta, dtype=float)[3 * j:3 * j + 3]
-    return (np.asarray(axle_acc) + a * np.asarray(axle_snap) + bf * np.asarray(body_snap_front)
-            + br * np.asarray(body_snap_rear))
 
 
 # ---------------------------------------------------------------------------

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cp_estimator.crossing.cp_response import FORMULAS, QuarterCar, cp_from_derivatives
+from cp_estimator.crossing.rigid_body_cp import calibrated_cp
 from cp_estimator.signal.derivatives import DerivativeConfig, band_limited_derivatives, low_pass, remove_offset
 from cp_estimator.signal.discontinuities import remove_discontinuities
 from cp_estimator.signal.spectrum import FrequencyEstimate, SpectrumConfig, identify_frequency
@@ -166,23 +167,30 @@ def process_crossing(
     axle_acc,
     speed_mps: float,
     config: PipelineConfig = PipelineConfig(),
+    coefficients=None,
+    other_body_acc=None,
 ) -> CrossingEstimate:
     """Estimate the bridge frequency (CP) and the axle/body peaks for one crossing.
 
     t_s: sample times in s (uniform); body_acc, axle_acc: vertical accelerations
     in m/s² as measured (offset and +g allowed); speed_mps: vehicle speed,
     metadata only (the estimate does not depend on it).
+    coefficients: (α, β_own, β_other) of this axle (a two-axle vehicle's self-calibrated θ,
+    `calibration`) with ``other_body_acc`` the other end's body IMU on the same samples: the CP
+    is then the summed form a + α ä_w + β_own ä_y + β_other ä_y,other (formula 'calibrated')
+    instead of ``config.formula`` with ``config.vehicle``.
     """
     if not isinstance(config, PipelineConfig):
         raise ValueError(f"config={config!r}: must be a PipelineConfig")
     t = _as_1d("t_s", t_s)
     body = _as_1d("body_acc", body_acc)
     axle = _as_1d("axle_acc", axle_acc)
-    f = config.formula
+    f = config.formula if coefficients is None else "calibrated"
+    other = None if coefficients is None else _as_1d("other_body_acc", other_body_acc)
 
     # --- data checks: each gives an invalid result the caller can report ----
     n = t.size
-    if not (body.size == n and axle.size == n):
+    if not (body.size == n and axle.size == n) or (other is not None and other.size != n):
         return _invalid(f"length mismatch: t {n}, body {body.size}, axle {axle.size} samples", min(n, body.size, axle.size), speed_mps, f, t)
     if n < config.min_samples:
         return _invalid(f"too few samples: {n} < min_samples={config.min_samples}", n, speed_mps, f, t)
@@ -208,9 +216,16 @@ def process_crossing(
         return _invalid(f"sampling {fs:.1f} Hz too slow for cutoff_hz={dcfg.cutoff_hz:g} (need fs > 2.5 x cutoff)", n, speed_mps, f, t)
 
     # --- CP from band-limited derivatives; discontinuities found in a wide band
-    axle_d = band_limited_derivatives(axle, fs, dcfg)
-    body_d = band_limited_derivatives(body, fs, dcfg) if f != "eq6" else None
-    cp = cp_from_derivatives(f, axle_d, body_d, config.vehicle)
+    def cp_of(dcfg_):
+        axle_d_ = band_limited_derivatives(axle, fs, dcfg_)
+        body_d_ = band_limited_derivatives(body, fs, dcfg_) if f != "eq6" else None
+        if coefficients is None:
+            return axle_d_, body_d_, cp_from_derivatives(f, axle_d_, body_d_, config.vehicle)
+        # (α, β_own, β_other) as the first axle's θ: own body first, the other end's second
+        other_snap = band_limited_derivatives(other, fs, dcfg_)[2]
+        return axle_d_, body_d_, calibrated_cp(coefficients, 0, axle_d_[0], axle_d_[2], body_d_[2], other_snap)
+
+    axle_d, body_d, cp = cp_of(dcfg)
     n_rep = 0
     if config.remove_discontinuities:
         wide = DerivativeConfig(
@@ -219,12 +234,7 @@ def process_crossing(
             end_fit_s=dcfg.end_fit_s, end_fit_degree=dcfg.end_fit_degree,
             detrend=dcfg.detrend, savgol_polyorder=dcfg.savgol_polyorder,
         )
-        cp_wide = cp_from_derivatives(
-            f,
-            band_limited_derivatives(axle, fs, wide),
-            band_limited_derivatives(body, fs, wide) if f != "eq6" else None,
-            config.vehicle,
-        )
+        cp_wide = cp_of(wide)[2]
         cleaned, n_rep = remove_discontinuities(
             cp_wide,
             config.discontinuity_threshold_factor,

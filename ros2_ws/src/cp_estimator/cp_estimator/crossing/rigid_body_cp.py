@@ -18,7 +18,8 @@ Eliminating S_j with the body row j gives the summed form, exact for any Mb:
     u_j = w_j + (Mw_j ẅ_j + (Mb ÿ)_j) / kT_j,   (Mb ÿ)_j = Mb[j, F] ÿF + Mb[j, R] ÿR
     ü_j = ẅ_j + (Mw_j d²ẅ_j/dt² + Mb[j, F] d²ÿF/dt² + Mb[j, R] d²ÿR/dt²) / kT_j
 
-(`cp_rigid_body`): both body IMUs enter each axle's CP unless Mb is diagonal, i.e. unless the
+(`cp_rigid_body`; θ = (Mw_j, Mb[j, F], Mb[j, R]) / kT_j per axle, `coefficients_from_parameters`,
+and the CP from any θ, `calibrated_cp`, which the self-calibration's θ uses too): both body IMUs enter each axle's CP unless Mb is diagonal, i.e. unless the
 dynamic index J/(M a b) is 1, when (Mb ÿ)_j = Mb[j, j] ÿ_j and each end is the paper's quarter
 car with body mass M b/l (front) or M a/l (rear). Eq. 5 per axle (`cp_eq5_per_axle`) keeps
 S_j in its spring/damper form instead:
@@ -53,6 +54,7 @@ import numpy as np
 
 from cp_estimator.crossing.cp_response import QuarterCar, check_fields, cp_eq5
 
+COEFFICIENTS = ("alpha_F", "beta_FF", "beta_FR", "alpha_R", "beta_RF", "beta_RR")
 AXLE_FIELDS = ("axle_mass_kg", "suspension_stiffness_n_per_m", "suspension_damping_n_s_per_m",
                "tyre_stiffness_n_per_m")
 
@@ -107,6 +109,12 @@ class TwoAxleVehicle:
         return cls(wheelbase_m, 2.0 * vehicle.body_mass_kg, 2.0 * vehicle.body_mass_kg * half * half,
                    half, (axle, axle))
 
+    def coefficients(self) -> np.ndarray:
+        """θ (COEFFICIENTS) of these parameters: the 'nominal' CP coefficients."""
+        return coefficients_from_parameters([x.axle_mass_kg for x in self.axles],
+                                            [x.tyre_stiffness_n_per_m for x in self.axles],
+                                            self.body_mass_matrix())
+
     def body_mass_matrix(self) -> np.ndarray:
         return body_mass_matrix(self.body_mass_kg, self.pitch_inertia_kg_m2, self.cg_behind_front_axle_m,
                                 self.wheelbase_m)
@@ -132,22 +140,36 @@ def _pair(name: str, x) -> np.ndarray:
     return a
 
 
+def coefficients_from_parameters(axle_masses_kg, tyre_stiffnesses_n_per_m, body_mass_matrix) -> np.ndarray:
+    """θ = (Mw_F/kT_F, Mb_FF/kT_F, Mb_FR/kT_F, Mw_R/kT_R, Mb_RF/kT_R, Mb_RR/kT_R) (COEFFICIENTS):
+    all the summed form needs of a vehicle (``calibration`` identifies the same θ from the road)."""
+    mw = np.asarray(axle_masses_kg, dtype=float)
+    kt = np.asarray(tyre_stiffnesses_n_per_m, dtype=float)
+    mb = np.asarray(body_mass_matrix, dtype=float)
+    if mw.shape != (2,) or kt.shape != (2,) or mb.shape != (2, 2):
+        raise ValueError("axle_masses_kg, tyre_stiffnesses_n_per_m: 2 values; body_mass_matrix: 2 x 2")
+    return np.array([mw[0], mb[0, 0], mb[0, 1], mw[1], mb[1, 0], mb[1, 1]]) / np.repeat(kt, 3)
+
+
+def calibrated_cp(theta, j: int, axle_acc, axle_snap, body_snap_front, body_snap_rear) -> np.ndarray:
+    """ü_cp,j = a_w,j + α_j ä_w,j + β_jF ä_yF + β_jR ä_yR  [m/s²] with θ (order COEFFICIENTS): the
+    summed form of axle j, from the registry's parameters (`coefficients_from_parameters`) or
+    from the self-calibration alike."""
+    a, bf, br = np.asarray(theta, dtype=float)[3 * j:3 * j + 3]
+    return (np.asarray(axle_acc) + a * np.asarray(axle_snap) + bf * np.asarray(body_snap_front)
+            + br * np.asarray(body_snap_rear))
+
+
 def cp_rigid_body(axle_acc, axle_snap, body_snap, vehicle: TwoAxleVehicle) -> np.ndarray:
-    """Summed form per axle with the full body mass matrix (module docstring), (2, n) in m/s².
+    """Summed form per axle with the full body mass matrix (module docstring), (2, n) in m/s²:
+    `calibrated_cp` with the vehicle's θ (`TwoAxleVehicle.coefficients`).
 
     axle_acc, axle_snap, body_snap: (2, n) arrays, row 0 front, row 1 rear."""
     aw, sw, sv = _pair("axle_acc", axle_acc), _pair("axle_snap", axle_snap), _pair("body_snap", body_snap)
     if not aw.shape == sw.shape == sv.shape:
         raise ValueError(f"arrays: all must have shape {aw.shape}, got {sw.shape}, {sv.shape}")
-    Mb = vehicle.body_mass_matrix()
-    out = np.empty_like(aw)
-    for j, other in ((0, 1), (1, 0)):
-        x = vehicle.axles[j]
-        # the diagonal term first, as cp_summed does: for a diagonal Mb the coupling adds an
-        # exact 0 and the quarter car's result is reproduced bit for bit
-        force = x.axle_mass_kg * sw[j] + Mb[j, j] * sv[j] + Mb[j, other] * sv[other]
-        out[j] = aw[j] + force / x.tyre_stiffness_n_per_m
-    return out
+    theta = vehicle.coefficients()
+    return np.stack([calibrated_cp(theta, j, aw[j], sw[j], sv[0], sv[1]) for j in (0, 1)])
 
 
 def cp_eq5_per_axle(axle_acc, axle_jerk, axle_snap, body_acc, body_jerk,

@@ -134,7 +134,10 @@ class CrossingSegment:
 
     t_s/body/axle cover the front axle on the bridge (x from 0 to L). A two-axle crossing also
     carries `window_t_s` and `window` (stream -> array on the same grid) from the front
-    axle's entry to the rear axle's exit, all four streams; else `window` is empty."""
+    axle's entry to the rear axle's exit, all four streams; else `window` is empty. It also
+    carries the road before the entry (`approach_t_s`, negative, and `approach`: all four
+    streams, vertical, on the grid's own phase; up to ``margin_s``, empty when a stream has a
+    gap there): both axles off the bridge, what the self-calibration learns from."""
 
     bridge_id: str
     crossing_index: int
@@ -150,6 +153,8 @@ class CrossingSegment:
     notes: Tuple[str, ...] = ()
     window_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     window: Mapping[str, np.ndarray] = field(default_factory=dict)
+    approach_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    approach: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -377,6 +382,9 @@ class CrossingSegmenter:
         # Crossings closed while IMU data was being added (position stream stopped, too long):
         # handed out by the next add_position / poll / flush, oldest first.
         self._ready: List[CrossingSegment] = []
+        # the longest time without a sample of an IMU stream off the bridge since the last
+        # crossing (its ``imu_silence_s``: a stop long enough for the payload to change)
+        self._silence_ns = 0
 
     # ---- input ---------------------------------------------------------------------------------
     def _stream(self, stream: str) -> _Stream:
@@ -421,6 +429,8 @@ class CrossingSegmenter:
         if type(value) is not tuple or len(value) != 3:
             value = _xyz(value)
         if self.crossing is None and not self.pending:
+            if s.latest_ns is not None and stamp_ns - s.latest_ns > self._silence_ns:
+                self._silence_ns = stamp_ns - s.latest_ns
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
             if self._hold_ns is None:   # the usual case, spared a call (the live hot path)
@@ -466,6 +476,7 @@ class CrossingSegmenter:
             if s.latest_ns is not None:
                 before = np.maximum(before, s.latest_ns)
             prior = np.concatenate(([s.latest_ns if s.latest_ns is not None else stamps[0]], before[:-1]))
+            self._silence_ns = max(self._silence_ns, int(np.max(stamps - prior)))
             jumps = np.flatnonzero(stamps < prior - self._reset_ns)
             if jumps.size and jumps[0] == 0:
                 s.restart()
@@ -608,8 +619,9 @@ class CrossingSegmenter:
         for s in self.streams.values():
             s.reset_counters()
             if c.t_enter_ns is not None:
-                # keep the gravity window before the entry
-                s.trim_before(c.t_enter_ns - self._pre_ns)
+                # keep the gravity window before the entry, and the road of the rolling
+                # margin (the approach a two-axle segment carries for the self-calibration)
+                s.trim_before(c.t_enter_ns - max(self._pre_ns, self._margin_ns))
         if x_m >= length:
             self._abandon(c, c.problem)
 
@@ -749,6 +761,7 @@ class CrossingSegmenter:
         grid = ingest.analysis_grid(t0, t1, period, first) if period else np.zeros(0, np.int64)
         gravity_from = t0 - int(cfg.gravity_window_s * 1e9)
         signals = {}
+        verticals = {}
         n_expected = n_missing = n_filled = 0
         largest_gap = 0.0
         nonfinite = 0
@@ -767,6 +780,7 @@ class CrossingSegmenter:
             elif source != "before the bridge":
                 notes.append(f"{name}: gravity direction estimated {source}")
             vertical = ingest.project_vertical(values, direction)
+            verticals[name] = (stamps, vertical)
             bad = ~np.isfinite(vertical)
             nonfinite += int(np.count_nonzero(bad & on))
             keep = ~bad
@@ -791,6 +805,8 @@ class CrossingSegmenter:
         stats["largest_gap_s"] = largest_gap
         stats["n_nonfinite"] = nonfinite
         stats["grid_rate_hz"] = 1e9 / period if period else math.nan
+        stats["imu_silence_s"] = self._silence_ns * 1e-9
+        self._silence_ns = 0
         if nonfinite:
             problems.append(f"{nonfinite} non-finite (NaN/Inf) samples")
         positions = np.fromiter(itertools.chain.from_iterable(c.positions), float,
@@ -804,6 +820,7 @@ class CrossingSegmenter:
         two_axles = any(n in raw for n in ("rear_body", "rear_axle"))
         window_t = np.zeros(0)
         window: Dict[str, np.ndarray] = {}
+        approach_t, approach = np.zeros(0), {}
         front = np.ones(grid.size, bool)
         if two_axles:
             window_t = (grid - t0) * 1e-9
@@ -812,13 +829,39 @@ class CrossingSegmenter:
             front = grid <= t_front
             stats["t_rear_exit_s"] = t1 * 1e-9
             t1 = t_front
+            approach_t, approach = self._approach(verticals, grid, period, t0, periods)
         # Deduplicate problem strings but keep their order.
         problems = list(dict.fromkeys(p for p in problems if p))
         return CrossingSegment(
             bridge_id=c.bridge_id, crossing_index=c.index, t_enter_s=t0 * 1e-9, t_exit_s=t1 * 1e-9,
             speed_mps=speed, t_s=(grid[front] - t0) * 1e-9, body=signals["body"][front],
             axle=signals["axle"][front], problems=tuple(problems), stats=stats,
-            vehicle_id=self.vehicle_id, notes=tuple(notes), window_t_s=window_t, window=window)
+            vehicle_id=self.vehicle_id, notes=tuple(notes), window_t_s=window_t, window=window,
+            approach_t_s=approach_t, approach=approach)
+
+    def _approach(self, verticals, grid, period, t0, periods):
+        """(times from the entry, stream -> vertical) of the road before the entry on the grid's
+        phase, as far back as every stream reaches (at most ``margin_s``); empty if a stream
+        is missing there or has a gap longer than the crossing's tolerance."""
+        empty = (np.zeros(0), {})
+        if not period or grid.size == 0 or set(verticals) != set(ALL_STREAMS):
+            return empty
+        start = max(int(st[np.isfinite(v)][0]) if np.isfinite(v).any() else t0 for st, v in verticals.values())
+        start = max(start, int(grid[0]) - self._margin_ns)
+        n = (int(grid[0]) - start) // period
+        if n < 16:
+            return empty
+        agrid = int(grid[0]) - period * np.arange(n, 0, -1, dtype=np.int64)
+        out = {}
+        for name, (stamps, vertical) in verticals.items():
+            keep = np.isfinite(vertical) & (stamps < grid[0] + period)
+            r = ingest.resample_stream(stamps[keep], vertical[keep], agrid, int(agrid[0]), int(agrid[-1]),
+                                       periods[name])
+            max_gap = max(self.config.max_gap_s, self.config.max_gap_periods * (periods[name] or 0) * 1e-9)
+            if r.largest_gap_s > max_gap or not np.all(np.isfinite(r.values)):
+                return empty
+            out[name] = r.values
+        return (agrid - t0) * 1e-9, out
 
 
 def _copy_1d(values, dtype) -> np.ndarray:

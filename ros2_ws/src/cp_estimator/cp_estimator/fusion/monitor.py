@@ -49,6 +49,7 @@ import numpy as np
 from cp_msgs_py.report import BridgeState, CrossingReport
 
 from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
+from cp_estimator.crossing.drive_calibration import DriveCalibrationConfig, FleetCalibration
 from cp_estimator.crossing.temperature import NONE as NO_TEMPERATURE, CrossingTemperature
 from cp_estimator.fusion.alarm import LATCHED, AlarmBook, AlarmConfig
 from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
@@ -87,20 +88,33 @@ def _axle_masses(pipeline: PipelineConfig) -> dict:
     return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg}
 
 
+def _calibrated(theta, j: int, other_body) -> dict:
+    """process_crossing's keywords for axle j's CP from θ: (α_j, β_j,own, β_j,other) and the
+    other end's body IMU (none: the nominal parameters)."""
+    if theta is None:
+        return {}
+    own, other = (1, 2) if j == 0 else (5, 4)
+    return {"coefficients": (theta[3 * j], theta[own], theta[other]), "other_body_acc": other_body}
+
+
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
                      wheelbase_m: float, length_m: float,
-                     vehicle: Optional[VehicleParams] = None) -> CrossingOutcome:
+                     vehicle: Optional[VehicleParams] = None, theta=None) -> CrossingOutcome:
     """Report, estimate and fusion evidence of one crossing (see the module docstring).
 
     ``vehicle`` (`registry.vehicles.VehicleRegistry.of` the segment's vehicle): each axle's CP
     with that axle's own parameters, its wheelbase instead of ``wheelbase_m``, and the report's
-    ``vehicle_params`` says where they came from; None: ``pipeline.vehicle`` for every axle."""
+    ``vehicle_params`` says where they came from; None: ``pipeline.vehicle`` for every axle.
+    ``theta``: a two-axle vehicle's self-calibrated CP coefficients (`crossing.drive_calibration`):
+    each axle's CP is then `calibrated_cp` with them, both body IMUs."""
     rear_pipeline = pipeline
     if vehicle is not None:
         wheelbase_m = vehicle.wheelbase_m
         pipeline = dataclasses.replace(pipeline, vehicle=vehicle.axle(0))
         rear_pipeline = dataclasses.replace(pipeline, vehicle=vehicle.axle(1))
-    report, estimate = analyse_segment(segment, pipeline)
+    w = segment.window
+    report, estimate = analyse_segment(segment, pipeline, **_calibrated(
+        theta, 0, w["rear_body"][:segment.t_s.size] if theta is not None else None))
     if vehicle is not None:
         report.extra["vehicle_params"] = vehicle.source
     two_axle = all(name in segment.window for name in TWO_AXLE_STREAMS) and segment.window_t_s.size > 0
@@ -122,9 +136,9 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
         evidence.t_exit_s = float(segment.t_exit_s)
         return CrossingOutcome(report, estimate, evidence)
     # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
-    t, w, v = segment.window_t_s, segment.window, segment.speed_mps
-    front = process_crossing(t, w["body"], w["axle"], v, pipeline)
-    rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline)
+    t, v = segment.window_t_s, segment.speed_mps
+    front = process_crossing(t, w["body"], w["axle"], v, pipeline, **_calibrated(theta, 0, w["rear_body"]))
+    rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline, **_calibrated(theta, 1, w["body"]))
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                        front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
                                        **_axle_masses(pipeline))
@@ -214,7 +228,8 @@ class BridgeMonitor:
     def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
                  wheelbase_m: float, baseline_crossings: int, state_path: str = "",
                  vehicles: Optional[VehicleRegistry] = None, per_bridge: Optional[dict] = None,
-                 alarm: AlarmConfig = AlarmConfig(), temperature: Optional[CrossingTemperature] = None):
+                 alarm: AlarmConfig = AlarmConfig(), temperature: Optional[CrossingTemperature] = None,
+                 calibration: DriveCalibrationConfig = DriveCalibrationConfig()):
         """per_bridge: bridge id -> (PipelineConfig, FusionConfig) of that bridge
         (bridge_settings.settings_for); a bridge not in it gets (pipeline, fusion)."""
         self.pipeline, self.fusion_config = pipeline, fusion
@@ -229,6 +244,10 @@ class BridgeMonitor:
         self.temperature = temperature or CrossingTemperature()
         self.temperatures: dict = {}    # bridge id -> [deg C, source] of its latest crossing with one
         self.events: List[dict] = []    # the alarm events of the last fuse / command
+        # per vehicle, its drive's self-calibration; the line to log when its state changed
+        # at the last analyse (not in the state file: a restart starts a new drive)
+        self.calibration = FleetCalibration(calibration)
+        self.calibration_log: List[str] = []
         self.state_path = state_path
         self.restored = False
         if state_path and os.path.exists(state_path):
@@ -240,7 +259,7 @@ class BridgeMonitor:
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
                    config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
                    config.vehicles, getattr(config, "per_bridge", None), config.alarm,
-                   CrossingTemperature(config.temperature, config.temperature_series))
+                   CrossingTemperature(config.temperature, config.temperature_series), config.calibration)
 
     def _fusion_configs(self) -> dict:
         return {k: f for k, (_, f) in self.per_bridge.items()}
@@ -257,8 +276,11 @@ class BridgeMonitor:
             warn_unknown(segment.bridge_id, self.lengths)
         pipeline, fusion = self.settings(segment.bridge_id)
         vehicle = self.vehicles.of(segment.vehicle_id) if self.vehicles is not None else None
+        cal = self.calibration.update(segment, vehicle.wheelbase_m if vehicle is not None else self.wheelbase_m)
+        self.calibration_log = [cal.log_line(segment.vehicle_id)] if cal.changed else []
         outcome = analyse_crossing(segment, pipeline, fusion, self.wheelbase_m,
-                                   self.lengths.get(segment.bridge_id, 15.0), vehicle)
+                                   self.lengths.get(segment.bridge_id, 15.0), vehicle, cal.theta)
+        outcome.report.extra.update(cal.report_keys())
         self.baseline.update(outcome.report)
         value, source = self.temperature.of_crossing(segment.vehicle_id, segment.bridge_id,
                                                      float(segment.t_enter_s), float(segment.t_exit_s))

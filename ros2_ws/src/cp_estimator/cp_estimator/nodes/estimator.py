@@ -297,6 +297,11 @@ class Estimator(Node):
             self.counts["reports"] += 1
             line = {"kind": "crossing", **{k: jsonable(v) for k, v in report.to_dict().items()}}
             alive = rclpy.ok()
+            for text in self.monitor.calibration_log:   # one line per vehicle whose calibration changed
+                if alive:
+                    self.get_logger().info(text)
+                else:
+                    print(f"[estimator] {text}", flush=True)
             stamp_ns = int(round(segment.t_exit_s * 1e9)) if segment.t_exit_s == segment.t_exit_s else 0
             if not alive:
                 self._record(line)
