@@ -93,6 +93,7 @@ estimator:
       max_relative_sigma: 0.05
       min_sensitivity: 0.003
       min_blocks: 8
+      cp_formula: eq5
     clock:
       streams:
       - ''

@@ -143,6 +143,8 @@ _DESCRIPTIONS = {
     "calibration.min_sensitivity": "identified when the weakest combination moves the residual by at least "
                                    "this fraction of the axle acceleration (a symmetric vehicle: 0)",
     "calibration.min_blocks": "identified with at least this many 1 s blocks of road",
+    "calibration.cp_formula": "the calibrated CP: eq5 (Eq. 5 per axle, tyre kT = Mw/alpha, body from the "
+                              "coefficients) or summed (the coefficients' own summed form, noisier)",
     "temperature.max_age_s": "how far (s) from a crossing a temperature reading or the series' end may "
                              "be and still stand for it",
 }

@@ -521,7 +521,8 @@ def calibrate(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz: float,
 # physical parameters
 # ---------------------------------------------------------------------------
 
-def _physical(theta, mw, l):
+def physical_values(theta, mw, l) -> np.ndarray:
+    """(kT_F, kT_R, M, a, J, Mb_FR − Mb_RF) of θ given the axle masses and the wheelbase (PHYSICAL)."""
     kF, kR = mw[0] / theta[0], mw[1] / theta[3]
     mb_ff, mb_fr, mb_rf, mb_rr = kF * theta[1], kF * theta[2], kR * theta[4], kR * theta[5]
     off = 0.5 * (mb_fr + mb_rf)
@@ -545,9 +546,9 @@ def physical_parameters(cal: Calibration, axle_masses_kg, wheelbase_m: float, n_
         raise ValueError(f"axle_masses_kg={axle_masses_kg!r}: two values > 0")
     if not (np.isfinite(wheelbase_m) and wheelbase_m > 0):
         raise ValueError(f"wheelbase_m={wheelbase_m!r}: must be > 0")
-    value = _physical(cal.coefficients, mw, wheelbase_m)
+    value = physical_values(cal.coefficients, mw, wheelbase_m)
     draws = np.random.default_rng(seed).multivariate_normal(cal.coefficients, cal.covariance, n_draws)
-    sims = np.array([_physical(d, mw, wheelbase_m) for d in draws])
+    sims = np.array([physical_values(d, mw, wheelbase_m) for d in draws])
     sigma = np.std(sims, axis=0)
     return {k: (float(v), float(s)) for k, v, s in zip(PHYSICAL, value, sigma)}
 

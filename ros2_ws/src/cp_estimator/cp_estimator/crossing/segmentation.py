@@ -34,6 +34,7 @@ import numpy as np
 from cp_estimator.crossing import ingest
 
 STREAMS = ("body", "axle")                          # always expected
+SILENCE_NOTE_NS = 1_000_000_000                     # IMU silences noted for imu_silence_s
 ALL_STREAMS = ("body", "axle", "rear_body", "rear_axle")
 
 
@@ -382,9 +383,10 @@ class CrossingSegmenter:
         # Crossings closed while IMU data was being added (position stream stopped, too long):
         # handed out by the next add_position / poll / flush, oldest first.
         self._ready: List[CrossingSegment] = []
-        # the longest time without a sample of an IMU stream off the bridge since the last
-        # crossing (its ``imu_silence_s``: a stop long enough for the payload to change)
-        self._silence_ns = 0
+        # IMU silences off the bridge (end stamp, length) over SILENCE_NOTE_S: a crossing's
+        # ``imu_silence_s`` is the longest one since the previous crossing (a stop long enough
+        # for the payload to change); by stamp, so a recording fed all at once says the same
+        self._silences: List[Tuple[int, int]] = []
 
     # ---- input ---------------------------------------------------------------------------------
     def _stream(self, stream: str) -> _Stream:
@@ -429,8 +431,8 @@ class CrossingSegmenter:
         if type(value) is not tuple or len(value) != 3:
             value = _xyz(value)
         if self.crossing is None and not self.pending:
-            if s.latest_ns is not None and stamp_ns - s.latest_ns > self._silence_ns:
-                self._silence_ns = stamp_ns - s.latest_ns
+            if s.latest_ns is not None and stamp_ns - s.latest_ns > SILENCE_NOTE_NS:
+                self._silences.append((stamp_ns, stamp_ns - s.latest_ns))
             if s.latest_ns is not None and stamp_ns < s.latest_ns - self._reset_ns:
                 s.restart()  # the sender's clock went back (e.g. a new simulator run)
             if self._hold_ns is None:   # the usual case, spared a call (the live hot path)
@@ -476,7 +478,10 @@ class CrossingSegmenter:
             if s.latest_ns is not None:
                 before = np.maximum(before, s.latest_ns)
             prior = np.concatenate(([s.latest_ns if s.latest_ns is not None else stamps[0]], before[:-1]))
-            self._silence_ns = max(self._silence_ns, int(np.max(stamps - prior)))
+            for k in np.flatnonzero(stamps - prior > SILENCE_NOTE_NS):
+                self._silences.append((int(stamps[k]), int(stamps[k] - prior[k])))
+            if len(self._silences) > 256:   # bounded: the longest ones are what counts
+                self._silences = sorted(self._silences, key=lambda e: e[1])[-128:]
             jumps = np.flatnonzero(stamps < prior - self._reset_ns)
             if jumps.size and jumps[0] == 0:
                 s.restart()
@@ -805,8 +810,8 @@ class CrossingSegmenter:
         stats["largest_gap_s"] = largest_gap
         stats["n_nonfinite"] = nonfinite
         stats["grid_rate_hz"] = 1e9 / period if period else math.nan
-        stats["imu_silence_s"] = self._silence_ns * 1e-9
-        self._silence_ns = 0
+        stats["imu_silence_s"] = max((g for end, g in self._silences if end <= t0), default=0) * 1e-9
+        self._silences = [(end, g) for end, g in self._silences if end > c.t_exit_ns]
         if nonfinite:
             problems.append(f"{nonfinite} non-finite (NaN/Inf) samples")
         positions = np.fromiter(itertools.chain.from_iterable(c.positions), float,

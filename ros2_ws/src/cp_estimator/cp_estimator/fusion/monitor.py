@@ -57,7 +57,7 @@ from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, pro
 from cp_estimator.crossing.segmentation import CrossingSegment
 from cp_estimator.crossing.rigid_body_cp import tyre_forces
 from cp_estimator.crossing.two_axle import two_axle_residual
-from cp_estimator.registry.vehicles import VehicleParams, VehicleRegistry
+from cp_estimator.registry.vehicles import DEFAULTS, VehicleParams, VehicleRegistry, rigid_body_of, two_axle_params
 from cp_estimator.registry.bridges import warn_unknown
 
 TWO_AXLE_STREAMS = ("body", "axle", "rear_body", "rear_axle")
@@ -276,8 +276,12 @@ class BridgeMonitor:
             warn_unknown(segment.bridge_id, self.lengths)
         pipeline, fusion = self.settings(segment.bridge_id)
         vehicle = self.vehicles.of(segment.vehicle_id) if self.vehicles is not None else None
-        cal = self.calibration.update(segment, vehicle.wheelbase_m if vehicle is not None else self.wheelbase_m)
+        # the self-calibration sees the road before this crossing first (crossing/drive_calibration.py)
+        nominal = vehicle or VehicleParams(segment.vehicle_id, DEFAULTS, self.wheelbase_m, (pipeline.vehicle,))
+        cal = self.calibration.update(segment, rigid_body_of(nominal))
         self.calibration_log = [cal.log_line(segment.vehicle_id)] if cal.changed else []
+        if cal.vehicle is not None:
+            vehicle = two_axle_params(segment.vehicle_id, cal.vehicle, nominal.source)
         outcome = analyse_crossing(segment, pipeline, fusion, self.wheelbase_m,
                                    self.lengths.get(segment.bridge_id, 15.0), vehicle, cal.theta)
         outcome.report.extra.update(cal.report_keys())

@@ -105,6 +105,25 @@ def load_vehicles(path: str, defaults: QuarterCar = QuarterCar(),
     return VehicleRegistry(defaults, default_wheelbase_m, entries, path)
 
 
+def two_axle_params(vehicle_id: str, rigid: TwoAxleVehicle, source: str = REGISTRY) -> VehicleParams:
+    """The VehicleParams of a rigid two-axle body: each axle's quarter car and the body."""
+    return VehicleParams(vehicle_id, source, rigid.wheelbase_m, (rigid.quarter_car(0), rigid.quarter_car(1)), rigid)
+
+
+def rigid_body_of(params: VehicleParams) -> Optional[TwoAxleVehicle]:
+    """A vehicle's rigid two-axle body: the registry's, or for the defaults two of its axles
+    under their bodies (`TwoAxleVehicle.from_quarter_car`); None for one axle."""
+    if params.body is not None or not params.wheelbase_m > 0:
+        return params.body
+    return TwoAxleVehicle.from_quarter_car(params.axle(0), params.wheelbase_m)
+
+
+def vehicle_entry(vehicle_id: str, entry, where: str = "vehicle entry") -> VehicleParams:
+    """One entry of ``vehicles.file`` (its mapping, as the YAML has it) as its VehicleParams,
+    with the file's checks (the fleet trials hand the monitor one this way)."""
+    return _entry(f"{where}: vehicle {vehicle_id!r}", vehicle_id, entry)
+
+
 def _keys(where: str, value, allowed, required=()) -> dict:
     if not isinstance(value, dict):
         raise ValueError(f"{where}: must be a mapping with keys {', '.join(allowed)}")
@@ -161,5 +180,4 @@ def _entry(where: str, vehicle_id: str, entry) -> VehicleParams:
     inertia = _number(body_at, "pitch_inertia_kg_m2", body["pitch_inertia_kg_m2"], *_RANGES["pitch_inertia_kg_m2"])
     cg = _number(body_at, "cg_behind_front_axle_m", body["cg_behind_front_axle_m"], 0.0, False,
                  f"m (between the axles: wheelbase_m={wheelbase:g})", wheelbase)
-    rigid = TwoAxleVehicle(wheelbase, mass, inertia, cg, tuple(axles))
-    return VehicleParams(vehicle_id, REGISTRY, wheelbase, (rigid.quarter_car(0), rigid.quarter_car(1)), rigid)
+    return two_axle_params(vehicle_id, TwoAxleVehicle(wheelbase, mass, inertia, cg, tuple(axles)))

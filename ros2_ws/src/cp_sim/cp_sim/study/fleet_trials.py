@@ -69,6 +69,15 @@ class FleetTrialConfig:
     span_m: float = 15.0
     deck_depth_m: float = 0.0
     known: str = "table1"
+    # the two-axle vehicle: HalfCar keywords (None = the default HalfCar; e.g. an unequal truck),
+    # what the estimator's vehicles.file says of it (an entry in that file's form, for the
+    # vehicle id 'half_car'; None = no registry: the vehicle.* defaults), whether the monitor
+    # self-calibrates it (calibration.enabled) and the road before the bridge (Scenario's
+    # approach_m: the segment carries up to margin_s of it, what the calibration learns from)
+    truck: Optional[dict] = None
+    registry: Optional[dict] = None
+    calibration: bool = True
+    approach_m: float = 10.0
 
     def __post_init__(self) -> None:
         if self.known not in KNOWN:
@@ -117,7 +126,7 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     wander = rng.normal(0.0, cfg.wander_std_m, n) if cfg.wander_std_m > 0 else np.zeros(n)
     pos_err = rng.normal(0.0, cfg.position_error_std_m, n) if cfg.position_error_std_m > 0 else np.zeros(n)
     noise_seeds = rng.integers(0, 2**31 - 1, n)
-    kinds = {"quarter_car": QuarterCar(), "half_car": HalfCar()}
+    kinds = {"quarter_car": QuarterCar(), "half_car": HalfCar(**(cfg.truck or {}))}
     road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=int(road_seed)) if cfg.gd_n0_m3 > 0 else None
     crack = Crack(location_frac=cfg.crack_location_frac, depth_frac=cfg.crack_depth_frac) \
         if cfg.crack_depth_frac > 0 else None
@@ -130,7 +139,7 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
                             crack=crack if i >= cfg.n_baseline else None, vehicle=kinds[vehicle_of(cfg, i)],
                             road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
-                            road_lateral_offset_m=float(wander[i])))
+                            road_lateral_offset_m=float(wander[i]), approach_m=cfg.approach_m))
     return scs, pos_err
 
 
@@ -143,12 +152,10 @@ def ceiling_estimate(c, mask, band=(3.0, 12.0)):
     return est
 
 
-def crossing_segment(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
-                     start_ns: int, bridge_pass_cfg: dict):
-    """The CrossingSegment the estimator cuts from the messages bridge_pass would publish
-    for this crossing (pass ``index``, first sample at ``start_ns``)."""
-    from cp_estimator.crossing.recording import cut_recording
-    from cp_estimator.crossing.segmentation import ALL_STREAMS, SegmenterConfig
+def pass_messages(c, pos_err_m: float, index: int, start_ns: int, bridge_pass_cfg: dict):
+    """(imu: stream -> (stamps, values), position stamps, x_m): the messages bridge_pass would
+    publish for this crossing (pass ``index``, first sample at ``start_ns``)."""
+    from cp_estimator.crossing.segmentation import ALL_STREAMS
     from cp_sim.bridge_pass import sim
     plan = {st.key: st for st in sim.plan_streams(bridge_pass_cfg, sim.pass_data(c), index, start_ns,
                                                   position_bias_m=pos_err_m)}
@@ -157,11 +164,20 @@ def crossing_segment(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index
         if key in plan:
             cols = sim.sent_columns(plan[key])
             imu[key] = (plan[key].stamps_ns, cols[0] if len(cols) == 1 else np.column_stack(cols))
+    (x_m,) = plan["position"].values
+    return imu, plan["position"].stamps_ns, x_m
+
+
+def crossing_segment(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
+                     start_ns: int, bridge_pass_cfg: dict):
+    """The CrossingSegment the estimator cuts from the messages bridge_pass would publish
+    for this crossing (pass ``index``, first sample at ``start_ns``)."""
+    from cp_estimator.crossing.recording import cut_recording
+    from cp_estimator.crossing.segmentation import SegmenterConfig
+    imu, position_ns, x_m = pass_messages(c, pos_err_m, index, start_ns, bridge_pass_cfg)
     config = SegmenterConfig(bridge_lengths_m={bridge_id: c.scenario.bridge.length_m},
                              wheelbase_m=float(c.wheelbase_m or 0.0))
-    (x_m,) = plan["position"].values
-    segments = cut_recording(config, imu, plan["position"].stamps_ns, bridge_id, x_m, vehicle_id,
-                             first_index=index)
+    segments = cut_recording(config, imu, position_ns, bridge_id, x_m, vehicle_id, first_index=index)
     if len(segments) != 1:
         raise RuntimeError(f"crossing {index}: the segmenter cut {len(segments)} crossings from one pass "
                            f"(position error {pos_err_m:+.2f} m)")
@@ -192,8 +208,10 @@ def trial_settings(cfg: FleetTrialConfig, base):
 
 def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True) -> dict:
     """Simulate one trial and feed it through the estimator; return its record (JSON-able)."""
+    from cp_estimator.crossing.drive_calibration import DriveCalibrationConfig
     from cp_estimator.fusion.fleet_fusion import FusionConfig
     from cp_estimator.fusion.monitor import BridgeMonitor
+    from cp_estimator.registry.vehicles import VehicleRegistry, vehicle_entry
     from cp_sim.bridge_pass import config as bridge_pass_config, sim
     from cp_sim.model.vbi import simulate_batch
     pipeline, fc = trial_settings(cfg, fusion_config or FusionConfig())
@@ -205,8 +223,11 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     L = crossings[0].scenario.bridge.length_m
     wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
     # the live node's monitor: one per estimator, every vehicle's crossings into one fusion
+    vehicles = None if cfg.registry is None else VehicleRegistry(
+        pipeline.vehicle, wheelbase, {"half_car": vehicle_entry("half_car", cfg.registry)})
     monitor = BridgeMonitor(pipeline, fc, {"b1": L}, wheelbase, baseline_crossings=3,
-                            per_bridge={"b1": (pipeline, fc)})
+                            per_bridge={"b1": (pipeline, fc)}, vehicles=vehicles,
+                            calibration=DriveCalibrationConfig(enabled=cfg.calibration))
     per, states = [], []
     start_ns = 0
     for i, c in enumerate(crossings):
@@ -223,7 +244,9 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
                         f_residual_hz=_num(st.last_f_residual_hz), residual_valid=bool(st.last_residual_valid),
                         tau_s=_num(st.last_tau_s), shift_m=_num(rec.get("shift", float("nan"))),
                         pos_err_m=round(float(pos_err[i]), 4),
-                        ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid)))
+                        ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid),
+                        calibration=outcome.report.extra.get("calibration", ""),
+                        **{k: _num(v) for k, v in outcome.report.extra.items() if k.startswith("cal_")}))
         s = st.to_dict()
         s["f_true_hz"] = f_true
         states.append(s)
