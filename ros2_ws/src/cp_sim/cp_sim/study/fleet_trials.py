@@ -20,7 +20,10 @@ Per crossing, the live estimator's path from the messages on (one cut, not a cop
   → ``fusion.monitor.BridgeMonitor.process`` (``analyse_crossing``, then ``FleetFusion.add``).
 
 Recorded: the fused state after every crossing; per crossing the single-crossing residual
-estimate (f_residual_hz, residual_valid) and the ceiling (``ceiling_estimate``): the
+estimate (f_residual_hz, residual_valid), the self-calibration's state and coefficients
+(``calibration``, ``cal_*``: the report's; ``truck``, ``registry``, ``calibration`` and
+``approach_m`` of the config set the vehicle, what the estimator's registry says of it, and
+the road the calibration sees) and the ceiling (``ceiling_estimate``): the
 dominant-peak rule on the noise-free true bridge acceleration under the (front) tyre
 (``Crossing.bridge_acc_at_contact_mps2``, true x = 0 … L), in the fusion's search band
 (3–12 Hz for Table 1). The ceiling is simulator truth, not a product path: no vehicle
@@ -246,7 +249,7 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
                         pos_err_m=round(float(pos_err[i]), 4),
                         ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid),
                         calibration=outcome.report.extra.get("calibration", ""),
-                        **{k: _num(v) for k, v in outcome.report.extra.items() if k.startswith("cal_")}))
+                        **{k: _sig(v) for k, v in outcome.report.extra.items() if k.startswith("cal_")}))
         s = st.to_dict()
         s["f_true_hz"] = f_true
         states.append(s)
@@ -257,6 +260,12 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
 def _num(x):
     x = float(x)
     return round(x, 6) if math.isfinite(x) else None
+
+
+def _sig(x):
+    """x to 6 significant digits (the coefficients are ~1e-4 .. 1e-6), None for NaN."""
+    x = float(x)
+    return float(f"{x:.6g}") if math.isfinite(x) else None
 
 
 def _job(args):
