@@ -194,3 +194,16 @@ def test_the_calibrated_cp_is_the_rigid_body_formula():
     assert front.formula == "calibrated"
     assert np.allclose(front.cp_acc_mps2, ref[0], rtol=1e-12, atol=1e-12)
     assert np.allclose(rear.cp_acc_mps2, ref[1], rtol=1e-12, atol=1e-12)
+
+
+def test_the_parameters_are_in_the_estimators_table():
+    from cp_estimator.estimator_config import build_configs, parameter_table
+    names = {p.name for p in parameter_table()}
+    assert {"calibration.enabled", "calibration.new_drive_gap_s", "calibration.min_road_s",
+            "calibration.cp_formula"} <= names
+    assert build_configs({"calibration.enabled": False, "calibration.min_road_s": 20.0}).calibration == \
+        DriveCalibrationConfig(enabled=False, min_road_s=20.0)
+    with pytest.raises(ValueError, match="calibration.cp_formula='eq6'"):
+        build_configs({"calibration.cp_formula": "eq6"})
+    with pytest.raises(ValueError, match="calibration.new_drive_gap_s"):
+        build_configs({"calibration.new_drive_gap_s": 0.0})

@@ -23,6 +23,10 @@ Per crossing (`analyse_crossing`):
 
 Per vehicle (`registry.vehicles`): each axle's CP uses that axle's own parameters and the
 vehicle's wheelbase; the report's ``vehicle_params`` is 'registry' or 'defaults' (``vehicle.*``).
+A two-axle vehicle's CP coefficients are self-calibrated from the road before each crossing
+(`crossing.drive_calibration`, per vehicle in the monitor, ``calibration*`` / ``cal_*`` in the
+report, `calibration_log` the line to log when a vehicle's state changed): once identified,
+its tyres and body (or, ``cp_formula`` 'summed', θ itself) replace the registry's.
 
 `BridgeMonitor` holds the per-bridge fusion (`fusion.FleetFusion`), the alarm's life cycle on
 top of its instantaneous test (`alarm.AlarmBook`: the state's ``alarm`` is the latched alarm,
