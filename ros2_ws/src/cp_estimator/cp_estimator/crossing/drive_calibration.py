@@ -194,9 +194,10 @@ class FleetCalibration:
 
     @staticmethod
     def _stretch(segment: CrossingSegment, wheelbase_m: float, config: CalibrationConfig):
-        """The approach as a calibration Stretch (None: the segment has none, or no speed)."""
+        """The approach as a calibration Stretch (None: the segment has none, no speed, or a
+        problem: e.g. joined mid-crossing, its 'approach' may be on the bridge)."""
         t = segment.approach_t_s
-        if t.size < 16 or not (math.isfinite(segment.speed_mps) and segment.speed_mps > 0):
+        if t.size < 16 or not segment.complete or not (math.isfinite(segment.speed_mps) and segment.speed_mps > 0):
             return None
         a = segment.approach
         fs = 1.0 / float(np.median(np.diff(t)))

@@ -263,7 +263,8 @@ class BridgeMonitor:
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
                    config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
                    config.vehicles, getattr(config, "per_bridge", None), config.alarm,
-                   CrossingTemperature(config.temperature, config.temperature_series), config.calibration)
+                   CrossingTemperature(config.temperature, config.temperature_series),
+                   getattr(config, "calibration", DriveCalibrationConfig()))
 
     def _fusion_configs(self) -> dict:
         return {k: f for k, (_, f) in self.per_bridge.items()}
