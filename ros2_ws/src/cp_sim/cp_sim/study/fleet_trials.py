@@ -69,6 +69,12 @@ class FleetTrialConfig:
     span_m: float = 15.0
     deck_depth_m: float = 0.0
     known: str = "table1"
+    # a year of weather (cp_sim.model.weather): crossings_per_day > 0 puts crossing i on day
+    # start_day_of_year + i // crossings_per_day (crack from crossing n_baseline), the bridge's
+    # E at that moment's air temperature, which the vehicle's thermometer reports; 0 = no weather
+    crossings_per_day: int = 0
+    start_day_of_year: float = 0.0
+    weather_seed: int = 0
 
     def __post_init__(self) -> None:
         if self.known not in KNOWN:
@@ -111,6 +117,7 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     from cp_sim.model.road import RoadParams
     from cp_sim.model.vbi import Scenario
     from cp_sim.model.vehicle import HalfCar, QuarterCar
+    from cp_sim.model.weather import bridge_at
     rng = np.random.default_rng([int(road_seed), 2026])
     n = cfg.n_baseline + cfg.n_after
     speeds = rng.uniform(cfg.speed_min_mps, cfg.speed_max_mps, n)
@@ -124,14 +131,25 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     section = {} if cfg.deck_depth_m <= 0 else dict(
         area_m2=10.0 * cfg.deck_depth_m, inertia_m4=10.0 * cfg.deck_depth_m ** 3 / 12.0, section_depth_m=cfg.deck_depth_m)
     bridge = BridgeParams(length_m=cfg.span_m, damping_ratio=cfg.damping_ratio, **section)
+    days, temps = weather_of(cfg, road_seed)
     scs = []
     for i in range(n):
-        scs.append(Scenario(speed_mps=float(speeds[i]), bridge=bridge,
+        scs.append(Scenario(speed_mps=float(speeds[i]), bridge=bridge_at(bridge, temps[i]) if days.size else bridge,
                             crack=crack if i >= cfg.n_baseline else None, vehicle=kinds[vehicle_of(cfg, i)],
                             road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
                             road_lateral_offset_m=float(wander[i])))
     return scs, pos_err
+
+
+def weather_of(cfg: FleetTrialConfig, road_seed: int):
+    """(days since 1 January, air °C) of every crossing; empty without weather."""
+    from cp_sim.model.weather import WeatherParams, air_temperature_c, crossing_days
+    if cfg.crossings_per_day <= 0:
+        return np.zeros(0), np.zeros(0)
+    n = cfg.n_baseline + cfg.n_after
+    days = crossing_days(-(-n // cfg.crossings_per_day), cfg.crossings_per_day, cfg.start_day_of_year)[:n]
+    return days, air_temperature_c(days, WeatherParams(seed=cfg.weather_seed + int(road_seed)))
 
 
 def ceiling_estimate(c, mask, band=(3.0, 12.0)):
@@ -199,11 +217,17 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     pipeline, fc = trial_settings(cfg, fusion_config or FusionConfig())
     bp_cfg = bridge_pass_config.validate({})     # bridge_pass's default sensors and pass gap
     scs, pos_err = _scenarios(cfg, road_seed)
-    crossings = simulate_batch(scs)
-    f_intact = float(crossings[0].frequencies_hz[0])
-    f_after = float(crossings[-1].frequencies_hz[0]) if cfg.n_after else f_intact
-    L = crossings[0].scenario.bridge.length_m
-    wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
+    days, temps = weather_of(cfg, road_seed)
+    if days.size:   # a year: one crossing at a time (hundreds do not fit in memory at once)
+        crossings = (simulate_batch([sc])[0] for sc in scs)
+        f_intact, f_after = (sim.bridge_frequencies_hz(sc)[0] for sc in (scs[0], scs[-1]))
+        L, wheelbase = scs[0].bridge.length_m, max(sc.wheelbase_m for sc in scs)
+    else:
+        crossings = simulate_batch(scs)
+        f_intact = float(crossings[0].frequencies_hz[0])
+        f_after = float(crossings[-1].frequencies_hz[0]) if cfg.n_after else f_intact
+        L = crossings[0].scenario.bridge.length_m
+        wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
     # the live node's monitor: one per estimator, every vehicle's crossings into one fusion
     monitor = BridgeMonitor(pipeline, fc, {"b1": L}, wheelbase, baseline_crossings=3,
                             per_bridge={"b1": (pipeline, fc)})
@@ -212,23 +236,35 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     for i, c in enumerate(crossings):
         outcome = crossing_evidence(monitor, c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i, start_ns, bp_cfg)
         start_ns = sim.next_pass_start_ns(bp_cfg, start_ns, c.t_s.size)
-        monitor.fuse(outcome.evidence)
+        weather = dict(day=float(days[i]), temperature_c=float(temps[i])) if days.size else {}
+        bs = monitor.fuse(outcome.evidence, *((temps[i], "vehicle") if days.size else ()))
         fusion = monitor.fusion.bridges["b1"]
         st = fusion.state
         on = (c.x_m >= 0) & (c.x_m <= L)
         ce = ceiling_estimate(c, on, fc.band_hz)
-        f_true = f_intact if i < cfg.n_baseline else f_after
+        f_true = float(c.frequencies_hz[0]) if days.size else (f_intact if i < cfg.n_baseline else f_after)
         rec = fusion.records.get(st.n_crossings, {})
         per.append(dict(i=i, vehicle=vehicle_of(cfg, i), speed_mps=round(float(c.speed_mps), 4), f_true_hz=f_true,
                         f_residual_hz=_num(st.last_f_residual_hz), residual_valid=bool(st.last_residual_valid),
                         tau_s=_num(st.last_tau_s), shift_m=_num(rec.get("shift", float("nan"))),
                         pos_err_m=round(float(pos_err[i]), 4),
-                        ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid)))
+                        ceiling_hz=_num(ce.frequency_hz), ceiling_valid=bool(ce.valid), **weather))
         s = st.to_dict()
         s["f_true_hz"] = f_true
+        if days.size:   # the monitor's state: the latched alarm, the temperature-normalised test
+            s.update(weather, alarm_latched=bool(bs.alarm),
+                     **{k: _jsonable(bs.extra.get(k)) for k in THERMAL_STATE_KEYS})
         states.append(s)
     return dict(road_seed=int(road_seed), f_intact_hz=f_intact, f_after_hz=f_after, crossings=per,
                 states=states if keep_states else [states[-1]], config=asdict(cfg))
+
+
+THERMAL_STATE_KEYS = ("f1_expected_hz", "change_normalised_pct", "z_normalised", "baseline_covers_temperature",
+                      "alarm_basis", "alarm_test", "alarm_state", "sigma_expected_hz")
+
+
+def _jsonable(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
 def _num(x):

@@ -1,0 +1,72 @@
+"""The simulator's weather (cp_sim.model.weather): the bilinear stiffness law with its knee at
+0 °C, f ∝ sqrt(E) on the FE bridge, and the seasonal series' statistics."""
+import math
+
+import numpy as np
+import pytest
+
+from cp_sim.model.bridge_fe import BridgeParams, natural_frequencies_hz
+from cp_sim.model.weather import (StiffnessLaw, WeatherParams, air_temperature_c, bridge_at, crossing_days,
+                                  frequency_factor, stiffness_factor)
+
+
+def test_bilinear_law_knee_at_zero():
+    law = StiffnessLaw(e_slope_above=-0.003, e_slope_below=-0.02, reference_c=10.0)
+    g10 = 1 - 0.03
+    assert stiffness_factor(10.0, law) == pytest.approx(1.0)
+    assert stiffness_factor(0.0, law) == pytest.approx(1.0 / g10)
+    assert stiffness_factor(20.0, law) == pytest.approx((1 - 0.06) / g10)
+    assert stiffness_factor(-5.0, law) == pytest.approx((1 + 0.10) / g10)
+    # continuous at the knee, slopes differ on either side
+    eps = 1e-6
+    above = (stiffness_factor(eps, law) - stiffness_factor(0.0, law)) / eps
+    below = (stiffness_factor(0.0, law) - stiffness_factor(-eps, law)) / eps
+    assert above == pytest.approx(-0.003 / g10, rel=1e-4)
+    assert below == pytest.approx(-0.02 / g10, rel=1e-4)
+    # the frequency slope is half the stiffness slope (first order)
+    assert (frequency_factor(11.0, law) - 1) == pytest.approx(0.5 * (stiffness_factor(11.0, law) - 1), rel=0.01)
+    with pytest.raises(ValueError):
+        stiffness_factor(-60.0, StiffnessLaw(e_slope_below=0.02))
+
+
+def test_frequency_scales_with_sqrt_e_on_fe_model():
+    bridge = BridgeParams()
+    f_ref = natural_frequencies_hz(bridge, None, n_modes=3)
+    for t in (-8.0, 0.0, 25.0):
+        f = natural_frequencies_hz(bridge_at(bridge, t), None, n_modes=3)
+        np.testing.assert_allclose(f / f_ref, math.sqrt(stiffness_factor(t)), rtol=1e-9)
+    # the default law: a summer day (25 °C) against a frosty one (-8 °C): several per cent
+    drop = 1 - math.sqrt(stiffness_factor(25.0) / stiffness_factor(-8.0))
+    assert 0.08 < drop < 0.15
+
+
+def test_seasonal_series_statistics():
+    p = WeatherParams(seed=3)
+    days = np.arange(0, 365, 1.0 / 24)
+    t = air_temperature_c(days, p)
+    assert np.mean(t) == pytest.approx(p.mean_c, abs=1.0)
+    daily = t.reshape(365, 24).mean(axis=1)
+    jan, jul = daily[:31].mean(), daily[181:212].mean()
+    assert jan == pytest.approx(0.5, abs=2.5) and jul == pytest.approx(18.5, abs=2.5)
+    # the daily cycle: warmest mid-afternoon, range ~ 2 x amplitude
+    hourly = t.reshape(365, 24).mean(axis=0)
+    assert 13 <= int(np.argmax(hourly)) <= 17
+    assert np.ptp(hourly) == pytest.approx(2 * p.daily_amplitude_c, rel=0.1)
+    # day-to-day anomaly: std and persistence of the de-seasoned daily means
+    season = -p.seasonal_amplitude_c * np.cos(2 * np.pi * (np.arange(365) + 0.5 - p.coldest_day) / 365.25)
+    a = daily - p.mean_c - season
+    assert np.std(a) == pytest.approx(p.anomaly_std_c, rel=0.3)
+    r1 = np.corrcoef(a[:-1], a[1:])[0, 1]
+    assert r1 == pytest.approx(math.exp(-1 / p.anomaly_days), abs=0.15)
+    frost_days = int(np.sum(t.reshape(365, 24).min(axis=1) < 0))
+    assert 60 <= frost_days <= 130
+    # seeded: the same year again, another with another seed
+    np.testing.assert_array_equal(t, air_temperature_c(days, p))
+    assert not np.allclose(t, air_temperature_c(days, WeatherParams(seed=4)))
+
+
+def test_crossing_days():
+    d = crossing_days(3, 2, start_day=10)
+    np.testing.assert_allclose(d, [10 + 7.5 / 24, 10 + 17.5 / 24, 11 + 7.5 / 24, 11 + 17.5 / 24,
+                                   12 + 7.5 / 24, 12 + 17.5 / 24])
+    assert crossing_days(1, 1)[0] == pytest.approx(12.5 / 24)
