@@ -3,7 +3,8 @@
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
 # segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
-# life cycle), temperature = TemperatureConfig. Units are in the names.
+# life cycle), temperature = TemperatureConfig, thermal = ThermalConfig (f1 against the air
+# temperature, the normalised alarm). Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
@@ -85,6 +86,14 @@ estimator:
     temperature:
       file: ''
       max_age_s: 600.0
+    thermal:
+      enable: true
+      min_crossings: 20
+      slope_above_pct_per_c: -0.15
+      slope_above_sigma_pct_per_c: 0.15
+      slope_below_pct_per_c: -1.0
+      slope_below_sigma_pct_per_c: 0.5
+      coverage_margin_c: 2.0
     clock:
       streams:
       - ''

@@ -12,7 +12,8 @@ registry of registry/bridges.py; ``gnss.registry_file`` is its deprecated older 
 ``baseline_crossings`` (the per-crossing f_cp drift of the report), ``alarm.*`` the
 `alarm.AlarmConfig` fields (the alarm's life cycle over the fusion's test: how it recovers) and
 ``temperature.*`` the `temperature.TemperatureConfig` fields (a weather series CSV, how old a
-reading may be). `build_configs` gives each registered bridge its own (PipelineConfig,
+reading may be), ``thermal.*`` the `thermal_baseline.ThermalConfig` fields (the bridge's learned
+f1(T) the alarm tests the temperature-normalised change against). `build_configs` gives each registered bridge its own (PipelineConfig,
 FusionConfig): ``EstimatorConfig.per_bridge``.
 
 The node declares every entry as a ROS parameter; replay reads the same params YAML
@@ -40,6 +41,7 @@ from cp_estimator.signal.derivatives import DerivativeConfig
 from cp_estimator.fusion.alarm import AlarmConfig
 from cp_estimator.fusion.fleet_fusion import FusionConfig
 from cp_estimator.crossing.temperature import TemperatureConfig, TemperatureSeries, load_series
+from cp_estimator.fusion.thermal_baseline import ThermalConfig
 from cp_estimator.crossing.pipeline import PipelineConfig
 from cp_estimator.crossing.segmentation import SegmenterConfig
 from cp_estimator.registry.vehicles import VehicleRegistry, load_vehicles
@@ -132,6 +134,14 @@ _DESCRIPTIONS = {
                         "crossings without vehicle/temperature readings; '' = none",
     "temperature.max_age_s": "how far (s) from a crossing a temperature reading or the series' end may "
                              "be and still stand for it",
+    "thermal.enable": "learn f1 against the air temperature per bridge and alarm on the "
+                      "temperature-normalised change once learned (false: the raw change always)",
+    "thermal.min_crossings": "fused states with a temperature before the model replaces the raw test",
+    "thermal.slope_above_pct_per_c": "prior f1 slope above 0 C, % of f1 per C (Z24: about -0.15)",
+    "thermal.slope_above_sigma_pct_per_c": "its prior sigma (the data fit the slope where they reach)",
+    "thermal.slope_below_pct_per_c": "prior f1 slope below 0 C, % per C (Z24: about -1, much stiffer frozen)",
+    "thermal.slope_below_sigma_pct_per_c": "its prior sigma (used as it is until data below freezing exist)",
+    "thermal.coverage_margin_c": "baseline_covers_temperature: within the temperatures learned +- this, C",
 }
 
 
@@ -161,7 +171,7 @@ def parameter_table() -> Tuple[ParamSpec, ...]:
     specs.append(_spec("fusion.band_high_hz", 0.0))
     for name in _FUSION_SCALARS:
         specs.append(_spec(f"fusion.{name}", 0.0 if name in _FUSION_DERIVED else getattr(fusion, name)))
-    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig)):
+    for section, cls in (("alarm", AlarmConfig), ("temperature", TemperatureConfig), ("thermal", ThermalConfig)):
         for f in dataclasses.fields(cls):
             specs.append(_spec(f"{section}.{f.name}", getattr(cls(), f.name)))
     specs.append(_spec("clock.streams", [""]))
@@ -196,6 +206,7 @@ class EstimatorConfig:
     alarm: AlarmConfig = dataclasses.field(default_factory=AlarmConfig)
     temperature: TemperatureConfig = dataclasses.field(default_factory=TemperatureConfig)
     temperature_series: TemperatureSeries | None = None   # temperature.file, loaded
+    thermal: ThermalConfig = dataclasses.field(default_factory=ThermalConfig)
 
 
 def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
@@ -253,8 +264,10 @@ def build_configs(values: Mapping[str, Any]) -> EstimatorConfig:
                          {f.name: _cast(merged[f"temperature.{f.name}"], getattr(TemperatureConfig(), f.name))
                           for f in dataclasses.fields(TemperatureConfig)})
     series = load_series(temperature.file) if temperature.file else None
+    thermal = _build("thermal", ThermalConfig, {f.name: _cast(merged[f"thermal.{f.name}"], getattr(ThermalConfig(), f.name))
+                                                for f in dataclasses.fields(ThermalConfig)})
     return EstimatorConfig(segmenter, pipeline, baseline, merged["gnss.registry_file"], registry, fusion,
-                           vehicles, known, per_bridge, alarm, temperature, series)
+                           vehicles, known, per_bridge, alarm, temperature, series, thermal)
 
 
 def clock_offsets(streams, offsets) -> Dict[str, float]:
@@ -377,7 +390,8 @@ YAML_HEADER = """\
 # dataclasses (cp_estimator/estimator_config.py): vehicle = QuarterCar (paper Table 2),
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
 # segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
-# life cycle), temperature = TemperatureConfig. Units are in the names.
+# life cycle), temperature = TemperatureConfig, thermal = ThermalConfig (f1 against the air
+# temperature, the normalised alarm). Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \\
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml

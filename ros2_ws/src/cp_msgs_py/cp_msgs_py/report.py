@@ -34,7 +34,11 @@ crossings of all vehicles) then any extra keys; among them ``alarm_state`` (norm
 acknowledged | cleared), ``alarm_test`` (the fusion's instantaneous change test; ``alarm`` is
 the latched alarm: raised or acknowledged), ``alarm_event_from`` / ``alarm_event_to`` /
 ``alarm_event_cause`` in the status of a bridge whose alarm changed at that message, and the
-latest ``temperature_c`` / ``temperature_source`` (``none``: the bridge has no temperature).
+latest ``temperature_c`` / ``temperature_source`` (``none``: the bridge has no temperature);
+with the bridge's learned f1(T) (cp_estimator fusion/thermal_baseline.py) ``f1_expected_hz`` (at
+the mean temperature of the crossings the fused f1 pools, ``temperature_window_c``),
+``change_normalised_pct`` (f1 against it, %), ``baseline_covers_temperature`` and
+``alarm_basis`` (``temperature-normalised`` | ``raw``: which change ``alarm_test`` tests).
 
 Floats are written with ``repr`` (exact round trip; missing = ``nan``), bools as
 ``true``/``false``. Parsers accept rclpy messages, rosbags messages and raw CDR bytes

@@ -319,63 +319,11 @@ def _finite(v) -> bool:
 
 
 def plot_trends(out: Path, records: list[dict], states: list) -> list[str]:
-    """trend_<bridge>.png: f_cp of each crossing over t_exit and, when fused, f1 with its
-    95 % CI and the alarms."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    from cp_estimator.commands.replay import _safe_name
-    paths = []
-    times = [r['t_exit'] for r in records if _finite(r.get('t_exit'))]
-    t_ref = min(times) if times else 0.0
-
-    def minutes(t):
-        return (t - t_ref) / 60.0
-    for bridge in sorted({r.get('bridge_id', '') for r in records}):
-        rows = [(r, s) for r, s in zip(records, states) if r.get('bridge_id', '') == bridge]
-        fig, ax = plt.subplots(figsize=(9, 4.2))
-        valid = [r for r, _ in rows if r.get('valid') and _finite(r.get('f_cp_hz'))
-                 and _finite(r.get('t_exit'))]
-        if valid:
-            ax.plot([minutes(r['t_exit']) for r in valid], [r['f_cp_hz'] for r in valid], 'o',
-                    ms=4, color='C0', alpha=0.6, label='f_cp of a single crossing (valid)')
-        fused = [(minutes(r['t_exit']), s) for r, s in rows if s is not None
-                 and _finite(r.get('t_exit')) and _finite(s.get('f1_hz'))]
-        every = [minutes(r['t_exit']) for r, _ in rows if _finite(r.get('t_exit'))]
-        if every:   # every crossing, valid or not, as a tick on the time axis
-            ax.plot(every, [0] * len(every), '|', color='0.4', ms=10, transform=ax.get_xaxis_transform(),
-                    label='crossings')
-        if fused:
-            t = [x for x, _ in fused]
-            ax.plot(t, [s['f1_hz'] for _, s in fused], '-', color='C1', lw=1.8, label='fused f1')
-            lo = [s['f1_ci_low_hz'] if _finite(s.get('f1_ci_low_hz')) else s['f1_hz']
-                  for _, s in fused]
-            hi = [s['f1_ci_high_hz'] if _finite(s.get('f1_ci_high_hz')) else s['f1_hz']
-                  for _, s in fused]
-            ax.fill_between(t, lo, hi, color='C1', alpha=0.25, label='95 % CI')
-            base = [s['baseline_f1_hz'] for _, s in fused if _finite(s.get('baseline_f1_hz'))]
-            if base:
-                ax.axhline(base[-1], color='k', ls='--', lw=1, label=f'baseline {base[-1]:.3f} Hz')
-            alarms = [(x, s['f1_hz']) for x, s in fused if s.get('alarm')]
-            if alarms:
-                ax.plot(*zip(*alarms), 'rv', ms=9, label='alarm')
-        if not valid and not fused:
-            ax.text(0.5, 0.5, 'no valid crossing', transform=ax.transAxes, ha='center')
-        ax.set_xlabel(f'time since the first crossing (min; t_exit, stamp clock; 0 = {t_ref:.0f} s)')
-        ax.set_ylabel('first bridge frequency (Hz)')
-        ax.set_title(f'{bridge}: {len(rows)} crossings ({len(valid)} valid on their own)'
-                     + ('' if fused else ' (no fused state)'))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc='best')
-        fig.tight_layout()
-        # tight_layout leaves a placeholder layout engine, for which savefig draws once more
-        fig.set_layout_engine(None)
-        path = out / f'trend_{_safe_name(bridge)}.png'
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(str(path))
-    return paths
+    """trend_<bridge>.png (f1 over the date, coloured by temperature, the expected band, the
+    alarm) and trend_<bridge>_temperature.png (f1 against temperature with the learned law):
+    commands/trend_plots.py."""
+    from cp_estimator.commands.trend_plots import plot_trends as plot
+    return plot(out, records, states)
 
 
 def summary_text(bags, results, records, final_states, run, find_problems) -> str:

@@ -30,7 +30,10 @@ top of its instantaneous test (`alarm.AlarmBook`: the state's ``alarm`` is the l
 `events` after each `fuse` / `command`, whose from/to/cause ride in that bridge's state as
 ``alarm_event_*``), and the air temperature of each crossing
 (`crossing.temperature.CrossingTemperature`: ``temperature_c`` / ``temperature_source`` in the
-crossing report, the latest one in the bridge state). When given a state file it writes all
+crossing report, the latest one in the bridge state). With a temperature model of the bridge
+(`thermal_baseline.ThermalBook`, ``thermal.*``) the alarm book tests the temperature-normalised
+change instead of the raw one (``alarm_basis``, ``f1_expected_hz``, ``change_normalised_pct``,
+``baseline_covers_temperature`` in the state). When given a state file it writes all
 of it after every crossing and operator command (atomically) and reads it back at start: a
 restarted estimator continues with the baseline, the window and the alarm it had.
 """
@@ -51,6 +54,7 @@ from cp_msgs_py.report import BridgeState, CrossingReport
 from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
 from cp_estimator.crossing.temperature import NONE as NO_TEMPERATURE, CrossingTemperature
 from cp_estimator.fusion.alarm import LATCHED, AlarmBook, AlarmConfig
+from cp_estimator.fusion.thermal_baseline import ThermalBook, ThermalConfig
 from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
 from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 from cp_estimator.crossing.segmentation import CrossingSegment
@@ -179,10 +183,12 @@ def warm_up(pipeline: PipelineConfig, fusion: FusionConfig, wheelbase_m: float,
 
 
 def bridge_state_of(state, alarm_state: str = "", event: Optional[dict] = None,
-                    temperature: tuple = (math.nan, NO_TEMPERATURE)) -> BridgeState:
+                    temperature: tuple = (math.nan, NO_TEMPERATURE), thermal: Optional[dict] = None) -> BridgeState:
     """The contract's BridgeState (cp_msgs_py.report) of a fusion.BridgeState; with an
     ``alarm_state`` the contract's ``alarm`` is the latched alarm (raised / acknowledged) and
-    the fusion's own test is ``alarm_test``; ``event``: the alarm's change at this step."""
+    the fusion's own test is ``alarm_test``; ``event``: the alarm's change at this step;
+    ``thermal``: the temperature model's keys (`ThermalBook.observe`; its ``alarm_test`` is the
+    normalised test when that is the alarm's basis)."""
     d = state.to_dict()
     keys = ("n_crossings", "n_used", "f1_hz", "f1_ci_low_hz", "f1_ci_high_hz", "baseline_f1_hz",
             "change_pct", "alarm", "valid", "reason", "method")
@@ -198,6 +204,7 @@ def bridge_state_of(state, alarm_state: str = "", event: Optional[dict] = None,
         extra.update(alarm_event_from=event["from"], alarm_event_to=event["to"],
                      alarm_event_cause=event["cause"])
     extra.update(temperature_c=float(temperature[0]), temperature_source=temperature[1])
+    extra.update(thermal or {})
     level = 0 if main["valid"] and not main["alarm"] else (2 if main["alarm"] else 1)
     return BridgeState(bridge_id=bridge_id, **main, level=level, hardware_id="cp_estimator", extra=extra)
 
@@ -214,7 +221,8 @@ class BridgeMonitor:
     def __init__(self, pipeline: PipelineConfig, fusion: FusionConfig, bridge_lengths_m: dict,
                  wheelbase_m: float, baseline_crossings: int, state_path: str = "",
                  vehicles: Optional[VehicleRegistry] = None, per_bridge: Optional[dict] = None,
-                 alarm: AlarmConfig = AlarmConfig(), temperature: Optional[CrossingTemperature] = None):
+                 alarm: AlarmConfig = AlarmConfig(), temperature: Optional[CrossingTemperature] = None,
+                 thermal: ThermalConfig = ThermalConfig()):
         """per_bridge: bridge id -> (PipelineConfig, FusionConfig) of that bridge
         (bridge_settings.settings_for); a bridge not in it gets (pipeline, fusion)."""
         self.pipeline, self.fusion_config = pipeline, fusion
@@ -228,6 +236,8 @@ class BridgeMonitor:
         self.alarms = AlarmBook(alarm, fusion.min_change_pct, fusion.alarm_direction)
         self.temperature = temperature or CrossingTemperature()
         self.temperatures: dict = {}    # bridge id -> [deg C, source] of its latest crossing with one
+        self.thermal = ThermalBook(thermal)
+        self.thermal_keys: dict = {}    # bridge id -> the temperature model's state keys
         self.events: List[dict] = []    # the alarm events of the last fuse / command
         self.state_path = state_path
         self.restored = False
@@ -240,7 +250,8 @@ class BridgeMonitor:
         return cls(config.pipeline, config.fusion, config.segmenter.bridge_lengths_m,
                    config.segmenter.wheelbase_m, config.baseline_crossings, state_path,
                    config.vehicles, getattr(config, "per_bridge", None), config.alarm,
-                   CrossingTemperature(config.temperature, config.temperature_series))
+                   CrossingTemperature(config.temperature, config.temperature_series),
+                   getattr(config, "thermal", ThermalConfig()))
 
     def _fusion_configs(self) -> dict:
         return {k: f for k, (_, f) in self.per_bridge.items()}
@@ -273,7 +284,10 @@ class BridgeMonitor:
         bridge_id = fused.bridge_id
         if temperature_c is not None and math.isfinite(temperature_c):
             self.temperatures[bridge_id] = [float(temperature_c), temperature_source]
-        self.events = self.alarms.observe(bridge_id, fused.to_dict(), float(evidence.t_exit_s))
+        # the alarm tests the temperature-normalised change once the bridge has a model of f1(T)
+        tested, self.thermal_keys[bridge_id] = self.thermal.observe(
+            bridge_id, fused.to_dict(), temperature_c, self.alarms.alarm(bridge_id).latched, self.settings(bridge_id)[1])
+        self.events = self.alarms.observe(bridge_id, tested, float(evidence.t_exit_s))
         state = self._state(fused)
         if self.state_path:
             self._save(self.state_path)
@@ -299,7 +313,8 @@ class BridgeMonitor:
         event = next((e for e in self.events if e["bridge_id"] == bridge_id), None)
         alarm = self.alarms.bridges.get(bridge_id)
         return bridge_state_of(fused, alarm.state if alarm else "normal", event,
-                               tuple(self.temperatures.get(bridge_id, (math.nan, NO_TEMPERATURE))))
+                               tuple(self.temperatures.get(bridge_id, (math.nan, NO_TEMPERATURE))),
+                               self.thermal_keys.get(bridge_id))
 
     def states(self) -> List[BridgeState]:
         """The latest fused state of every bridge seen (the /cp/bridge_state message); a bridge
@@ -310,7 +325,7 @@ class BridgeMonitor:
     def _save(self, path: str) -> None:
         data = {"version": STATE_VERSION, "fusion": self.fusion.to_dict(),
                 "f_cp_baselines": self.baseline._values, "alarms": self.alarms.to_dict(),
-                "temperatures": self.temperatures}
+                "temperatures": self.temperatures, "thermal": self.thermal.to_dict()}
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(data, fh, allow_nan=True)
@@ -329,6 +344,8 @@ class BridgeMonitor:
             # crossing whose test fires raises it)
             self.alarms.load(data.get("alarms", {}))
             self.temperatures = {k: list(v) for k, v in data.get("temperatures", {}).items()}
+            self.thermal.load(data.get("thermal", {}),
+                              {k: self.settings(k)[1].window_crossings for k in data.get("thermal", {})})
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"state file {path!r} cannot be restored: {exc}") from None
         self.restored = True

@@ -260,7 +260,8 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
 
 
 THERMAL_STATE_KEYS = ("f1_expected_hz", "change_normalised_pct", "z_normalised", "baseline_covers_temperature",
-                      "alarm_basis", "alarm_test", "alarm_state", "sigma_expected_hz")
+                      "alarm_basis", "alarm_test", "alarm_state", "sigma_expected_hz", "temperature_window_c",
+                      "thermal_f0_hz", "thermal_slope_above_pct_per_c", "thermal_slope_below_pct_per_c")
 
 
 def _jsonable(v):
