@@ -70,3 +70,28 @@ def test_crossing_days():
     np.testing.assert_allclose(d, [10 + 7.5 / 24, 10 + 17.5 / 24, 11 + 7.5 / 24, 11 + 17.5 / 24,
                                    12 + 7.5 / 24, 12 + 17.5 / 24])
     assert crossing_days(1, 1)[0] == pytest.approx(12.5 / 24)
+
+
+def test_bridge_pass_weather_parameters():
+    """bridge_pass weather_*: each pass's bridge at its air temperature, a vehicle/temperature
+    stream in its plan carrying that value; off by default; not with a route."""
+    from cp_msgs_py.temperature import parse_temperature_cdr, TemperatureCdrWriter
+    from cp_sim.bridge_pass import config, sim
+    assert sim.pass_weather(config.validate({})) == []
+    cfg = config.validate({"weather_enable": True, "n_passes": 3, "start_day_of_year": 200.0,
+                           "crossings_per_day": 2, "weather_seed": 5, "bridge_length_m": 10.0})
+    weather = sim.pass_weather(cfg)
+    assert [int(d) for d, _ in weather] == [200, 200, 201]
+    expected = air_temperature_c(np.array([d for d, _ in weather]), WeatherParams(seed=5))
+    np.testing.assert_allclose([t for _, t in weather], expected)
+    scs = sim.build_scenarios(cfg)
+    for sc, (_, t) in zip(scs, weather):
+        assert sc.bridge.youngs_modulus_pa == pytest.approx(35e9 * stiffness_factor(t))
+    data = sim.simulate_pass(scs[0])
+    (st,) = [s for s in sim.plan_streams(cfg, data, 0, 10**9) if s.key == "temperature"]
+    assert st.values[0] and set(st.values[0]) == {weather[0][1]}
+    assert st.stamps_ns[0] == 10**9 and len(st.stamps_ns) == pytest.approx(data.t_s[-1] * 1.0, abs=1.01)
+    sample = parse_temperature_cdr(TemperatureCdrWriter().pack(st.stamps_ns[0], st.values[0][0]))
+    assert sample.temperature_c == weather[0][1]
+    with pytest.raises(config.ConfigError, match="route_file"):
+        config.validate({"weather_enable": True, "route_file": "r.yaml"})

@@ -116,3 +116,13 @@ bridge_pass:
     ack_timeout_s: 10.0  # max wait for subscribers to acknowledge a pass, s; in [0, 3600]
     # stamps = origin + sim time: zero, or wall (start of run); one of zero, wall
     stamp_origin: "zero"
+    # weather (docs/weather.md, cp_sim.model.weather): each pass at the air temperature of its
+    # moment in a simulated year, the bridge E by the bilinear law (knee at 0 C), the reading on
+    # vehicle/temperature
+    # vary the bridge with the air temperature of each pass and publish vehicle/temperature (sensor_msgs/Temperature); true or false
+    weather_enable: false
+    weather_seed: 0  # seed of the simulated year (its day-to-day anomalies); in [0, 2147483647]
+    start_day_of_year: 0.0  # day of the first pass, days since 1 January 00:00; in [0, 366]
+    # passes per simulated day, 07:30 to 17:30 (pass k: day start_day_of_year + k // crossings_per_day); in [1, 1000]
+    crossings_per_day: 2
+    temperature_rate_hz: 1.0  # vehicle/temperature readings during a pass, Hz; in [0.01, 100]

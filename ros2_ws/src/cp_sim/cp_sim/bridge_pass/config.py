@@ -189,6 +189,20 @@ SECTIONS = (
         Param('stamp_origin', 'zero', 'stamps = origin + sim time: zero, or wall (start of '
               'run)', choices=('zero', 'wall')),
     )),
+    (['weather (docs/weather.md, cp_sim.model.weather): each pass at the air temperature of its',
+      'moment in a simulated year, the bridge E by the bilinear law (knee at 0 C), the reading on',
+      'vehicle/temperature'], (
+        Param('weather_enable', False, 'vary the bridge with the air temperature of each pass '
+              'and publish vehicle/temperature (sensor_msgs/Temperature)'),
+        Param('weather_seed', 0, 'seed of the simulated year (its day-to-day anomalies)', 0,
+              2**31 - 1),
+        Param('start_day_of_year', 0.0, 'day of the first pass, days since 1 January 00:00',
+              0.0, 366.0),
+        Param('crossings_per_day', 2, 'passes per simulated day, 07:30 to 17:30 (pass k: day '
+              'start_day_of_year + k // crossings_per_day)', 1, 1000),
+        Param('temperature_rate_hz', 1.0, 'vehicle/temperature readings during a pass, Hz',
+              0.01, 100.0),
+    )),
 )
 
 PARAMS = tuple(p for _, params in SECTIONS for p in params)
@@ -325,6 +339,8 @@ def _cross_checks(cfg: dict) -> dict:
     if cv != -1.0 and cv < 0.0:
         raise ConfigError(f'rear_suspension_damping_n_s_per_m={cv!r}: must be -1 (as the front) '
                           'or >= 0 (half_car: rear cv, N s/m)')
+    if cfg['weather_enable'] and cfg['route_file']:
+        raise ConfigError('weather_enable=True: not with route_file (one bridge only, for now)')
     a = cfg['front_axle_to_cg_m']
     if a and not a < cfg['wheelbase_m']:
         raise ConfigError(f'front_axle_to_cg_m={a!r}: must be 0 (midway) or below '

@@ -69,7 +69,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from cp_msgs_py import imu, modes, navsat, position, qos, stamps, topics
+from cp_msgs_py import imu, modes, navsat, position, qos, stamps, temperature, topics
 from cp_msgs_py.cli import check_ros_args
 from cp_sim.bridge_pass import route as rt
 from cp_sim.bridge_pass import route_sim, sim
@@ -89,6 +89,7 @@ _STREAM_TOPICS = {
                   topics.REAR_AXLE_IMU_FRAME_ID),
     'position': (topics.POSITION_REL, topics.POSITION, None),
     'fix': (topics.FIX_REL, topics.FIX, topics.FIX_FRAME_ID),
+    'temperature': (topics.TEMPERATURE_REL, topics.TEMPERATURE, topics.TEMPERATURE_FRAME_ID),
 }
 
 
@@ -205,6 +206,9 @@ class BridgePass(Node):
                 if s in self._imu_streams()]
         keys += ['position'] if cfg['publish_position'] else []
         keys += ['fix'] if cfg['fix_rate_hz'] > 0 else []
+        keys += ['temperature'] if cfg['weather_enable'] else []
+        self.weather = sim.pass_weather(cfg)
+        self.thermometer = temperature.TemperatureCdrWriter(topics.TEMPERATURE_FRAME_ID)
         self.pubs = {}
         for key in keys:
             rel, spec, _ = _STREAM_TOPICS[key]
@@ -213,7 +217,7 @@ class BridgePass(Node):
         self.topic_of = {key: pub.topic_name for key, pub in self.pubs.items()}
         self.published = {self.topic_of[k]: 0 for k in keys}
         self.published[topics.BRIDGE_MODES_TOPIC] = 0
-        self.dropped = {self.topic_of[k]: 0 for k in keys if k not in ('position', 'fix')}
+        self.dropped = {self.topic_of[k]: 0 for k in keys if k not in ('position', 'fix', 'temperature')}
         self.pos_writers = {}   # frame_id (bridge id) -> PositionCdrWriter
         self.fix_writer = navsat.FixCdrWriter(topics.FIX_FRAME_ID, cfg['fix_noise_m'] or None)
         self.passes = []
@@ -314,7 +318,11 @@ class BridgePass(Node):
                          'bridges': route_sim.segment_summary(rp, start_ns)}
             else:
                 depths = cfg['crack_depth_per_pass']
-                if k > 0 and depths[k] != depths[k - 1]:   # latched: the last one is in effect
+                if k > 0 and self.weather:   # every pass its own bridge: the air temperature's
+                    self._publish_modes(sim.bridge_frequencies_hz(sc))
+                    log.info(f'pass {k + 1}: day {self.weather[k][0]:.2f}, air '
+                             f'{self.weather[k][1]:.1f} C, crack depth {depths[k]:g}')
+                elif k > 0 and depths[k] != depths[k - 1]:   # latched: the last one is in effect
                     modes_now = sim.bridge_frequencies_hz(sc)
                     self._publish_modes(modes_now)
                     log.info(f'pass {k + 1}: bridge changed (crack depth '
@@ -388,6 +396,9 @@ class BridgePass(Node):
                 self.pos_writers[frame_id] = position.PositionCdrWriter(frame_id)
             pack, s, (x,) = self.pos_writers[frame_id].pack, st.stamps_ns, st.values
             return lambda j: pack(s[j], x[j])
+        if st.kind == 'temperature':
+            pack, s, (c,) = self.thermometer.pack, st.stamps_ns, st.values
+            return lambda j: pack(s[j], c[j])
         pack, s, (lat, lon) = self.fix_writer.pack, st.stamps_ns, st.values
         return lambda j: pack(s[j], lat[j], lon[j])
 
@@ -405,6 +416,7 @@ class BridgePass(Node):
             return stamps.ns_to_s(start_ns + i * topics.SAMPLE_PERIOD_NS)
         return {'index': k, 'speed_mps': sc.speed_mps, 'n_samples': len(data.t_s),
                 'crack_depth': self.cfg['crack_depth_per_pass'][k],
+                **(dict(zip(('day_of_year', 'temperature_c'), self.weather[k])) if self.weather else {}),
                 't_enter': grid_s(enter) if enter is not None else None,
                 't_exit': grid_s(exit_) if exit_ is not None else None}
 

@@ -5,7 +5,9 @@
 one), ``plan_streams(...)`` what each vehicle topic carries in that pass: message instants
 (for pacing), stamps and values, after the sensor imperfections of cp_sim.model.sensor_model;
 ``sent_columns`` the values as the messages carry them (gravity included) and
-``next_pass_start_ns`` where the next pass starts on the run's clock. No rclpy: the node only
+``next_pass_start_ns`` where the next pass starts on the run's clock. ``weather_enable``: pass k
+at the air temperature of its moment (``pass_weather``: cp_sim.model.weather), the bridge's E
+scaled to it and a ``temperature`` stream (vehicle/temperature) in its plan. No rclpy: the node only
 packs and publishes; cp_sim.study.fleet_trials feeds the same plans to the estimator in process.
 """
 from __future__ import annotations
@@ -42,11 +44,11 @@ class PassData:
 class Stream:
     """The messages of one vehicle topic in one pass."""
 
-    key: str                 # 'body', 'axle', 'rear_body', 'rear_axle', 'position', 'fix'
-    kind: str                # 'z' (dynamic z), 'xyz' (vector as sent), 'position', 'fix'
+    key: str                 # 'body', 'axle', 'rear_body', 'rear_axle', 'position', 'fix', 'temperature'
+    kind: str                # 'z' (dynamic z), 'xyz' (vector as sent), 'position', 'fix', 'temperature'
     t_s: np.ndarray          # true sim instant of each message from the pass start (sorted)
     stamps_ns: list          # header stamps, int ns
-    values: tuple            # lists of floats: (z,), (fx, fy, fz), (x,) or (lat, lon)
+    values: tuple            # lists of floats: (z,), (fx, fy, fz), (x,), (lat, lon) or (deg C,)
     noise_var: float | None = None
     n_dropped: int = 0
     info: dict = field(default_factory=dict)
@@ -94,6 +96,16 @@ def position_biases_m(cfg: dict) -> list:
     return [float(v) for v in _rng(cfg, _RNG_BIAS).normal(0.0, sd, n)]
 
 
+def pass_weather(cfg: dict) -> list:
+    """(day of year, air deg C) of every pass (weather_enable), else []."""
+    if not cfg.get('weather_enable'):
+        return []
+    from cp_sim.model.weather import WeatherParams, air_temperature_c, crossing_days
+    n, per_day = len(cfg['speeds']), cfg['crossings_per_day']
+    days = crossing_days(-(-n // per_day), per_day, cfg['start_day_of_year'])[:n]
+    return list(zip(days.tolist(), air_temperature_c(days, WeatherParams(seed=cfg['weather_seed'])).tolist()))
+
+
 def build_scenarios(cfg: dict) -> list:
     """cp_sim.model.vbi Scenarios from validated parameters (raises ValueError on bad combos)."""
     from cp_sim.model.bridge_fe import BridgeParams
@@ -122,12 +134,14 @@ def build_scenarios(cfg: dict) -> list:
             raise ConfigError('wheel_path_wander_m: this build of cp_sim.model.vbi has no '
                               'road_lateral_offset_m')
     scenarios = []
+    weather = pass_weather(cfg)
+    from cp_sim.model.weather import bridge_at
     for k, (v, depth) in enumerate(zip(cfg['speeds'], cfg['crack_depth_per_pass'])):
         crack = (Crack(location_frac=cfg['crack_location'], depth_frac=depth)
                  if depth > 0 else None)
         extra = {'road_lateral_offset_m': offsets[k]} if offsets[k] else {}
         scenarios.append(Scenario(
-            speed_mps=v, bridge=bridge, crack=crack, vehicle=vehicle, road=road, wheel=wheel,
+            speed_mps=v, bridge=bridge_at(bridge, weather[k][1]) if weather else bridge, crack=crack, vehicle=vehicle, road=road, wheel=wheel,
             noise_ratio=cfg['noise_ratio'], noise_seed=cfg['noise_seed'] + k,
             fs_hz=topics.SAMPLE_RATE_HZ, approach_m=cfg['approach_m'],
             runout_m=cfg['runout_m'], n_modes=min(cfg['n_modes'], 2 * cfg['bridge_n_elements']),
@@ -245,4 +259,10 @@ def plan_streams(cfg: dict, data: PassData, k: int, start_ns: int,
         streams.append(Stream('fix', 'fix', t_fix,
                               [start_ns + int(round(t * 1e9)) for t in t_fix],
                               (lat.tolist(), lon.tolist())))
+    weather = pass_weather(cfg)
+    if weather:   # the thermometer: the pass's air temperature, over the whole pass
+        t_th = np.arange(0.0, float(data.t_s[-1]) if n else 0.0, 1.0 / cfg['temperature_rate_hz'])
+        streams.append(Stream('temperature', 'temperature', t_th,
+                              [start_ns + int(round(t * 1e9)) for t in t_th],
+                              ([weather[k][1]] * t_th.size,), info={'day': weather[k][0]}))
     return streams
