@@ -95,3 +95,19 @@ def test_bridge_pass_weather_parameters():
     assert sample.temperature_c == weather[0][1]
     with pytest.raises(config.ConfigError, match="route_file"):
         config.validate({"weather_enable": True, "route_file": "r.yaml"})
+
+
+def test_fleet_trial_year_option():
+    """crossings_per_day: crossing i on day start + i // per_day at that moment's temperature,
+    the FE truth of each crossing follows it, the monitor's state says its alarm basis."""
+    from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial, weather_of
+    cfg = FleetTrialConfig(n_baseline=5, n_after=1, crossings_per_day=2, start_day_of_year=180.0,
+                           speed_min_mps=8.0, speed_max_mps=10.0)
+    days, temps = weather_of(cfg, 1)
+    assert [int(d) for d in days] == [180, 180, 181, 181, 182, 182]
+    rec = run_trial(cfg, 1)
+    for c, t in zip(rec["crossings"], temps):
+        assert c["temperature_c"] == pytest.approx(t)
+        assert c["f_true_hz"] == pytest.approx(5.659 * math.sqrt(stiffness_factor(t)), rel=2e-3)
+    assert rec["states"][-1]["alarm_basis"] == "raw"    # 6 crossings: no temperature model yet
+    assert weather_of(FleetTrialConfig(), 1)[0].size == 0
