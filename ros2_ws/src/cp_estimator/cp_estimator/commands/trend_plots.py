@@ -101,17 +101,8 @@ def plot_trends(out: Path, records: list, states: list) -> list:
         ax.xaxis.set_major_locator(loc)
         ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
         basis = fused[-1][1].get('alarm_basis', 'raw') if fused else 'raw'
-        ax.set_xlabel('date (UTC, from t_exit)')
-        ax.set_ylabel('first bridge frequency (Hz)')
-        ax.set_title(f'{bridge}: {len(rows)} crossings, alarm on the {basis} change')
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc='best')
-        fig.tight_layout()
-        fig.set_layout_engine(None)
-        path = out / f'trend_{_safe_name(bridge)}.png'
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(str(path))
+        paths.append(_finish(fig, ax, out / f'trend_{_safe_name(bridge)}.png', 'date (UTC, from t_exit)',
+                             f'{bridge}: {len(rows)} crossings, alarm on the {basis} change'))
 
         fig, ax = plt.subplots(figsize=(6.5, 4.6))
         pts = [(t, s) for t, (_, s) in zip(temps, fused) if math.isfinite(t)]
@@ -136,15 +127,22 @@ def plot_trends(out: Path, records: list, states: list) -> list:
                 ax.plot(*zip(*alarms), 'rv', ms=4, label='alarm (latched)')
         else:
             ax.text(0.5, 0.5, 'no fused state with a temperature', transform=ax.transAxes, ha='center')
-        ax.set_xlabel('air temperature (°C)')
-        ax.set_ylabel('first bridge frequency (Hz)')
-        ax.set_title(f'{bridge}: f1 against temperature')
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc='best')
-        fig.tight_layout()
-        fig.set_layout_engine(None)
-        path = out / f'trend_{_safe_name(bridge)}_temperature.png'
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(str(path))
+        paths.append(_finish(fig, ax, out / f'trend_{_safe_name(bridge)}_temperature.png',
+                             'air temperature (°C)', f'{bridge}: f1 against temperature'))
     return paths
+
+
+def _finish(fig, ax, path: Path, xlabel: str, title: str) -> str:
+    """Labels, grid, legend; saved and closed; the path."""
+    import matplotlib.pyplot as plt
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel('first bridge frequency (Hz)')
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc='best')
+    fig.tight_layout()
+    # tight_layout leaves a placeholder layout engine, for which savefig draws once more
+    fig.set_layout_engine(None)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)
