@@ -138,3 +138,21 @@ def test_monitor_tests_the_normalised_change_and_restores_it(tmp_path):
     restored = BridgeMonitor.from_config(config, path)
     assert restored.thermal.bridges["b"].points == monitor.thermal.bridges["b"].points
 
+
+
+def test_trend_plots_by_date_and_against_temperature(tmp_path):
+    """fleet --out's figures: f1 over the date (t_exit as unix s) and against temperature."""
+    from cp_estimator.commands.trend_plots import plot_trends
+    rng = np.random.default_rng(4)
+    t0 = 1767225600.0       # 2026-01-01T00:00Z
+    t, f = year(rng, n_days=120)
+    fc = FusionConfig(window_crossings=4)
+    book = ThermalBook(ThermalConfig(min_crossings=20))
+    records, states = [], []
+    for i, (ti, fi) in enumerate(zip(t, f)):
+        test, extra = book.observe("b", fused(i + 1, fi), ti, False, fc)
+        records.append(dict(bridge_id="north", t_exit=t0 + 86400 * i, valid=True, f_cp_hz=fi))
+        states.append({**test, **extra, "temperature_c": ti, "baseline_f1_hz": F0})
+    paths = plot_trends(tmp_path, records, states)
+    assert [p.split("/")[-1] for p in paths] == ["trend_north.png", "trend_north_temperature.png"]
+    assert all((tmp_path / p.split("/")[-1]).stat().st_size > 10_000 for p in paths)
