@@ -79,7 +79,8 @@ def main(paths):
     print("| trial | basis | alarm days (of 365) | alarm states before the crack | crossings in alarm after it | days to alarm |")
     print("|---|---|---|---|---|---|")
     for p, t in zip(paths, trials):
-        name = f"road {t['road_seed']}, " + ("20 % crack from day 200" if t["config"]["crack_depth_frac"] > 0 else "intact")
+        name = f"road {t['road_seed']}, " + (f"{100 * t['config']['crack_depth_frac']:.0f} % crack from day {t['config']['n_baseline'] // 2}"
+                                         if t["config"]["crack_depth_frac"] > 0 else "intact")
         for basis, norm in (("raw", False), ("normalised", True)):
             r = counts(t, norm)
             crack = "states_before" in r
