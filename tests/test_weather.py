@@ -111,3 +111,19 @@ def test_fleet_trial_year_option():
         assert c["f_true_hz"] == pytest.approx(5.659 * math.sqrt(stiffness_factor(t)), rel=2e-3)
     assert rec["states"][-1]["alarm_basis"] == "raw"    # 6 crossings: no temperature model yet
     assert weather_of(FleetTrialConfig(), 1)[0].size == 0
+
+
+def test_bridge_pass_stamps_on_the_weather_calendar():
+    """stamp_origin 'weather': pass k stamped at its moment of weather_year (unix ns, on the
+    sample grid), so the owner's plots show the simulated year's dates."""
+    from datetime import datetime, timezone
+    from cp_sim.bridge_pass import config, sim
+    cfg = config.validate({"weather_enable": True, "n_passes": 3, "stamp_origin": "weather",
+                           "start_day_of_year": 31.0, "weather_year": 2026})
+    starts = [sim.weather_start_ns(cfg, k) for k in range(3)]
+    first = datetime.fromtimestamp(starts[0] / 1e9, tz=timezone.utc)
+    assert (first.month, first.day, first.hour, first.minute) == (2, 1, 7, 30)
+    assert starts[1] - starts[0] == 10 * 3600 * 10**9 and starts[2] - starts[0] == 86400 * 10**9
+    assert all(s % 500_000 == 0 for s in starts)        # the 2 kHz sample grid
+    with pytest.raises(config.ConfigError, match="weather_enable"):
+        config.validate({"stamp_origin": "weather"})

@@ -114,7 +114,7 @@ bridge_pass:
     publish_without_subscribers: false  # publish anyway when the wait times out; true or false
     settle_s: 0.5  # pause after subscribers matched (reader-side discovery), s; in [0, 60]
     ack_timeout_s: 10.0  # max wait for subscribers to acknowledge a pass, s; in [0, 3600]
-    # stamps = origin + sim time: zero, or wall (start of run); one of zero, wall
+    # stamps = origin + sim time: zero, wall (start of run), or weather (each pass at its moment of weather_year, unix time: needs weather_enable); one of zero, wall, weather
     stamp_origin: "zero"
     # weather (docs/weather.md, cp_sim.model.weather): each pass at the air temperature of its
     # moment in a simulated year, the bridge E by the bilinear law (knee at 0 C), the reading on
@@ -126,3 +126,5 @@ bridge_pass:
     # passes per simulated day, 07:30 to 17:30 (pass k: day start_day_of_year + k // crossings_per_day); in [1, 1000]
     crossings_per_day: 2
     temperature_rate_hz: 1.0  # vehicle/temperature readings during a pass, Hz; in [0.01, 100]
+    # calendar year of stamp_origin weather (day 0 = 1 January 00:00 UTC of it); in [1970, 2200]
+    weather_year: 2026

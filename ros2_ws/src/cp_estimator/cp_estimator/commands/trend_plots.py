@@ -2,7 +2,8 @@
 temperature (matplotlib, Agg; called by `fleet.plot_trends`, so ``fleet --out`` writes both).
 
 ``trend_<bridge>.png``: f1 against the DATE (matplotlib dates from ``t_exit``, read as unix
-seconds UTC: a vehicle with ``stamp_origin:=wall`` stamps, else the dates start on 1 Jan 1970),
+seconds UTC: a vehicle with wall-clock stamps, or the simulator's ``stamp_origin:=wall`` or
+``weather``; a stamp clock from zero gives dates from 1 Jan 1970),
 each fused state a dot coloured by the air temperature it was measured at (the window's mean,
 ``temperature_window_c``, else the crossing's ``temperature_c``), the single crossings' f_cp in
 grey, the expected band f1_expected ± 1.96 σ of the learned f1(T) (fusion/thermal_baseline.py),

@@ -186,8 +186,9 @@ SECTIONS = (
               0.0, 60.0),
         Param('ack_timeout_s', 10.0, 'max wait for subscribers to acknowledge a pass, s',
               0.0, 3600.0),
-        Param('stamp_origin', 'zero', 'stamps = origin + sim time: zero, or wall (start of '
-              'run)', choices=('zero', 'wall')),
+        Param('stamp_origin', 'zero', 'stamps = origin + sim time: zero, wall (start of '
+              'run), or weather (each pass at its moment of weather_year, unix time: needs '
+              'weather_enable)', choices=('zero', 'wall', 'weather')),
     )),
     (['weather (docs/weather.md, cp_sim.model.weather): each pass at the air temperature of its',
       'moment in a simulated year, the bridge E by the bilinear law (knee at 0 C), the reading on',
@@ -202,6 +203,8 @@ SECTIONS = (
               'start_day_of_year + k // crossings_per_day)', 1, 1000),
         Param('temperature_rate_hz', 1.0, 'vehicle/temperature readings during a pass, Hz',
               0.01, 100.0),
+        Param('weather_year', 2026, 'calendar year of stamp_origin weather (day 0 = 1 January '
+              '00:00 UTC of it)', 1970, 2200),
     )),
 )
 
@@ -339,6 +342,8 @@ def _cross_checks(cfg: dict) -> dict:
     if cv != -1.0 and cv < 0.0:
         raise ConfigError(f'rear_suspension_damping_n_s_per_m={cv!r}: must be -1 (as the front) '
                           'or >= 0 (half_car: rear cv, N s/m)')
+    if cfg['stamp_origin'] == 'weather' and not cfg['weather_enable']:
+        raise ConfigError("stamp_origin='weather': needs weather_enable=True (the passes' moments)")
     if cfg['weather_enable'] and cfg['route_file']:
         raise ConfigError('weather_enable=True: not with route_file (one bridge only, for now)')
     a = cfg['front_axle_to_cg_m']

@@ -305,7 +305,8 @@ class BridgePass(Node):
                 time.sleep(cfg['pass_gap_s'] / cfg['real_time_factor'])
             if not rclpy.ok():
                 return EXIT_INTERRUPTED
-            start_ns = origin_ns + next_start_ns
+            start_ns = origin_ns + (sim.weather_start_ns(cfg, k) if cfg['stamp_origin'] == 'weather'
+                                    else next_start_ns)
             if self.route is not None:
                 if k > 0 and (route_sim.crack_depths(self.route, k)
                               != route_sim.crack_depths(self.route, k - 1)):

@@ -106,6 +106,15 @@ def pass_weather(cfg: dict) -> list:
     return list(zip(days.tolist(), air_temperature_c(days, WeatherParams(seed=cfg['weather_seed'])).tolist()))
 
 
+def weather_start_ns(cfg: dict, k: int) -> int:
+    """stamp_origin 'weather': pass k's first stamp, the unix time of its moment in
+    weather_year (on the sample grid; a day's passes are hours apart, so they never overlap)."""
+    from datetime import datetime, timezone
+    day = pass_weather(cfg)[k][0]
+    origin_s = datetime(cfg['weather_year'], 1, 1, tzinfo=timezone.utc).timestamp()
+    return int(round((origin_s + day * 86400.0) * topics.SAMPLE_RATE_HZ)) * topics.SAMPLE_PERIOD_NS
+
+
 def build_scenarios(cfg: dict) -> list:
     """cp_sim.model.vbi Scenarios from validated parameters (raises ValueError on bad combos)."""
     from cp_sim.model.bridge_fe import BridgeParams
