@@ -4,7 +4,8 @@
 # derivative = DerivativeConfig, spectrum = SpectrumConfig, pipeline = PipelineConfig,
 # segmentation = SegmenterConfig, fusion = FusionConfig, alarm = AlarmConfig (the alarm's
 # life cycle), temperature = TemperatureConfig, calibration = DriveCalibrationConfig
-# (self-calibration of two-axle vehicles). Units are in the names.
+# (self-calibration of two-axle vehicles), thermal = ThermalConfig (f1 against the air
+# temperature, the normalised alarm). Units are in the names.
 #   ros2 run cp_estimator estimator --ros-args --params-file \
 #       $(ros2 pkg prefix cp_estimator)/share/cp_estimator/config/estimator.yaml
 # Regenerate after changing a default: python -m cp_estimator.estimator_config > config/estimator.yaml
@@ -94,6 +95,14 @@ estimator:
       min_sensitivity: 0.003
       min_blocks: 8
       cp_formula: eq5
+    thermal:
+      enable: true
+      min_crossings: 20
+      slope_above_pct_per_c: -0.15
+      slope_above_sigma_pct_per_c: 0.15
+      slope_below_pct_per_c: -1.0
+      slope_below_sigma_pct_per_c: 0.5
+      coverage_margin_c: 2.0
     clock:
       streams:
       - ''
