@@ -596,3 +596,71 @@ def _fast_message_table(scan: McapScan, ref: _ChunkRef, data):
         cids = np.concatenate([cids, e[:, 2]])[order]
         log_times = np.concatenate([log_times, np.array([x[3] for x in extra], np.uint64)])[order]
     return offsets, lengths, cids, log_times
+
+
+# --- sampling a chunk: its first message of some channels -----------------------------------
+#
+# Replay's zone read (bags/zone_scan.py) needs where the vehicle is about once a chunk, not
+# every IMU record of an hour: the message index records after a chunk give each channel's
+# first (log time, record offset); only the chunk's head up to that record is decompressed
+# (zstd / lz4 as streams), ~1/10 of a recorder chunk, whose records are in time order.
+
+def _index_firsts(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
+    """{channel: (log time, record offset)} of the first index entry of each wanted channel
+    present in the chunk's message index records; None when the chunk has no index."""
+    if not ref.complete:
+        return None
+    pos = ref.data_offset + ref.full_len
+    found, seen = {}, False
+    while pos + 15 <= scan.size:
+        head = scan._read(pos, 9 + 6 + 16)
+        if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
+            break
+        (n,) = struct.unpack_from('<Q', head, 1)
+        cid, nbytes = struct.unpack_from('<HI', head, 9)
+        if n != 6 + nbytes or nbytes % 16 or pos + 9 + n > scan.size:
+            return None
+        seen = True
+        if cid in cids and nbytes and len(head) >= 31:
+            found[cid] = struct.unpack_from('<QQ', head, 15)
+        pos += 9 + n
+    return found if seen else None
+
+
+def _chunk_head(scan: McapScan, ref: _ChunkRef, size: int) -> bytes:
+    """The first ``size`` bytes (at least) of a chunk's decompressed records."""
+    raw = scan._read(ref.data_offset, ref.data_len)
+    if ref.compression == '':
+        return raw[:size]
+    if ref.compression == 'zstd':
+        import io
+        import zstandard
+        return zstandard.ZstdDecompressor().stream_reader(io.BytesIO(raw)).read(size)
+    import lz4.frame
+    return lz4.frame.LZ4FrameDecompressor().decompress(raw, max_length=size)
+
+
+def first_messages(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
+    """{channel: (log time, message data)} of each wanted channel's first indexed message in
+    the chunk; None when the chunk cannot be sampled this way (no message index, damage)."""
+    firsts = _index_firsts(scan, ref, cids)
+    if firsts is None:
+        return None
+    if not firsts:
+        return {}
+    want = max(off for _, off in firsts.values()) + 9
+    head = _chunk_head(scan, ref, want + 4096)
+    out = {}
+    for cid, (log_time, off) in firsts.items():
+        if off + 9 > len(head) or head[off] != OP_MESSAGE:
+            return None
+        (n,) = struct.unpack_from('<Q', head, off + 1)
+        if off + 9 + n > len(head):
+            head = _chunk_head(scan, ref, off + 9 + n)
+            if off + 9 + n > len(head):
+                return None
+        got_cid, _, got_log, _ = _MSG_HEAD.unpack_from(head, off + 9)
+        if got_cid != cid or got_log != log_time:
+            return None
+        out[cid] = (log_time, bytes(head[off + _MSG_DATA:off + 9 + n]))
+    return out

@@ -212,7 +212,8 @@ class Bag:
             yield BagMessage(info.name, info.type_name, log_time, payload)
 
     def columns(self, topics_wanted: Iterable[str] | None = None,
-                imu_topics: Iterable[str] = IMU_TOPICS) -> Iterator[MessageColumns]:
+                imu_topics: Iterable[str] = IMU_TOPICS,
+                chunk_wanted=None) -> Iterator[MessageColumns]:
         """The messages of :meth:`messages` (same topics, order, damage handling and
         :attr:`problems`), as blocks of columns: :class:`MessageColumns`, about one chunk each.
 
@@ -239,7 +240,8 @@ class Bag:
         for (fidx, cid), ti in chan.items():
             lookup.setdefault(fidx, np.full(1 << 16, -1, np.int64))[cid] = ti
         refs = [(ref.start, scan.index, k, scan, ref)
-                for k, (scan, ref) in enumerate((s, r) for s in self.scans for r in s.chunks)]
+                for k, (scan, ref) in enumerate((s, r) for s in self.scans for r in s.chunks)
+                if chunk_wanted is None or chunk_wanted(ref.start, ref.end)]
         refs.sort(key=lambda r: r[:3])
         pending = []
         for scan in self.scans:

@@ -40,6 +40,8 @@ from cp_msgs_py.position import parse_position, parse_position_run
 from cp_msgs_py.temperature import parse_temperature
 
 from cp_estimator.bags.reader import IMU_TOPICS, BagError, open_bag
+from cp_estimator.bags.zone_scan import zone_spans
+from cp_estimator.crossing.zones import overlaps
 from cp_estimator.crossing.analysis import event_text, report_line, state_report_line
 from cp_estimator.fusion.monitor import BridgeMonitor, event_json, jsonable as _jsonable, state_json
 from cp_estimator.estimator_config import NODE_PARAMS, build_configs, load_params_file
@@ -56,7 +58,7 @@ def _is_wanted(name: str) -> bool:
     return name == topics.BRIDGE_MODES_TOPIC or topics.parse_vehicle_topic(name) is not None
 
 
-def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
+def replay_bag(path, config, on_result=None, fuse=True, state_path="", zone_read=True):
     """Run the live node's segmentation and analysis over a bag, every vehicle in it.
 
     Returns (results, info): results is a list of (CrossingReport, CrossingEstimate | None) in
@@ -68,6 +70,11 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     time order itself) and ``events`` (the alarm events of each crossing: a list, mostly empty).
     ``on_result(report, estimate, state, events)`` is called per crossing.
     ``state_path``: continue from (and update) a state file of the live node.
+    ``zone_read``: on a long bag, find the bridge zones from the position / fix streams first
+    and read only the chunks around them (bags/zone_scan.py; the same crossings and states,
+    in time proportional to the zones; ``info["zone_read"]``, when it was used, says what was
+    read). The
+    message counts are then those of the chunks read.
     """
     # The segmenters' silence rule runs on the bag's log time (when the recorder received each
     # message) as the live node's runs on its monotonic clock: a topic the recorder got late is
@@ -108,7 +115,9 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
         # every vehicle needs its body and axle IMUs (the one-line MissingTopicsError)
         bag.check([topics.vehicle_topic(s, v) for v in vehicles or [""] for s in ("body", "axle")])
         imu_topics = [t for t in wanted if (topics.parse_vehicle_topic(t) or ("", ""))[1] in _IMU_STREAMS]
-        for block in bag.columns(wanted, imu_topics=imu_topics):
+        spans = zone_spans(bag, config, vehicles) if zone_read else None
+        chunk_wanted = None if spans is None else (lambda a, b: overlaps(spans, a, b))
+        for block in bag.columns(wanted, imu_topics=imu_topics, chunk_wanted=chunk_wanted):
             # IMU samples come parsed, per stream; every other row (position, fix, modes, an
             # IMU message left as bytes) is an event, handled in order after the IMU samples
             # before it - what feeding the messages one by one does. Between two events the
@@ -188,6 +197,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             "problems": problems,
             "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(seen),
             "evidence": evidence, "states": states, "events": alarm_events}
+    if spans is not None:   # only the chunks around the zones were read
+        info["zone_read"] = {"spans": len(spans), "seconds": sum(b - a for a, b in spans) * 1e-9}
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
