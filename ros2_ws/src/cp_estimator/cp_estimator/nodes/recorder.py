@@ -50,6 +50,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, HistoryPolicy
 
 from cp_estimator.bags.writer import COMPRESSIONS, writer_class
+from cp_estimator.crossing.zones import DEFAULT_ZONE_MARGIN_M
 from cp_msgs_py import bag as cp_bag
 from cp_msgs_py import qos as cp_qos
 from cp_msgs_py import topics
@@ -61,6 +62,28 @@ DEFAULT_OTHER_DEPTH = 1000
 
 class RecorderError(Exception):
     """A condition that ends the recorder with a one-line message."""
+
+
+def make_geofence(p: dict, sink_append):
+    """The Geofence of ``geofence:=true`` (nodes/geofence.py), or RecorderError (one line)
+    without a bridge registry that has entry/exit coordinates."""
+    from cp_estimator.crossing.gnss import sites
+    from cp_estimator.crossing.zones import ZoneGate
+    from cp_estimator.nodes.geofence import Geofence
+    from cp_estimator.registry.bridges import load_bridges
+    if not p['bridges_file']:
+        raise RecorderError('geofence:=true needs bridges.file: a bridge registry with entry/exit '
+                            '[lat, lon] per bridge (route simulator: registry_out)')
+    try:
+        bridges = load_bridges(p['bridges_file'])
+        located = sites(bridges)
+        if not located:
+            raise ValueError(f"bridges.file={p['bridges_file']!r}: no bridge has entry/exit "
+                             '[lat, lon] coordinates, which geofence:=true needs')
+        gate = ZoneGate({k: b.span_m for k, b in bridges.items()}, located, p['zone_margin_m'])
+        return Geofence(gate, sink_append, p['geofence_buffer_s'])
+    except (ValueError, OSError) as exc:
+        raise RecorderError(str(exc).splitlines()[0]) from None
 
 
 def default_bag_name() -> str:
@@ -323,6 +346,14 @@ class Recorder(Node):
                             compression=p['compression'])
         self._subs: dict[str, object] = {}
         self._index: dict[str, int] = {}
+        self._push: dict[str, object] = {}
+        self.geofence = None
+        if p['geofence']:
+            try:
+                self.geofence = make_geofence(p, self.sink.queue.append)
+            except RecorderError:
+                self.sink.discard()
+                raise
         self._wanted = list(p['topics']) or [spec.name for spec in topics.CONTRACT]
         # without an explicit topic list, every vehicle (namespace) found in the graph is
         # recorded too: /truck1/vehicle/body/imu ... with the contract's type and QoS
@@ -361,8 +392,17 @@ class Recorder(Node):
                                desc('messages taken per subscription per wake-up', I))
         self.declare_parameter('batch_wait_s', 0.005,
                                desc('s to sleep between executor rounds (batches messages)', D))
+        self.declare_parameter('geofence', False,
+                               desc('record the IMU topics only inside the bridge zones', B))
+        self.declare_parameter('bridges.file', '',
+                               desc('bridge registry YAML with entry/exit (for geofence)', S))
+        self.declare_parameter('zone_margin_m', DEFAULT_ZONE_MARGIN_M,
+                               desc('m before the entry and after the exit recorded', D))
+        self.declare_parameter('geofence_buffer_s', 5.0,
+                               desc('s of IMU kept before a zone starts (flushed into it)', D))
         declared = {'output_dir', 'bag_name', 'topics', 'flush_period_s', 'fsync', 'compression',
-                    'discovery_period_s',
+                    'discovery_period_s', 'geofence', 'bridges.file', 'zone_margin_m',
+                    'geofence_buffer_s',
                     'max_batch', 'batch_wait_s', 'use_sim_time', 'start_type_description_service'}
         unknown = sorted(set(getattr(self, '_parameter_overrides', {})) - declared)
         if unknown:
@@ -381,7 +421,11 @@ class Recorder(Node):
                  compression=str(self.get_parameter('compression').value),
                  discovery_period_s=float(self.get_parameter('discovery_period_s').value),
                  max_batch=int(self.get_parameter('max_batch').value),
-                 batch_wait_s=float(self.get_parameter('batch_wait_s').value))
+                 batch_wait_s=float(self.get_parameter('batch_wait_s').value),
+                 geofence=bool(self.get_parameter('geofence').value),
+                 bridges_file=str(self.get_parameter('bridges.file').value),
+                 zone_margin_m=float(self.get_parameter('zone_margin_m').value),
+                 geofence_buffer_s=float(self.get_parameter('geofence_buffer_s').value))
         if not 0.01 <= p['flush_period_s'] <= 1.0:
             raise RecorderError(f"flush_period_s {p['flush_period_s']}: must be in [0.01, 1] s")
         if not 0.05 <= p['discovery_period_s'] <= 10.0:
@@ -409,7 +453,8 @@ class Recorder(Node):
             return
         index = self.sink.add_topic(name, type_name)
         self._index[name] = index
-        push = self.sink.queue.append
+        push = self.geofence.push_for(name) if self.geofence else self.sink.queue.append
+        self._push[name] = push
         max_batch = self._params['max_batch']
         state = {'sub': None, 'qos_done': False}
 
@@ -477,14 +522,13 @@ class Recorder(Node):
         for name, sub in self._subs.items():
             if sub is None:
                 continue
-            index = self._index[name]
+            index, push = self._index[name], self._push[name]
             with sub.handle:
                 while True:
                     got = sub.handle.take_message(sub.msg_type, True)
                     if got is None:
                         break
-                    self.sink.queue.append((index, got[1]['received_timestamp']
-                                            or time.time_ns(), got[0]))
+                    push((index, got[1]['received_timestamp'] or time.time_ns(), got[0]))
 
 
 USAGE = '''usage: ros2 run cp_estimator recorder [--ros-args -p NAME:=VALUE ... | --params-file FILE]
@@ -494,7 +538,8 @@ found in the graph, into a rosbag2 bag directory (metadata.yaml v9 + MCAP).
 Parameters: output_dir (bags), bag_name (cp_<UTC time>), topics ([] = contract topics),
 flush_period_s (0.5), fsync (false), compression (zstd | lz4 | none: MCAP chunk
 compression), discovery_period_s (0.5), max_batch (1000),
-batch_wait_s (0.005).
+batch_wait_s (0.005); geofence (false: with bridges.file, a registry with entry/exit, the
+IMU topics only inside the bridge zones), zone_margin_m (50), geofence_buffer_s (5).
 Stop with SIGINT or SIGTERM; a killed recording is rebuilt by `ros2 run cp_estimator
 bag_repair BAG`.'''
 
