@@ -190,6 +190,18 @@ def test_output_dir_is_a_file(tmp_path):
     assert f.read_text() == 'x'
 
 
+def test_geofence_without_a_registry_with_coordinates_is_refused(tmp_path):
+    spans = tmp_path / 'bridges.yaml'
+    spans.write_text('river: {span_m: 20.0}\n')
+    for params, want in ((['geofence:=true'], 'needs bridges.file'),
+                         (['geofence:=true', f'bridges.file:={spans}'], 'no bridge has entry/exit')):
+        with ProcGroup(tmp_path) as group:
+            rec = start_recorder(group, tmp_path / 'out', 'bag', *params)
+            assert rec.wait(timeout=20) != 0
+            assert want in _one_error_line(rec)
+        assert not (tmp_path / 'out' / 'bag').exists()
+
+
 def test_bad_argument_prints_usage(tmp_path):
     with ProcGroup(tmp_path) as group:
         rec = group.ros2_run('cp_estimator', 'recorder', 'bogus')

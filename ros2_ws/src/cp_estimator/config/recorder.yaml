@@ -26,3 +26,12 @@ recorder:
     # s to sleep between executor rounds, so each round takes a batch of messages
     # (measured: 0.21 core at 0, 0.07 core at 0.005 for 4.2k msg/s)
     batch_wait_s: 0.005
+    # Geofenced recording (docs/user_guide.md, hours of driving): with geofence true the IMU
+    # topics are recorded only inside the bridge zones of bridges.file (a registry with
+    # entry/exit [lat, lon]; refused without one), judged from each vehicle's vehicle/fix or
+    # vehicle/position; the low-rate topics always. zone_margin_m before the entry and after
+    # the exit; the last geofence_buffer_s of IMU before a zone starts is flushed into it.
+    geofence: false
+    bridges.file: ''
+    zone_margin_m: 50.0
+    geofence_buffer_s: 5.0

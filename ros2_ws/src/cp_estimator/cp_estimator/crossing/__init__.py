@@ -5,4 +5,5 @@ trials), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-
 ``rigid_body_cp`` (each axle's CP under a rigid two-axle body: unequal axles, any pitch inertia),
 ``pipeline`` (one crossing's CP spectrum and f1), ``two_axle`` (the road cancelled between two
 axles on one track), ``calibration`` (the per-axle CP coefficients α = Mw/kT,
-β = Mb/kT self-calibrated from road driving, rear CP = front CP delayed), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""
+β = Mb/kT self-calibrated from road driving, rear CP = front CP delayed), ``analysis`` (segment in, report out: the cut the node, replay and trials share), ``zones``
+(the bridge zones of a long drive: the recorder's geofence and replay's zone read)."""

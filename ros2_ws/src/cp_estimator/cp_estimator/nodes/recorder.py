@@ -23,6 +23,10 @@ How it keeps up with 2 x 2 kHz on a shared core
   at most about one flush period (rosbags' writer otherwise only closes a chunk per
   MiB and keeps it in memory). ``bag_repair`` rebuilds such a bag.
 
+Geofenced recording (``geofence:=true``, ``bridges.file``, ``zone_margin_m``,
+``geofence_buffer_s``): the IMU topics only inside the bridge zones, with a rolling buffer
+of the seconds before each; the other topics always (:mod:`cp_estimator.nodes.geofence`).
+
 Closing: SIGINT and SIGTERM drain what DDS has delivered, write the MCAP summary and
 metadata.yaml (exact counts), log the per-topic counts and print one JSON line on
 stdout: ``{"bag": PATH, "counts": {topic: n}, "total": n, "status": "ok"}``.
