@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Geofenced recording of a simulated drive: bag size with and without ``geofence:=true``.
 
-    python bench/bench_geofence_route.py [--road-m 500] [--speed 12] [--workdir DIR]
+    python bench/bench_geofence_route.py [--road-m 500] [--speed 8] [--workdir DIR]
 
 The route simulator (``bridge_pass route_file:=...``) drives a route of three bridges (the
 spans of config/route_example.yaml: 10, 15, 25 m) with ``--road-m`` of road between them, at
-``--speed`` m/s, publishing vehicle/fix at 10 Hz; two recorders record the same drive, one
+``--speed`` m/s, publishing vehicle/fix at 10 Hz (and vehicle/position with
+``--with-position``); two recorders record the same drive, one
 in full, one with ``geofence:=true`` and the route's registry (``route.registry_yaml``, what
 ``registry_out`` writes). Then both bags are replayed (``replay_bag``). Printed: one JSON
 object with each bag's size in MB and IMU message count, the fraction saved, the crossings
@@ -45,7 +46,9 @@ def _size(path):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--road-m", type=float, default=500.0)
-    ap.add_argument("--speed", type=float, default=12.0)
+    ap.add_argument("--speed", type=float, default=8.0)
+    ap.add_argument("--with-position", action="store_true",
+                    help="publish vehicle/position too (default: the fix alone decides)")
     ap.add_argument("--workdir")
     args = ap.parse_args()
     from cp_sim.bridge_pass import route as rt
@@ -70,7 +73,8 @@ def main() -> None:
         time.sleep(3.0)
         cmd, add = ros2_run_cmd("cp_sim", "bridge_pass", "--ros-args", "-p",
                                 f"route_file:={route_file}", "-p", "fix_rate_hz:=10.0",
-                                "-p", "real_time_factor:=1.0", "-p", "min_subscribers:=2")
+                                "-p", "real_time_factor:=1.0", "-p", "min_subscribers:=2",
+                                "-p", f"publish_position:={str(args.with_position).lower()}")
         sim = subprocess.run(cmd, env={**env, **add}, capture_output=True, text=True, timeout=900)
         time.sleep(2.0)
         counts = {}
@@ -78,7 +82,8 @@ def main() -> None:
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=60)
             counts[name] = json.loads(out.strip().splitlines()[-1])["counts"]
-        report = {"road_m": args.road_m, "speed_mps": args.speed, "sim_rc": sim.returncode}
+        report = {"road_m": args.road_m, "speed_mps": args.speed, "sim_rc": sim.returncode,
+                  "with_position": args.with_position}
         lines = {}
         for name in recs:
             bag = os.path.join(work, name)

@@ -11,7 +11,8 @@ writes them; the road between the bridges is rigid (gravity and noise). Each rep
 fresh process (``--child``) so that its peak RSS (``resource.getrusage``, ru_maxrss) is its
 own; the modes alternate (zone, full, zone, ...). Printed: one JSON object with the bag's
 size and messages, per mode the wall seconds of ``replay_bag`` (median and all), the
-real-time factor (drive seconds / wall seconds), the peak RSS in MB, the crossings found,
+real-time factor (drive seconds / wall seconds; and by the process's CPU seconds, less
+sensitive to other load on the host), the peak RSS in MB, the crossings found,
 whether the zone read's crossings and states equal the full read's, and the load average.
 """
 from __future__ import annotations
@@ -39,11 +40,11 @@ def child(bag: str, mode: str) -> None:
     from cp_estimator.commands.replay import replay_bag, report_json, state_line
     from cp_estimator.estimator_config import build_configs
     config = build_configs({})
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     results, info = replay_bag(bag, config, zone_read=(mode == "zone"))
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     lines = [report_json(r) for r, _ in results] + [state_line(s) for s in info["states"]]
-    print(json.dumps({"wall_s": wall, "crossings": len(results),
+    print(json.dumps({"wall_s": wall, "cpu_s": cpu, "crossings": len(results),
                       "valid": sum(bool(r.valid) for r, _ in results),
                       "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "zone_read": info.get("zone_read"), "body_messages": info["counts"]["body"],
@@ -89,8 +90,11 @@ def main() -> None:
             continue
         walls = [r["wall_s"] for r in rs]
         med = statistics.median(walls)
+        cpus = [r["cpu_s"] for r in rs]
         report[mode] = {"wall_s_median": round(med, 3), "wall_s": [round(w, 3) for w in walls],
                         "real_time_factor": round(duration_s / med, 1),
+                        "cpu_s": [round(c, 3) for c in cpus],
+                        "real_time_factor_cpu": round(duration_s / statistics.median(cpus), 1),
                         "peak_rss_mb": round(max(r["peak_rss_mb"] for r in rs), 1),
                         "crossings": rs[0]["crossings"], "valid": rs[0]["valid"],
                         "body_messages": rs[0]["body_messages"], "zone_read": rs[0]["zone_read"]}

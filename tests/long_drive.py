@@ -167,9 +167,11 @@ def drive_bag(path, n_crossings: int, spacing_s: float, speed_mps: float = 5.0,
             lat = rng.integers(60_000, 300_000, size=(3, t.size))
             pos = k_idx % topics.POSITION_DECIMATION == 0
             x_m = speed_mps * (t - entry)
-            groups = [(conns[0], stamps + lat[0], _imu_payloads(topics.BODY_IMU_FRAME_ID, stamps, body)),
-                      (conns[1], stamps + lat[1], _imu_payloads(topics.AXLE_IMU_FRAME_ID, stamps, axle)),
-                      (conns[2], stamps[pos] + lat[2][pos], _position_payloads(stamps[pos], x_m[pos]))]
+            # the position first: where the recorder's time-ordered chunk has its first one
+            # (within the first zstd block), for the zone read's sampling of the chunk head
+            groups = [(conns[2], stamps[pos] + lat[2][pos], _position_payloads(stamps[pos], x_m[pos])),
+                      (conns[0], stamps + lat[0], _imu_payloads(topics.BODY_IMU_FRAME_ID, stamps, body)),
+                      (conns[1], stamps + lat[1], _imu_payloads(topics.AXLE_IMU_FRAME_ID, stamps, axle))]
             bulk.write_chunk(groups)
             messages += sum(g[1].size for g in groups)
     return {"duration_s": duration_s, "messages": messages, "entries_s": entries_s}

@@ -603,7 +603,8 @@ def _fast_message_table(scan: McapScan, ref: _ChunkRef, data):
 # Replay's zone read (bags/zone_scan.py) needs where the vehicle is about once a chunk, not
 # every IMU record of an hour: the message index records after a chunk give each channel's
 # first (log time, record offset); only the chunk's head up to that record is decompressed
-# (zstd / lz4 as streams), ~1/10 of a recorder chunk, whose records are in time order.
+# (zstd / lz4 as streams: about one 128 KiB block of a 1.4 MB recorder chunk, whose records
+# are in time order). os.pread: no seek, no buffer refill for these small reads.
 
 def _index_firsts(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
     """{channel: (log time, record offset)} of the first index entry of each wanted channel
@@ -612,8 +613,10 @@ def _index_firsts(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
         return None
     pos = ref.data_offset + ref.full_len
     found, seen = {}, False
+    import os
+    fd = scan._f.fileno()
     while pos + 15 <= scan.size:
-        head = scan._read(pos, 9 + 6 + 16)
+        head = os.pread(fd, 9 + 6 + 16, pos)
         if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
             break
         (n,) = struct.unpack_from('<Q', head, 1)
@@ -628,16 +631,30 @@ def _index_firsts(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
 
 
 def _chunk_head(scan: McapScan, ref: _ChunkRef, size: int) -> bytes:
-    """The first ``size`` bytes (at least) of a chunk's decompressed records."""
-    raw = scan._read(ref.data_offset, ref.data_len)
+    """The first ``size`` bytes (at least, where the chunk has them) of a chunk's decompressed
+    records: the compressed bytes are read and decoded piece by piece until there are enough."""
+    import os
+    fd = scan._f.fileno()
     if ref.compression == '':
-        return raw[:size]
+        return os.pread(fd, min(size, ref.data_len), ref.data_offset)
     if ref.compression == 'zstd':
-        import io
         import zstandard
-        return zstandard.ZstdDecompressor().stream_reader(io.BytesIO(raw)).read(size)
-    import lz4.frame
-    return lz4.frame.LZ4FrameDecompressor().decompress(raw, max_length=size)
+        dec = zstandard.ZstdDecompressor().decompressobj()
+    else:
+        import lz4.frame
+        dec = lz4.frame.LZ4FrameDecompressor()
+    out, pos, end, piece = [], ref.data_offset, ref.data_offset + ref.data_len, 8192
+    have = 0
+    while have < size and pos < end:
+        raw = os.pread(fd, min(piece, end - pos), pos)
+        if not raw:
+            break
+        pos += len(raw)
+        got = dec.decompress(raw)
+        out.append(got)
+        have += len(got)
+        piece *= 2
+    return b''.join(out)
 
 
 def first_messages(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
