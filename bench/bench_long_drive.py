@@ -8,8 +8,8 @@
 The bag (tests/long_drive.py): 1 h at 5 m/s with 10 crossings of the 15 m bridge, 360 s apart,
 body and axle IMUs at 2 kHz and the position at 200 Hz in 0.5 s zstd chunks, as the recorder
 writes them; the road between the bridges is rigid (gravity and noise). Each replay runs in a
-fresh process (``--child``) so that its peak RSS (``resource.getrusage``, ru_maxrss) is its
-own; the modes alternate (zone, full, zone, ...). Printed: one JSON object with the bag's
+fresh process (``--child``, after a warm-up replay of a one-crossing bag: imports and filter
+caches) so that its peak RSS (``resource.getrusage``, ru_maxrss) is its own; the modes alternate (zone, full, zone, ...). Printed: one JSON object with the bag's
 size and messages, per mode the wall seconds of ``replay_bag`` (median and all), the
 real-time factor (drive seconds / wall seconds; and by the process's CPU seconds, less
 sensitive to other load on the host), the peak RSS in MB, the crossings found,
@@ -40,6 +40,9 @@ def child(bag: str, mode: str) -> None:
     from cp_estimator.commands.replay import replay_bag, report_json, state_line
     from cp_estimator.estimator_config import build_configs
     config = build_configs({})
+    # warm-up on a one-crossing bag: imports (scipy.signal, ~1 s of CPU) and filter caches
+    # are the process's, not the hour's (the cold first replay is bench_startup's subject)
+    replay_bag(os.path.join(os.path.dirname(bag), "warmup"), build_configs({}))
     start, cpu = time.perf_counter(), time.process_time()
     results, info = replay_bag(bag, config, zone_read=(mode == "zone"))
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
@@ -75,6 +78,9 @@ def main() -> None:
         start = time.perf_counter()
         made = drive_bag(bag, N_CROSSINGS, SPACING_S)
         made = {"messages": made["messages"], "make_s": round(time.perf_counter() - start, 1)}
+    if not os.path.exists(os.path.join(base, "warmup")):
+        from long_drive import drive_bag
+        drive_bag(os.path.join(base, "warmup"), 1, 40.0)
     duration_s = N_CROSSINGS * SPACING_S
     size = sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag))
     order = ["zone", "full"] * max(args.repeats, args.full_repeats)

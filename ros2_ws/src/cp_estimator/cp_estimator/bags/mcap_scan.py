@@ -643,7 +643,7 @@ def _chunk_head(scan: McapScan, ref: _ChunkRef, size: int) -> bytes:
     else:
         import lz4.frame
         dec = lz4.frame.LZ4FrameDecompressor()
-    out, pos, end, piece = [], ref.data_offset, ref.data_offset + ref.data_len, 8192
+    out, pos, end, piece = [], ref.data_offset, ref.data_offset + ref.data_len, 2048
     have = 0
     while have < size and pos < end:
         raw = os.pread(fd, min(piece, end - pos), pos)
