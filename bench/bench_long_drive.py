@@ -27,10 +27,10 @@ import sys
 import tempfile
 import time
 
+# the packages from the sources (no `source install/setup.bash` needed), the bag maker from tests/
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-for pkg in ("cp_msgs_py", "cp_estimator"):
-    sys.path.insert(0, os.path.join(ROOT, "ros2_ws", "src", pkg))
-sys.path.insert(0, os.path.join(ROOT, "tests"))
+sys.path[:0] = [os.path.join(ROOT, "ros2_ws", "src", p) for p in ("cp_msgs_py", "cp_estimator")] \
+    + [os.path.join(ROOT, "tests")]
 
 N_CROSSINGS = 10
 SPACING_S = 360.0
