@@ -388,6 +388,9 @@ def build_parser():
                         help="the estimator's params YAML (config/estimator.yaml format)")
     parser.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
                         help="override one estimator parameter, e.g. -p bridges.lengths_m=[15.0]")
+    parser.add_argument("--full-read", action="store_true",
+                        help="read every chunk of a long bag (default: find the bridge zones "
+                             "from the position/fix streams first and read only around them)")
     parser.add_argument("--state-file", metavar="JSON",
                         help="continue the fused bridge states from this file (the live node's "
                              "state_file) and update it; default: start from nothing")
@@ -422,7 +425,8 @@ def main(argv=None) -> int:
 
     start = time.perf_counter()
     try:
-        results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "")
+        results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "",
+                                   zone_read=not args.full_read)
     except BrokenPipeError:
         # the reader of stdout has gone (`replay BAG --json | head -2`): stop without a
         # traceback, and keep Python's exit-time flush from raising again (Python docs, signal)
@@ -446,8 +450,10 @@ def main(argv=None) -> int:
     extra = "".join(f", {c[k]} {k}" for k in ("rear_body", "rear_axle", "fix", "temperature") if c[k])
     vehicles = info["vehicles"]
     who = f" of {len(vehicles)} vehicles ({', '.join(v or '(none)' for v in vehicles)})" if len(vehicles) > 1 else ""
+    zones = info.get("zone_read")
+    read = f" (zone read: {zones['spans']} bridge zones, {zones['seconds']:.0f} s of the bag)" if zones else ""
     print(f"replay: {len(results)} crossings{who} from {c['body']} body, {c['axle']} axle, {c['position']} position"
-          f"{extra} messages in {elapsed:.2f} s", file=sys.stderr)
+          f"{extra} messages in {elapsed:.2f} s{read}", file=sys.stderr)
     if not results:
         print("replay: warning: no crossing found (does the position stream pass x = 0 and x = L? "
               "for vehicle/fix: is gnss.registry_file set?)", file=sys.stderr)
