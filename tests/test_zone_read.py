@@ -99,3 +99,14 @@ def test_spans_reach_the_neighbouring_samples_and_merge():
     spans = [(0, 10), (20, 30)]
     assert zones.overlaps(spans, 5, 6) and zones.overlaps(spans, 10, 19)
     assert not zones.overlaps(spans, 11, 19) and not zones.overlaps(spans, 31, 40)
+
+
+def test_a_chunk_without_messages_is_sampled_as_empty(drive):
+    # rosbags closes a chunk holding only a late channel record: start INT64_MAX, end 0, no
+    # message index; it must not make the zone read give up (the route simulator's bags)
+    import dataclasses
+    path, _ = drive
+    with open_bag(path) as bag:
+        scan = bag.scans[0]
+        empty = dataclasses.replace(scan.chunks[0], start=(1 << 63) - 1, end=0)
+        assert first_messages(scan, empty, set(scan.channels)) == {}

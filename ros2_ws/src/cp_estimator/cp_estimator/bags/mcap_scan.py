@@ -660,6 +660,8 @@ def _chunk_head(scan: McapScan, ref: _ChunkRef, size: int) -> bytes:
 def first_messages(scan: McapScan, ref: _ChunkRef, cids) -> dict | None:
     """{channel: (log time, message data)} of each wanted channel's first indexed message in
     the chunk; None when the chunk cannot be sampled this way (no message index, damage)."""
+    if ref.start > ref.end:
+        return {}       # a chunk without messages (a late channel record): nothing to sample
     firsts = _index_firsts(scan, ref, cids)
     if firsts is None:
         return None

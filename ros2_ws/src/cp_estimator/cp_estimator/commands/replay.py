@@ -116,7 +116,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path="", zone_read
         bag.check([topics.vehicle_topic(s, v) for v in vehicles or [""] for s in ("body", "axle")])
         imu_topics = [t for t in wanted if (topics.parse_vehicle_topic(t) or ("", ""))[1] in _IMU_STREAMS]
         spans = zone_spans(bag, config, vehicles) if zone_read else None
-        chunk_wanted = None if spans is None else (lambda a, b: overlaps(spans, a, b))
+        # a chunk without messages (start > end: a late channel record) is read as ever
+        chunk_wanted = None if spans is None else (lambda a, b: a > b or overlaps(spans, a, b))
         for block in bag.columns(wanted, imu_topics=imu_topics, chunk_wanted=chunk_wanted):
             # IMU samples come parsed, per stream; every other row (position, fix, modes, an
             # IMU message left as bytes) is an event, handled in order after the IMU samples
