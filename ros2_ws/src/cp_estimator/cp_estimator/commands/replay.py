@@ -40,6 +40,8 @@ from cp_msgs_py.position import parse_position, parse_position_run
 from cp_msgs_py.temperature import parse_temperature
 
 from cp_estimator.bags.reader import IMU_TOPICS, BagError, open_bag
+from cp_estimator.bags.zone_scan import zone_spans
+from cp_estimator.crossing.zones import overlaps
 from cp_estimator.crossing.analysis import event_text, report_line, state_report_line
 from cp_estimator.fusion.monitor import BridgeMonitor, event_json, jsonable as _jsonable, state_json
 from cp_estimator.estimator_config import NODE_PARAMS, build_configs, load_params_file
@@ -56,7 +58,7 @@ def _is_wanted(name: str) -> bool:
     return name == topics.BRIDGE_MODES_TOPIC or topics.parse_vehicle_topic(name) is not None
 
 
-def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
+def replay_bag(path, config, on_result=None, fuse=True, state_path="", zone_read=True):
     """Run the live node's segmentation and analysis over a bag, every vehicle in it.
 
     Returns (results, info): results is a list of (CrossingReport, CrossingEstimate | None) in
@@ -68,6 +70,11 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
     time order itself) and ``events`` (the alarm events of each crossing: a list, mostly empty).
     ``on_result(report, estimate, state, events)`` is called per crossing.
     ``state_path``: continue from (and update) a state file of the live node.
+    ``zone_read``: on a long bag, find the bridge zones from the position / fix streams first
+    and read only the chunks around them (bags/zone_scan.py; the same crossings and states,
+    in time proportional to the zones; ``info["zone_read"]``, when it was used, says what was
+    read). The
+    message counts are then those of the chunks read.
     """
     # The segmenters' silence rule runs on the bag's log time (when the recorder received each
     # message) as the live node's runs on its monotonic clock: a topic the recorder got late is
@@ -108,7 +115,10 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
         # every vehicle needs its body and axle IMUs (the one-line MissingTopicsError)
         bag.check([topics.vehicle_topic(s, v) for v in vehicles or [""] for s in ("body", "axle")])
         imu_topics = [t for t in wanted if (topics.parse_vehicle_topic(t) or ("", ""))[1] in _IMU_STREAMS]
-        for block in bag.columns(wanted, imu_topics=imu_topics):
+        spans = zone_spans(bag, config, vehicles) if zone_read else None
+        # a chunk without messages (start > end: a late channel record) is read as ever
+        chunk_wanted = None if spans is None else (lambda a, b: a > b or overlaps(spans, a, b))
+        for block in bag.columns(wanted, imu_topics=imu_topics, chunk_wanted=chunk_wanted):
             # IMU samples come parsed, per stream; every other row (position, fix, modes, an
             # IMU message left as bytes) is an event, handled in order after the IMU samples
             # before it - what feeding the messages one by one does. Between two events the
@@ -188,6 +198,8 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path=""):
             "problems": problems,
             "bridge_modes_per_crossing": modes_per_crossing, "vehicles": sorted(seen),
             "evidence": evidence, "states": states, "events": alarm_events}
+    if spans is not None:   # only the chunks around the zones were read
+        info["zone_read"] = {"spans": len(spans), "seconds": sum(b - a for a, b in spans) * 1e-9}
     if position_problems:
         info["position_problems"] = position_problems   # GNSS zones that could not be placed
     return results, info
@@ -377,6 +389,9 @@ def build_parser():
                         help="the estimator's params YAML (config/estimator.yaml format)")
     parser.add_argument("-p", "--param", action="append", metavar="NAME=VALUE",
                         help="override one estimator parameter, e.g. -p bridges.lengths_m=[15.0]")
+    parser.add_argument("--full-read", action="store_true",
+                        help="read every chunk of a long bag (default: find the bridge zones "
+                             "from the position/fix streams first and read only around them)")
     parser.add_argument("--state-file", metavar="JSON",
                         help="continue the fused bridge states from this file (the live node's "
                              "state_file) and update it; default: start from nothing")
@@ -411,7 +426,8 @@ def main(argv=None) -> int:
 
     start = time.perf_counter()
     try:
-        results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "")
+        results, info = replay_bag(args.bag, config, on_result, state_path=args.state_file or "",
+                                   zone_read=not args.full_read)
     except BrokenPipeError:
         # the reader of stdout has gone (`replay BAG --json | head -2`): stop without a
         # traceback, and keep Python's exit-time flush from raising again (Python docs, signal)
@@ -435,8 +451,10 @@ def main(argv=None) -> int:
     extra = "".join(f", {c[k]} {k}" for k in ("rear_body", "rear_axle", "fix", "temperature") if c[k])
     vehicles = info["vehicles"]
     who = f" of {len(vehicles)} vehicles ({', '.join(v or '(none)' for v in vehicles)})" if len(vehicles) > 1 else ""
+    zones = info.get("zone_read")
+    read = f" (zone read: {zones['spans']} bridge zones, {zones['seconds']:.0f} s of the bag)" if zones else ""
     print(f"replay: {len(results)} crossings{who} from {c['body']} body, {c['axle']} axle, {c['position']} position"
-          f"{extra} messages in {elapsed:.2f} s", file=sys.stderr)
+          f"{extra} messages in {elapsed:.2f} s{read}", file=sys.stderr)
     if not results:
         print("replay: warning: no crossing found (does the position stream pass x = 0 and x = L? "
               "for vehicle/fix: is gnss.registry_file set?)", file=sys.stderr)

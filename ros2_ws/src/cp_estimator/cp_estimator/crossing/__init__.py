@@ -6,4 +6,6 @@ trials), ``vehicles`` (one segmenter per vehicle), ``cp_response`` (paper Eqs 2-
 ``pipeline`` (one crossing's CP spectrum and f1), ``two_axle`` (the road cancelled between two
 axles on one track), ``calibration`` (the per-axle CP coefficients α = Mw/kT,
 β = Mb/kT self-calibrated from road driving, rear CP = front CP delayed), ``drive_calibration``
-(that calibration per vehicle and drive, fed with each segment's approach: nominal or calibrated), ``analysis`` (segment in, report out: the cut the node, replay and trials share)."""
+(that calibration per vehicle and drive, fed with each segment's approach: nominal or calibrated),
+``zones`` (the bridge zones of a long drive: the recorder's geofence and replay's zone read),
+``analysis`` (segment in, report out: the cut the node, replay and trials share)."""
