@@ -11,6 +11,10 @@
   up and stall it), killed with its whole process group at teardown.
 * :func:`work_folder` - the folder for those files (and a bench's outputs): a given one,
   kept, or a temporary one removed at the end.
+* :func:`background_job` / :func:`job_result` - a fixture body that runs a graph (mostly
+  waiting on paced publishers and DDS discovery) started ahead of its tests in a background
+  thread, on a DDS domain of its own, while other tests run (tests/conftest.py starts the
+  jobs the collected tests use; ``CP_TEST_BACKGROUND=0`` runs each where it is needed).
 """
 from __future__ import annotations
 
@@ -23,7 +27,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SRC = os.path.join(ROOT, 'ros2_ws', 'src')
@@ -43,9 +49,18 @@ def session_domain_id() -> int:
     return _DOMAIN_ID
 
 
+_THREAD = threading.local()
+
+
+def domain_id() -> int:
+    """The DDS domain of the processes this thread starts: a background job's own, else the
+    session's."""
+    return getattr(_THREAD, 'domain_id', None) or session_domain_id()
+
+
 def isolated_env(**extra) -> dict:
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(session_domain_id()),
+    env.update(ROS_DOMAIN_ID=str(domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
                RCUTILS_COLORIZED_OUTPUT='0')
     env.pop('ROS_STATIC_PEERS', None)
@@ -192,3 +207,88 @@ def wait_for_line(proc: Proc, text: str, timeout: float, stream: str = 'stderr')
             return text in (proc.stderr() if stream == 'stderr' else proc.stdout())
         time.sleep(0.05)
     return False
+
+
+# --- graph runs started ahead of their tests ---------------------------------------------
+
+_JOBS = {}        # name -> fn(workdir) -> result
+_FUTURES = {}     # name -> Future of a job started in the background
+_POOL = None
+
+
+def background_job(name):
+    """Register ``fn(workdir)`` (a fixture's body) as the job ``name``: see job_result."""
+    def register(fn):
+        _JOBS[name] = fn
+        return fn
+    return register
+
+
+def job_domains(n: int) -> list:
+    """n DDS domains in [100, 199], none the session's nor this process's own."""
+    taken = {session_domain_id(), int(os.environ.get('ROS_DOMAIN_ID') or 0)}
+    out, k = [], 0
+    while len(out) < n:
+        k += 1
+        d = 100 + (session_domain_id() - 100 + 37 * k) % 100
+        if d not in taken and d not in out:
+            out.append(d)
+    return out
+
+
+def start_background(names, workdir_for, workers: int = 1) -> None:
+    """Start the jobs ``names`` (in that order, ``workers`` at a time), each on its own DDS
+    domain, in a folder from ``workdir_for(name)``."""
+    global _POOL
+    names = [n for n in names if n in _JOBS and n not in _FUTURES]
+    if not names or workers < 1:
+        return
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix='graph-job')
+    for name, domain in zip(names, job_domains(len(names))):
+        _FUTURES[name] = _POOL.submit(_run_job, name, domain, workdir_for(name))
+
+
+def _run_job(name, domain, workdir):
+    _THREAD.domain_id = domain
+    try:
+        return _JOBS[name](workdir)
+    finally:
+        _THREAD.domain_id = None
+
+
+def job_result(name, workdir_factory):
+    """The result of job ``name``: waited for if it was started in the background (its
+    exception raised here), else run now in ``workdir_factory()``."""
+    future = _FUTURES.get(name)
+    if future is None:
+        return _JOBS[name](workdir_factory())
+    return future.result()
+
+
+def background_fixture(name, run, *args):
+    """A module fixture ``name`` whose value is ``run(workdir, *args)``, run as the
+    background job ``name`` (assign it to the name in the test module)."""
+    import pytest
+    background_job(name)(lambda work: run(work, *args))
+
+    @pytest.fixture(scope='module', name=name)
+    def fixture(tmp_path_factory):
+        return job_result(name, lambda: tmp_path_factory.mktemp(name))
+    return fixture
+
+
+def wait_background_idle() -> None:
+    """Wait for every job started in the background (a test that wants the CPU to itself)."""
+    for future in list(_FUTURES.values()):
+        try:
+            future.result()
+        except Exception:   # noqa: BLE001 - reported by the job's own test
+            pass
+
+
+def stop_background() -> None:
+    global _POOL
+    if _POOL is not None:
+        _POOL.shutdown(wait=True, cancel_futures=True)
+        _POOL = None

@@ -2,7 +2,9 @@
 
 A listener in another process on the session's isolated domain counts what arrives; at
 real-time factor 1 every message bridge_pass says it published must be delivered, with
-no gap in the 2 kHz stamp sequence. Also: the CLI's error paths (one line, exit code).
+no gap in the 2 kHz stamp sequence. Also: the CLI's error paths (one line, exit code). The
+runs over DDS are background jobs (ros_helpers.background_fixture), started when the tests are
+collected, each on a DDS domain of its own.
 """
 import math
 import os
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from ros_helpers import ProcGroup  # noqa: E402
+from ros_helpers import ProcGroup, background_fixture  # noqa: E402
 
 pytest.importorskip('rclpy')
 from cp_msgs_py import topics  # noqa: E402
@@ -37,8 +39,11 @@ def run_pair(tmp_path, sim_args, listener_args=('--idle', '10', '--timeout', '90
             group.stop_all()
 
 
-def test_every_published_message_is_delivered_at_real_time(tmp_path):
-    sent, got, report = run_pair(tmp_path, SHORT_PASS)
+real_time_run = background_fixture('real_time_run', run_pair, SHORT_PASS)
+
+
+def test_every_published_message_is_delivered_at_real_time(real_time_run):
+    sent, got, report = real_time_run
     n = 1 + int(math.floor(22.0 / (5.0 / topics.SAMPLE_RATE_HZ) + 1e-9))
     assert sent['published'][topics.BODY_IMU_TOPIC] == n, report
     assert sent['published'][topics.AXLE_IMU_TOPIC] == n, report
@@ -62,11 +67,14 @@ def test_every_published_message_is_delivered_at_real_time(tmp_path):
     assert p['t_exit'] == pytest.approx(4.0, abs=1e-3)        # + 15 m
 
 
-def test_two_passes_continue_one_clock(tmp_path):
-    args = ['-p', 'speeds_mps:=[10.0, 20.0]', '-p', 'approach_m:=2.0', '-p', 'runout_m:=1.0',
-            '-p', 'real_time_factor:=2.0', '-p', 'pass_gap_s:=1.0', '-p',
-            'wait_for_subscribers_s:=20.0', '-p', 'crack_depth:=0.4']
-    sent, got, report = run_pair(tmp_path, args)
+two_passes_run = background_fixture('two_passes_run', run_pair, [
+    '-p', 'speeds_mps:=[10.0, 20.0]', '-p', 'approach_m:=2.0', '-p', 'runout_m:=1.0',
+    '-p', 'real_time_factor:=2.0', '-p', 'pass_gap_s:=1.0', '-p',
+    'wait_for_subscribers_s:=20.0', '-p', 'crack_depth:=0.4'])
+
+
+def test_two_passes_continue_one_clock(two_passes_run):
+    sent, got, report = two_passes_run
     first, second = sent['passes']
     assert second['t_start'] == pytest.approx(first['t_start'] + first['n_samples'] / 2000.0
                                               + 1.0)
@@ -165,12 +173,15 @@ def run_probe(tmp_path, sim_args, vehicle='-'):
             group.stop_all()
 
 
-def test_namespaced_fix_only_vehicle(tmp_path):
+fix_only_run = background_fixture('fix_only_run', run_probe, FAST_PASS + [
+    '-r', '__ns:=/truck1', '-p', 'publish_position:=false', '-p', 'fix_rate_hz:=20.0',
+    '-p', 'fix_noise_m:=0.5', '-p', 'geo_anchor:=[47.0, 8.0]', '-p', 'bridge_heading_deg:=30.0'],
+    'truck1')
+
+
+def test_namespaced_fix_only_vehicle(fix_only_run):
     from cp_msgs_py import geo
-    args = FAST_PASS + ['-r', '__ns:=/truck1', '-p', 'publish_position:=false',
-                        '-p', 'fix_rate_hz:=20.0', '-p', 'fix_noise_m:=0.5',
-                        '-p', 'geo_anchor:=[47.0, 8.0]', '-p', 'bridge_heading_deg:=30.0']
-    sent, got, report = run_probe(tmp_path, args, vehicle='truck1')
+    sent, got, report = fix_only_run
     body, fix = '/truck1/vehicle/body/imu', '/truck1/vehicle/fix'
     assert sent['namespace'] == '/truck1'
     assert set(sent['published']) == {body, '/truck1/vehicle/axle/imu', fix,
@@ -190,13 +201,15 @@ def test_namespaced_fix_only_vehicle(tmp_path):
     assert abs(np.mean(along - (-1.0 + 20.0 * t))) < 0.5
 
 
-def test_half_car_publishes_four_imus(tmp_path):
-    # two passes at random speeds, on wandering tracks, the crack appears in the second
-    args = FAST_PASS + ['-p', 'vehicle_model:=half_car', '-p', 'wheelbase_m:=4.0',
-                        '-p', 'speed_range_mps:=[18.0, 22.0]', '-p', 'n_passes:=2',
-                        '-p', 'crack_depths:=[0.0, 0.4]', '-p', 'wheel_path_wander_m:=0.3',
-                        '-p', 'pass_gap_s:=0.5']
-    sent, got, report = run_probe(tmp_path, args)
+# two passes at random speeds, on wandering tracks, the crack appears in the second
+half_car_run = background_fixture('half_car_run', run_probe, FAST_PASS + [
+    '-p', 'vehicle_model:=half_car', '-p', 'wheelbase_m:=4.0',
+    '-p', 'speed_range_mps:=[18.0, 22.0]', '-p', 'n_passes:=2',
+    '-p', 'crack_depths:=[0.0, 0.4]', '-p', 'wheel_path_wander_m:=0.3', '-p', 'pass_gap_s:=0.5'])
+
+
+def test_half_car_publishes_four_imus(half_car_run):
+    sent, got, report = half_car_run
     passes = sent['passes']
     assert [p['crack_depth'] for p in passes] == [0.0, 0.4]
     assert all(18.0 <= p['speed_mps'] <= 22.0 for p in passes)
@@ -221,14 +234,16 @@ def test_half_car_publishes_four_imus(tmp_path):
     assert xs[0] == pytest.approx(-1.0) and 19.38 < xs[-1] <= 19.5
 
 
-def test_imperfections_reach_the_subscriber(tmp_path):
-    # body: 500 Hz, 10 % dropped, clock 0.3 s ahead, 0.1 ms jitter; axle: 2 kHz pitched 5 deg
-    args = FAST_PASS + ['-p', 'imu_rate_hz:=[500.0, 2000.0]',
-                        '-p', 'imu_drop_probability:=[0.1, 0.0]',
-                        '-p', 'imu_clock_offset_s:=[0.3, 0.0]', '-p', 'imu_jitter_s:=[1e-4, 0.0]',
-                        '-p', 'imu_mount_pitch_deg:=[0.0, 5.0]', '-p', 'position_error_m:=1.0',
-                        '-p', 'realism_seed:=4']
-    sent, got, report = run_probe(tmp_path, args)
+# body: 500 Hz, 10 % dropped, clock 0.3 s ahead, 0.1 ms jitter; axle: 2 kHz pitched 5 deg
+imperfections_run = background_fixture('imperfections_run', run_probe, FAST_PASS + [
+    '-p', 'imu_rate_hz:=[500.0, 2000.0]', '-p', 'imu_drop_probability:=[0.1, 0.0]',
+    '-p', 'imu_clock_offset_s:=[0.3, 0.0]', '-p', 'imu_jitter_s:=[1e-4, 0.0]',
+    '-p', 'imu_mount_pitch_deg:=[0.0, 5.0]', '-p', 'position_error_m:=1.0',
+    '-p', 'realism_seed:=4'])
+
+
+def test_imperfections_reach_the_subscriber(imperfections_run):
+    sent, got, report = imperfections_run
     body, axle = got[topics.BODY_IMU_TOPIC], got[topics.AXLE_IMU_TOPIC]
     n500 = 1 + (N_FAST - 1) // 4
     dropped = sent['dropped'][topics.BODY_IMU_TOPIC]

@@ -3,7 +3,8 @@ restarted mid-run, bridge_pass without subscribers.
 
 All processes run through ``ros2 run`` on the session's isolated DDS domain. Bad data
 is played from a synthetic bag (tests/fault_helpers.py ``play``) to the real
-estimator node, whose reports are read from its ``report_jsonl`` file.
+estimator node, whose reports are read from its ``report_jsonl`` file. That run is a background
+job (ros_helpers.background_fixture), started when the tests are collected.
 """
 import json
 import os
@@ -16,7 +17,8 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fault_helpers as fh  # noqa: E402
 from fault_helpers import reports_in  # noqa: E402
-from ros_helpers import Proc, ProcGroup, isolated_env, wait_for_line  # noqa: E402
+from ros_helpers import (Proc, ProcGroup, background_fixture, isolated_env,  # noqa: E402
+                         wait_for_line)
 
 pytest.importorskip('rclpy')
 pytestmark = pytest.mark.ros
@@ -79,8 +81,11 @@ def _live_bad_data(tmp_path):
     assert 'Traceback' not in report
 
 
-def test_live_estimator_reports_bad_crossings_and_keeps_going(tmp_path):
-    _live_bad_data(tmp_path)
+live_bad_data_run = background_fixture('live_bad_data_run', _live_bad_data)
+
+
+def test_live_estimator_reports_bad_crossings_and_keeps_going(live_bad_data_run):
+    """(the checks are in the job, _live_bad_data)"""
 
 
 @pytest.fixture(scope='module')

@@ -4,6 +4,8 @@ One run of bridge_pass -> estimator + recorder on a smooth road at 2 m/s serves 
 the live f_cp is within 1 % of the FE f1, a fused bridge state follows the crossing live, the
 bag holds exactly the messages published, and replay of that bag reproduces the live report.
 The demo (a fleet on the class-A road, a crack and the alarm) is run end to end as well.
+Both runs are background jobs (ros_helpers.background_fixture): started when the tests are
+collected, each on a DDS domain of its own, they overlap the unit tests.
 """
 import json
 import math
@@ -14,14 +16,13 @@ import time
 
 import pytest
 
-from ros_helpers import ROOT, ProcGroup, isolated_env, wait_for_line
+from ros_helpers import (ROOT, Proc, ProcGroup, background_fixture, domain_id, isolated_env,
+                         job_domains, session_domain_id, wait_for_line)
 
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope="module")
-def graph_run(tmp_path_factory):
-    work = tmp_path_factory.mktemp("graph")
+def _graph_run(work):
     reports = work / "live.jsonl"
     with ProcGroup(work) as group:
         recorder = group.ros2_run("cp_estimator", "recorder", "--ros-args", "-p", f"output_dir:={work}",
@@ -110,14 +111,47 @@ def test_replay_reproduces_the_live_report(graph_run):
         assert again[key] == live[key], (key, again[key], live[key])
 
 
-def test_demo_runs_end_to_end(tmp_path):
+graph_run = background_fixture("graph_run", _graph_run)
+
+
+def _demo_run(work):
+    """`scripts/demo.py --out WORK/try_K`: (returncode, stdout, stderr, out folder, the
+    processes it left behind). The demo picks a random DDS domain of its own: one that another
+    graph of this session uses (running meanwhile) is not kept, the demo is started again."""
+    busy = {session_domain_id(), domain_id(), int(os.environ.get("ROS_DOMAIN_ID") or 0),
+            *job_domains(8)}
+    for attempt in range(5):
+        out = work / f"try_{attempt}"
+        out.mkdir()
+        demo = Proc([sys.executable, os.path.join(ROOT, "scripts", "demo.py"), "--out", str(out)],
+                    isolated_env(), str(work), f"demo_{attempt}")
+        while demo.p.poll() is None and "DDS domain" not in demo.stdout():
+            time.sleep(0.05)
+        domain = demo.stdout().split("DDS domain ")[-1].split(",")[0].split()[0]
+        if domain.isdigit() and int(domain) in busy and demo.p.poll() is None:
+            demo.stop(grace=20)      # SIGINT: the demo stops its processes
+            continue
+        try:
+            rc = demo.wait(timeout=400)
+            stdout, stderr = demo.stdout(), demo.stderr()
+        finally:
+            demo.stop(grace=20)
+        (run_dir,) = list(out.iterdir())
+        leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
+        return rc, stdout, stderr, out, leftovers.stdout.strip()
+    raise AssertionError(f"the demo chose a DDS domain in use 5 times: {sorted(busy)}")
+
+
+demo_run = background_fixture("demo_run", _demo_run)
+
+
+def test_demo_runs_end_to_end(demo_run):
     """make demo: a two-axle truck on the class-A road, the fused estimate with its CI, then a
     crack and the alarm, replayed from the bag to the same crossings and states."""
-    result = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "demo.py"), "--out", str(tmp_path)],
-                            capture_output=True, text=True, env=isolated_env(), timeout=400)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    assert "replay reproduces the live reports and fused states: yes" in result.stdout
-    (run_dir,) = list(tmp_path.iterdir())
+    rc, stdout, stderr, out, leftovers = demo_run
+    assert rc == 0, stdout[-3000:] + stderr[-3000:]
+    assert "replay reproduces the live reports and fused states: yes" in stdout
+    (run_dir,) = list(out.iterdir())
     lines = [json.loads(line) for line in (run_dir / "live_reports.jsonl").read_text().splitlines()]
     crossings = [r for r in lines if r["kind"] == "crossing"]
     states = [r for r in lines if r["kind"] == "bridge_state"]
@@ -132,5 +166,4 @@ def test_demo_runs_end_to_end(tmp_path):
     assert (run_dir / "fleet.png").stat().st_size > 10_000
     assert (run_dir / "bridge_state.json").exists()
     assert (run_dir / "bag" / "metadata.yaml").exists()
-    leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
-    assert leftovers.stdout.strip() == "", "the demo left processes behind"
+    assert leftovers == "", "the demo left processes behind"

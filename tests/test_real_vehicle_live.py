@@ -2,7 +2,8 @@
 another rate with jitter and a clock offset, a tilted mount, GNSS fixes instead of
 vehicle/position - and a second publisher on one IMU topic, reported instead of mixed.
 
-The bag (tests/real_vehicle_bags.py, rosbags writer) is played by a small rclpy player.
+The bag (tests/real_vehicle_bags.py, rosbags writer) is played by a small rclpy player. The two
+runs are background jobs (ros_helpers.background_fixture), started when the tests are collected.
 """
 import json
 import os
@@ -14,7 +15,7 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import real_vehicle_bags as rv  # noqa: E402
-from ros_helpers import Proc, ProcGroup, isolated_env  # noqa: E402
+from ros_helpers import Proc, ProcGroup, background_fixture, isolated_env  # noqa: E402
 
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros
@@ -53,8 +54,12 @@ def _run(tmp_path, second_publisher):
     return _reports(jsonl), report
 
 
-def test_live_namespaced_vehicle_with_gnss(tmp_path):
-    reports, log = _run(tmp_path, second_publisher=False)
+live_gnss_run = background_fixture("live_gnss_run", _run, False)
+two_publishers_run = background_fixture("two_publishers_run", _run, True)
+
+
+def test_live_namespaced_vehicle_with_gnss(live_gnss_run):
+    reports, log = live_gnss_run
     (r,) = reports
     assert r["vehicle_id"] == "truck7", r
     assert r["valid"], (r, log)
@@ -63,8 +68,8 @@ def test_live_namespaced_vehicle_with_gnss(tmp_path):
     assert "Traceback" not in log
 
 
-def test_two_publishers_on_one_imu_topic_are_reported(tmp_path):
-    reports, log = _run(tmp_path, second_publisher=True)
+def test_two_publishers_on_one_imu_topic_are_reported(two_publishers_run):
+    reports, log = two_publishers_run
     (r,) = reports
     assert r["valid"] is False and "2 publishers on /truck7/vehicle/axle/imu" in r["reason"], r
     assert "2 publishers on /truck7/vehicle/axle/imu" in log

@@ -1,14 +1,15 @@
 """The live graph on a vehicle that is not ideal, end to end through DDS: bridge_pass with the
 real-vehicle imperfections (its own IMU rates, clock offset, stamp jitter, lost messages, pitched
 mounts), and a vehicle that knows its position from GNSS fixes only (10 Hz, 2 m noise, no
-vehicle/position), into `ros2 run cp_estimator estimator`: valid reports near the FE f1."""
+vehicle/position), into `ros2 run cp_estimator estimator`: valid reports near the FE f1. The two
+runs are background jobs (ros_helpers.background_fixture), started when the tests are collected."""
 import json
 import math
 import time
 
 import pytest
 
-from ros_helpers import ProcGroup, wait_for_line
+from ros_helpers import ProcGroup, background_fixture, wait_for_line
 
 pytestmark = pytest.mark.ros
 
@@ -42,14 +43,21 @@ def _run(tmp_path, estimator_args, sim_args, n_expected=1):
         return reports, sim.last_json()
 
 
-def test_imperfect_imus_through_dds_give_valid_reports(tmp_path):
-    reports, published = _run(tmp_path, [], [
+def _imperfect_imus_run(tmp_path):
+    return _run(tmp_path, [], [
         "-p", "speed_mps:=2.0", "-p", "approach_m:=6.0", "-p", "runout_m:=2.0",
         # body 1 kHz, axle 500 Hz; the axle clock 0.3 ms behind; 30 us stamp jitter;
         # 0.2 % of messages lost; both IMUs pitched 20 degrees
         "-p", "imu_rate_hz:=[1000.0, 500.0]", "-p", "imu_clock_offset_s:=[0.0, 0.0003]",
         "-p", "imu_jitter_s:=[0.00003]", "-p", "imu_drop_probability:=[0.002]",
         "-p", "imu_mount_pitch_deg:=[20.0]"])
+
+
+imperfect_imus_run = background_fixture("imperfect_imus_run", _imperfect_imus_run)
+
+
+def test_imperfect_imus_through_dds_give_valid_reports(imperfect_imus_run):
+    reports, published = imperfect_imus_run
     (r,) = reports
     assert r["valid"], r
     assert abs(r["f_cp_hz"] - FE_F1_HZ) / FE_F1_HZ < 0.015, r
@@ -58,7 +66,7 @@ def test_imperfect_imus_through_dds_give_valid_reports(tmp_path):
     assert sum(published["dropped"].values()) > 0, published
 
 
-def test_gnss_fixes_only_give_valid_reports(tmp_path):
+def _gnss_fixes_run(tmp_path):
     from cp_msgs_py import geo
     lat0, lon0 = 53.3083, -6.2236            # bridge_pass's default geo anchor (entry joint)
     # heading 90 deg = east: the exit joint is 15 m east of the entry
@@ -66,9 +74,16 @@ def test_gnss_fixes_only_give_valid_reports(tmp_path):
     registry = tmp_path / "bridges.yaml"
     registry.write_text(f"sim_bridge:\n  entry: [{lat0!r}, {lon0!r}]\n  exit: [{lat1!r}, {lon1!r}]\n"
                         f"  span_m: 15.0\n")
-    reports, published = _run(tmp_path, ["-p", f"gnss.registry_file:={registry}"], [
+    return _run(tmp_path, ["-p", f"gnss.registry_file:={registry}"], [
         "-p", "speed_mps:=4.0", "-p", "approach_m:=12.0", "-p", "runout_m:=35.0",
         "-p", "publish_position:=false", "-p", "fix_rate_hz:=10.0", "-p", "fix_noise_m:=2.0"])
+
+
+gnss_fixes_run = background_fixture("gnss_fixes_run", _gnss_fixes_run)
+
+
+def test_gnss_fixes_only_give_valid_reports(gnss_fixes_run):
+    reports, published = gnss_fixes_run
     (r,) = reports
     assert not any("position" in t for t in published["published"]), published["published"]
     assert r["valid"], r

@@ -2,7 +2,8 @@
 
 These run scripts/ros2_launcher.py directly (not whatever `ros2` is on PATH). The play test
 is the product's loop: a recorded drive played into a live estimator
-(`ros2 run cp_estimator estimator`) must give the crossing reports `replay BAG --json` gives.
+(`ros2 run cp_estimator estimator`) must give the crossing reports `replay BAG --json` gives
+(a background job, ros_helpers.background_fixture, started when the tests are collected).
 """
 import importlib.util
 import json
@@ -17,7 +18,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 pytest.importorskip('rclpy')
 pytest.importorskip('rosbags')
 
-from ros_helpers import ROOT, Proc, ProcGroup, isolated_env, wait_for_line  # noqa: E402
+from ros_helpers import (ROOT, Proc, ProcGroup, background_fixture, isolated_env,  # noqa: E402
+                         wait_for_line)
 from test_compression import write_drive  # noqa: E402
 from test_replay_fast import recorder_bag  # noqa: E402
 
@@ -33,11 +35,14 @@ def launcher_module():
     return mod
 
 
-@pytest.fixture(scope='module')
-def drive_bag(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('drive')
+def _drive_bag(tmp):
     msgs = recorder_bag(tmp / 'ref', speed=10.0, crossings=1, seed=3)
     return write_drive(tmp / 'drive', msgs, 'zstd'), msgs
+
+
+@pytest.fixture(scope='module')
+def drive_bag(tmp_path_factory):
+    return _drive_bag(tmp_path_factory.mktemp('drive'))
 
 
 def test_bag_info_prints_what_ros2bag_prints(drive_bag):
@@ -74,8 +79,10 @@ def test_play_offers_the_recorded_qos(drive_bag):
     assert q.depth == 8000                      # the contract's 4 s of samples, as recorded
 
 
-def test_play_into_the_live_estimator_gives_the_replay_reports(drive_bag, tmp_path):
-    bag, msgs = drive_bag
+def _play_live_run(tmp_path):
+    """The drive (its own copy) replayed offline, then played into a live estimator:
+    (replay's crossings, the live crossings)."""
+    bag, msgs = _drive_bag(tmp_path)
     offline = subprocess.run(['ros2', 'run', 'cp_estimator', 'replay', str(bag), '--json'],
                              capture_output=True, text=True, env=isolated_env(), timeout=120)
     assert offline.returncode == 0, offline.stderr
@@ -98,6 +105,14 @@ def test_play_into_the_live_estimator_gives_the_replay_reports(drive_bag, tmp_pa
         live = [r for r in (json.loads(ln) for ln in reports.read_text().splitlines() if ln.strip())
                 if r.get('kind') == 'crossing'] if reports.exists() else []
         assert len(live) == 1, group.report()
+    return want, live
+
+
+play_live_run = background_fixture('play_live_run', _play_live_run)
+
+
+def test_play_into_the_live_estimator_gives_the_replay_reports(play_live_run):
+    want, live = play_live_run
     for key in ('crossing_index', 'f_cp_hz', 'f_axle_hz', 'f_body_hz', 'n_samples', 't_enter',
                 't_exit', 'valid', 'speed_mps', 'bridge_id'):
         assert live[0][key] == want[0][key], (key, live[0][key], want[0][key])
