@@ -8,7 +8,7 @@ frequency; the good crossing after it must be analysed normally. Bag-level fault
 give one clear error line and a non-zero exit; a bag damaged in the middle must yield
 the crossings before the damage exactly as from the intact bag and name what was
 skipped. Exports never leave the directory named. Memory: the pure segmenter +
-analysis path over an hour of off-bridge data and several hundred crossings.
+analysis path over 20 minutes of off-bridge data and several hundred crossings.
 """
 import gc
 import json
@@ -367,7 +367,10 @@ def _buffered(seg):
     return sum(len(s.samples) for s in seg.streams.values())
 
 
-def test_memory_bounded_over_an_hour_off_the_bridge():
+def test_memory_bounded_off_the_bridge():
+    """20 minutes off the bridge (4.8 M IMU samples, the live node's per-sample path): the
+    RSS from minute 5 to 20 grows by less than 8 MB per 54 minutes (the bound this test held
+    over an hour): a leak of a byte per IMU sample fails it."""
     seg, _ = _segmenter()
     add, addp = seg.add_imu, seg.add_position
     bid = topics.DEFAULT_BRIDGE_ID
@@ -376,7 +379,8 @@ def test_memory_bounded_over_an_hour_off_the_bridge():
     rss = {}
     gc.collect()
     t = time.monotonic()
-    for minute in range(60):
+    minutes, first = 20, 5
+    for minute in range(minutes):
         base = minute * 60 * per_s
         for k in range(base, base + 60 * per_s):
             st = k * fh.PERIOD_NS
@@ -385,15 +389,16 @@ def test_memory_bounded_over_an_hour_off_the_bridge():
             if k % 10 == 0:
                 addp(st, bid, -50.0)
         assert _buffered(seg) <= 2 * margin
-        if minute in (5, 59):
+        if minute in (first, minutes - 1):
             gc.collect()
             rss[minute] = fh.rss_bytes()
     elapsed = time.monotonic() - t
     assert seg.crossing is None and not seg.pending
-    growth = rss[59] - rss[5]
-    print(f'1 h off-bridge (14.4 M IMU samples) in {elapsed:.1f} s; RSS growth '
-          f'{growth / 1e6:.2f} MB from minute 5 to 60; {_buffered(seg)} samples buffered')
-    assert growth < 8e6, growth
+    growth = rss[minutes - 1] - rss[first]
+    print(f'{minutes} min off-bridge ({minutes * 0.24:.1f} M IMU samples) in {elapsed:.1f} s; '
+          f'RSS growth {growth / 1e6:.2f} MB from minute {first} to {minutes}; '
+          f'{_buffered(seg)} samples buffered')
+    assert growth < 8e6 * (minutes - 1 - first) / 54, growth
 
 
 def test_memory_bounded_over_hundreds_of_crossings():

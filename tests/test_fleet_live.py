@@ -28,7 +28,7 @@ import time
 
 import pytest
 
-from ros_helpers import ProcGroup, wait_for_line
+from ros_helpers import ProcGroup, wait_background_idle, wait_for_line
 
 pytestmark = pytest.mark.ros
 
@@ -43,7 +43,9 @@ def fleet_run(work, vehicles, rtf, approach_m=2.0, runout_m=2.0, budget_s=90.0):
     """Start recorder + estimator, then one bridge_pass per (namespace, speed) at once.
 
     Returns the published summaries per vehicle, the estimator's crossing lines, its exit
-    counts and the recorder's counts (and the whole group's log for messages)."""
+    counts and the recorder's counts (and the whole group's log for messages). The graph
+    runs of other tests in the background are done first: this load is the test's alone."""
+    wait_background_idle()
     reports = work / 'live.jsonl'
     with ProcGroup(work) as group:
         recorder = group.ros2_run('cp_estimator', 'recorder', '--ros-args',
