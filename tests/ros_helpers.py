@@ -112,6 +112,8 @@ class Proc:
         self.p = subprocess.Popen(argv, env=env, stdout=self._out, stderr=self._err,
                                   stdin=subprocess.DEVNULL, cwd=workdir,
                                   start_new_session=True)
+        if getattr(_THREAD, 'domain_id', None) is not None:
+            _JOB_PROCS.append(self)     # a background job's: stopped if the session ends first
 
     def wait(self, timeout: float) -> int:
         try:
@@ -212,14 +214,19 @@ def wait_for_line(proc: Proc, text: str, timeout: float, stream: str = 'stderr')
 # --- graph runs started ahead of their tests ---------------------------------------------
 
 _JOBS = {}        # name -> fn(workdir) -> result
+_FIRST = set()    # the names of jobs started before the others (the long ones)
 _FUTURES = {}     # name -> Future of a job started in the background
+_JOB_PROCS = []   # the processes the jobs started
 _POOL = None
 
 
-def background_job(name):
-    """Register ``fn(workdir)`` (a fixture's body) as the job ``name``: see job_result."""
+def background_job(name, first=False):
+    """Register ``fn(workdir)`` (a fixture's body) as the job ``name``: see job_result.
+    ``first``: started before the other jobs (a long one, whose test can wait)."""
     def register(fn):
         _JOBS[name] = fn
+        if first:
+            _FIRST.add(name)
         return fn
     return register
 
@@ -237,10 +244,11 @@ def job_domains(n: int) -> list:
 
 
 def start_background(names, workdir_for, workers: int = 1) -> None:
-    """Start the jobs ``names`` (in that order, ``workers`` at a time), each on its own DDS
-    domain, in a folder from ``workdir_for(name)``."""
+    """Start the jobs ``names`` (in that order, those registered ``first`` before the others,
+    ``workers`` at a time), each on its own DDS domain, in a folder from ``workdir_for(name)``."""
     global _POOL
     names = [n for n in names if n in _JOBS and n not in _FUTURES]
+    names.sort(key=lambda n: n not in _FIRST)
     if not names or workers < 1:
         return
     if _POOL is None:
@@ -266,11 +274,11 @@ def job_result(name, workdir_factory):
     return future.result()
 
 
-def background_fixture(name, run, *args):
+def background_fixture(name, run, *args, first=False):
     """A module fixture ``name`` whose value is ``run(workdir, *args)``, run as the
     background job ``name`` (assign it to the name in the test module)."""
     import pytest
-    background_job(name)(lambda work: run(work, *args))
+    background_job(name, first)(lambda work: run(work, *args))
 
     @pytest.fixture(scope='module', name=name)
     def fixture(tmp_path_factory):
@@ -288,7 +296,15 @@ def wait_background_idle() -> None:
 
 
 def stop_background() -> None:
+    """At the end of the session: the jobs no test waited for (it failed or was not reached)
+    are cancelled, their processes stopped."""
     global _POOL
-    if _POOL is not None:
-        _POOL.shutdown(wait=True, cancel_futures=True)
-        _POOL = None
+    if _POOL is None:
+        return
+    for future in _FUTURES.values():
+        future.cancel()
+    if not all(f.done() for f in _FUTURES.values()):
+        for proc in list(_JOB_PROCS):
+            proc.stop(grace=3.0)
+    _POOL.shutdown(wait=True, cancel_futures=True)
+    _POOL = None

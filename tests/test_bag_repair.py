@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from ros_helpers import ProcGroup  # noqa: E402
+from ros_helpers import ProcGroup, background_fixture  # noqa: E402
 from test_recorder import start_publisher, start_recorder  # noqa: E402
 
 pytest.importorskip('rclpy')
@@ -41,10 +41,10 @@ def _check_opens_everywhere(bag_dir: Path, counts: dict):
     assert 'MSG: std_msgs/Header' in schemas[topics.IMU_TYPE].data.decode()
 
 
-@pytest.fixture(scope='module')
-def killed_bag(tmp_path_factory):
-    """A recording SIGKILLed ~3 s into a 5 s publisher run: (bag dir, kill ns, publisher)."""
-    tmp = tmp_path_factory.mktemp('kill')
+def _killed_bag(tmp):
+    """A recording SIGKILLed ~3 s into a 5 s publisher run: (bag dir, kill ns, publisher).
+    (A background job, ros_helpers.background_fixture: the publisher then waits 10 s for the
+    acks of the killed recorder.)"""
     with ProcGroup(tmp) as group:
         rec = start_recorder(group, tmp / 'out', 'killed')
         pub = start_publisher(group, duration=5.0)
@@ -63,6 +63,9 @@ def killed_bag(tmp_path_factory):
     pristine = tmp / 'pristine'
     shutil.copytree(tmp / 'out' / 'killed', pristine)
     return tmp / 'out' / 'killed', pristine, kill_ns, published
+
+
+killed_bag = background_fixture('killed_bag', _killed_bag)
 
 
 def _published_before(published, t_ns):

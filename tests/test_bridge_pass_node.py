@@ -161,12 +161,14 @@ N_FAST = 1 + int(math.floor(16.5 / (20.0 / topics.SAMPLE_RATE_HZ) + 1e-9))   # 1
 
 def run_probe(tmp_path, sim_args, vehicle='-'):
     probe_py = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'vehicle_probe.py')
+    done = os.path.join(str(tmp_path), 'sim_done')
     with ProcGroup(tmp_path) as group:
         probe = group.ros2_run_plain([sys.executable, probe_py, vehicle, '--idle', '3',
-                                      '--timeout', '60'], 'probe')
+                                      '--timeout', '60', '--done-file', done], 'probe')
         sim = group.ros2_run('cp_sim', 'bridge_pass', '--ros-args', *sim_args)
         try:
             assert sim.wait(timeout=60) == 0, group.report()
+            open(done, 'w').close()
             assert probe.wait(timeout=30) == 0, group.report()
             return sim.last_json(), probe.last_json(), group.report()
         finally:

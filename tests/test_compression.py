@@ -22,6 +22,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 pytest.importorskip('rosbags')
 pytest.importorskip('mcap')
 
+from ros_helpers import background_fixture  # noqa: E402
 from test_replay_fast import recorder_bag  # noqa: E402
 
 from cp_estimator.bags import reader as bag_io
@@ -153,8 +154,8 @@ def test_recorder_rejects_a_bad_compression(tmp_path):
     assert not list(tmp_path.glob('cp_*'))
 
 
-def test_recorder_lz4_sigkill_then_repair(tmp_path):
-    """A real lz4 recording SIGKILLed mid-run: repair recovers what was flushed, lz4 kept."""
+def _lz4_sigkill_then_repair(tmp_path):
+    """A real lz4 recording SIGKILLed mid-run, then bag_repair: (its result, the bag dir)."""
     pytest.importorskip('rclpy')
     from ros_helpers import ProcGroup
     from test_recorder import start_publisher, start_recorder
@@ -172,8 +173,17 @@ def test_recorder_lz4_sigkill_then_repair(tmp_path):
         rep = group.ros2_run('cp_estimator', 'bag_repair', str(tmp_path / 'out' / 'k'))
         assert rep.wait(timeout=60) == 0, rep.report()
         result = rep.last_json()
+    return result, tmp_path / 'out' / 'k'
+
+
+lz4_killed = background_fixture('lz4_killed', _lz4_sigkill_then_repair)
+
+
+def test_recorder_lz4_sigkill_then_repair(lz4_killed):
+    """A real lz4 recording SIGKILLed mid-run: repair recovers what was flushed, lz4 kept
+    (the recording is a background job, ros_helpers.background_fixture)."""
+    result, bag_dir = lz4_killed
     assert result['recovered'][topics.BODY_IMU_TOPIC] > 2000, result
-    bag_dir = tmp_path / 'out' / 'k'
     from mcap.reader import make_reader
     with open(bag_dir / 'k.mcap', 'rb') as f:
         reader = make_reader(f, validate_crcs=True)

@@ -160,12 +160,21 @@ def _chunks(mcap):
     return out
 
 
-@pytest.mark.parametrize('damage', ['crc', 'framing', 'truncated'])
-def test_damaged_bag_yields_the_crossings_before_the_damage(tmp_path, damage):
-    bag, windows = _small_bag(tmp_path / 'bag')
+@pytest.fixture(scope='module')
+def intact_bag(tmp_path_factory):
+    """Six good crossings and their replay: (bag, replay's reports)."""
+    bag, _ = _small_bag(tmp_path_factory.mktemp('intact') / 'bag')
     intact, want = _replay_json(bag)
     assert intact.returncode == 0 and len(want) == 6 and all(_good(r) for r in want), \
         intact.stderr
+    return bag, want
+
+
+@pytest.mark.parametrize('damage', ['crc', 'framing', 'truncated'])
+def test_damaged_bag_yields_the_crossings_before_the_damage(intact_bag, tmp_path, damage):
+    bag = str(tmp_path / 'bag')
+    shutil.copytree(intact_bag[0], bag)
+    want = intact_bag[1]
     (mcap,) = [os.path.join(bag, f) for f in os.listdir(bag) if f.endswith('.mcap')]
     chunks = _chunks(mcap)
     assert len(chunks) >= 6

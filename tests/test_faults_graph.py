@@ -90,7 +90,9 @@ def test_live_estimator_reports_bad_crossings_and_keeps_going(live_bad_data_run)
 
 @pytest.fixture(scope='module')
 def restart_run(tmp_path_factory):
-    """Pass 1 (2 m/s, 7.5 s on the bridge) is interrupted by an estimator restart."""
+    """Pass 1 (2 m/s, 7.5 s on the bridge) is interrupted by an estimator restart. The new
+    estimator starts once the pass is on the bridge, before the old one is stopped: it must be
+    up before pass 2 comes (on a loaded machine a start-up takes seconds)."""
     tmp = tmp_path_factory.mktemp('restart')
     first, second = str(tmp / 'first.jsonl'), str(tmp / 'second.jsonl')
     sim_args = ['--ros-args', '-p', 'speeds_mps:=[8.0, 2.0, 8.0]', '-p', 'approach_m:=1.0',
@@ -102,11 +104,13 @@ def restart_run(tmp_path_factory):
                               f'report_jsonl:={first}', name='estimator1')
         sim = group.ros2_run('cp_sim', 'bridge_pass', *sim_args)
         assert _wait_reports(first, 1, est1, timeout=60), group.report()
-        time.sleep(3.5)   # pass 1 is on the bridge from ~1.5 s to ~9 s after this report
-        est1.p.send_signal(signal.SIGINT)
-        est1.wait(timeout=20)
+        reported = time.monotonic()
+        time.sleep(2.0)   # pass 1 is on the bridge from ~1.5 s to ~9 s after this report
         est2 = group.ros2_run('cp_estimator', 'estimator', '--ros-args', '-p',
                               f'report_jsonl:={second}', name='estimator2')
+        time.sleep(max(0.0, reported + 3.5 - time.monotonic()))
+        est1.p.send_signal(signal.SIGINT)
+        est1.wait(timeout=20)
         assert sim.wait(timeout=60) == 0, group.report()
         summary = sim.last_json()
         _wait_reports(second, 2, est2, timeout=10)

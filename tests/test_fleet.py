@@ -175,23 +175,29 @@ def test_existing_dask_cluster_gives_the_same_records(archive, tmp_path):
 
 
 def test_bad_arguments_and_nothing_to_do(archive, tmp_path):
+    """(the five runs at once: each is start-up, then a refusal or a wait to connect)"""
     with ProcGroup(tmp_path) as group:
-        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), '--workers', '0', name='w0')
+        run = {name: group.ros2_run('cp_estimator', 'fleet', *args, name=name) for name, args in (
+            ('w0', (str(tmp_path), '--workers', '0')),
+            ('param', (str(tmp_path), '-p', 'nope=1')),
+            ('empty', (str(tmp_path),)),
+            ('nosched', (str(archive[0]), '--scheduler', f'tcp://127.0.0.1:{_free_port()}')),
+            ('help', ('--help',)))}
+        p = run['w0']
         assert p.wait(timeout=60) == 2
         err = [ln for ln in p.stderr().splitlines() if ln.strip()]
         assert len(err) == 1 and '--workers 0' in err[0], p.report()
-        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), '-p', 'nope=1', name='param')
+        p = run['param']
         assert p.wait(timeout=60) == 2
         assert 'fleet: error:' in p.stderr() and 'Traceback' not in p.stderr(), p.report()
-        p = group.ros2_run('cp_estimator', 'fleet', str(tmp_path), name='empty')
+        p = run['empty']
         assert p.wait(timeout=60) == 1
         assert 'no bag found' in p.stderr(), p.report()
-        p = group.ros2_run('cp_estimator', 'fleet', str(archive[0]), '--scheduler',
-                           f'tcp://127.0.0.1:{_free_port()}', name='nosched')
+        p = run['nosched']
         assert p.wait(timeout=60) == 2
         err = [ln for ln in p.stderr().splitlines() if ln.strip()]
         assert len(err) == 1 and 'cannot connect' in err[0], p.report()
-        p = group.ros2_run('cp_estimator', 'fleet', '--help', name='help')
+        p = run['help']
         assert p.wait(timeout=60) == 0
         assert '--scheduler' in p.stdout() and 'dask worker' in p.stdout()
 

@@ -21,7 +21,8 @@ both put the load of 2 vehicles at real time (8 k IMU messages/s into each node)
 machine, a third of what was measured lossless, so that a CI host shared with other work
 keeps the margin (at twice this load, with one core taken by other work, 1 run in 8 lost an
 IMU burst to CPU starvation). A loss fails the test, naming the topic and node where it was
-lost. The tests take ~15 and ~25 s.
+lost. The speeds are 4-7 m/s (a pass of 4.75 s at most; f_cp of a smooth-road crossing is
+within 0.6 % of f1 up to 6 m/s, 0.85 % at 8 m/s). The tests take ~10 and ~15 s.
 """
 import json
 import time
@@ -52,8 +53,7 @@ def fleet_run(work, vehicles, rtf, approach_m=2.0, runout_m=2.0, budget_s=90.0):
                                   '-p', f'output_dir:={work}', '-p', 'bag_name:=bag')
         estimator = group.ros2_run('cp_estimator', 'estimator', '--ros-args',
                                    '-p', f'report_jsonl:={reports}')
-        assert wait_for_line(estimator, 'estimating CP response', 40), group.report()
-        assert wait_for_line(recorder, 'recording', 40), group.report()
+        # the vehicles start meanwhile: each waits for both nodes before it publishes
         sims = {}
         for ns, speed in vehicles:
             sims[ns] = group.ros2_run(
@@ -62,6 +62,8 @@ def fleet_run(work, vehicles, rtf, approach_m=2.0, runout_m=2.0, budget_s=90.0):
                 '-p', f'real_time_factor:={float(rtf)}', '-p', f'approach_m:={approach_m}',
                 '-p', f'runout_m:={runout_m}', '-p', 'min_subscribers:=2',
                 '-p', 'wait_for_subscribers_s:=60.0', name=f'sim_{ns}')
+        assert wait_for_line(estimator, 'estimating CP response', 40), group.report()
+        assert wait_for_line(recorder, 'recording', 40), group.report()
         deadline = time.monotonic() + budget_s
         for ns, sim in sims.items():
             rc = sim.wait(timeout=max(1.0, deadline - time.monotonic()))
@@ -145,12 +147,12 @@ def check_fleet(run, vehicles):
 
 
 def test_two_vehicles_at_different_speeds(tmp_path):
-    vehicles = [('truck1', 2.0), ('truck2', 3.0)]
+    vehicles = [('truck1', 4.0), ('truck2', 6.0)]
     run = fleet_run(tmp_path, vehicles, rtf=RTF_TWO)
     check_fleet(run, vehicles)
 
 
 def test_four_vehicles_at_once(tmp_path):
-    vehicles = [('v1', 2.0), ('v2', 2.5), ('v3', 3.0), ('v4', 3.5)]
+    vehicles = [('v1', 4.0), ('v2', 5.0), ('v3', 6.0), ('v4', 7.0)]
     run = fleet_run(tmp_path, vehicles, rtf=RTF_FOUR)
     check_fleet(run, vehicles)

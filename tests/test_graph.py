@@ -142,7 +142,7 @@ def _demo_run(work):
     raise AssertionError(f"the demo chose a DDS domain in use 5 times: {sorted(busy)}")
 
 
-demo_run = background_fixture("demo_run", _demo_run)
+demo_run = background_fixture("demo_run", _demo_run, first=True)   # ~100 s: first
 
 
 def test_demo_runs_end_to_end(demo_run):

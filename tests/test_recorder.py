@@ -6,7 +6,8 @@ isolated domain. SIGINT and SIGTERM must give a complete bag: per-topic counts e
 to what was published, readable by rosbags and by the mcap library, schemas carrying
 the full message definitions, the publishers' offered QoS in the metadata. Error
 paths: existing bag, unwritable directory, disk full (RLIMIT_FSIZE) - one line,
-non-zero exit, nothing recorded lost or overwritten.
+non-zero exit, nothing recorded lost or overwritten. The recordings that only wait on their
+publishers are background jobs (ros_helpers.background_fixture), started at collection.
 """
 import hashlib
 import os
@@ -19,7 +20,8 @@ import time
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from ros_helpers import ROOT, Proc, ProcGroup, isolated_env, ros2_run_cmd  # noqa: E402
+from ros_helpers import (ROOT, Proc, ProcGroup, background_fixture, isolated_env,  # noqa: E402
+                         ros2_run_cmd)
 
 pytest.importorskip('rclpy')
 from cp_msgs_py import topics  # noqa: E402
@@ -37,25 +39,38 @@ def start_recorder(group, out_dir, bag_name, *params, name='recorder', **env):
     return group.ros2_run('cp_estimator', 'recorder', *args, name=name, **env)
 
 
-def start_publisher(group, duration=2.0, rate=2000.0, name='publisher'):
+def start_publisher(group, duration=2.0, rate=2000.0, name='publisher', wait_subs=1):
     proc = Proc([sys.executable, PUBLISHER, 'publish', '--duration', str(duration), '--rate',
-                 str(rate)], isolated_env(), group.workdir, name)
+                 str(rate), '--wait-subs', str(wait_subs)], isolated_env(), group.workdir, name)
     group.procs.append(proc)
     return proc
 
 
-def record(tmp_path, sig=signal.SIGINT, duration=2.0, bag_name='bag'):
-    """Record one publisher run and stop the recorder with sig; (published, result, report)."""
-    with ProcGroup(tmp_path) as group:
-        rec = start_recorder(group, tmp_path / 'out', bag_name)
-        pub = start_publisher(group, duration)
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def record_signals(work, duration=2.0):
+    """One publisher run recorded by one recorder per signal of SIGNALS (the publisher waits
+    for all of them), each then stopped with its signal: {signal name: (published, the
+    recorder's result, report, bag dir)}."""
+    with ProcGroup(work) as group:
+        recs = {sig.name: start_recorder(group, work / 'out', f'bag_{sig.name}',
+                                         name=f'recorder_{sig.name}') for sig in SIGNALS}
+        pub = start_publisher(group, duration, wait_subs=len(recs))
         assert pub.wait(timeout=duration + 40) == 0, group.report()
         published = pub.last_json()
         assert published['acked'], group.report()
         time.sleep(0.5)
-        rec.p.send_signal(sig)
-        assert rec.wait(timeout=20) == 0, group.report()
-        return published, rec.last_json(), group.report()
+        for sig in SIGNALS:
+            recs[sig.name].p.send_signal(sig)
+        for rec in recs.values():
+            assert rec.wait(timeout=20) == 0, group.report()
+        report = group.report()
+        return {name: (published, rec.last_json(), report, str(work / 'out' / f'bag_{name}'))
+                for name, rec in recs.items()}
+
+
+signal_records = background_fixture('signal_records', record_signals)
 
 
 def _metadata(bag_dir):
@@ -64,11 +79,11 @@ def _metadata(bag_dir):
         return YAML(typ='safe').load(f)['rosbag2_bagfile_information']
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_gives_complete_bag(tmp_path, sig):
-    published, result, report = record(tmp_path, sig)
-    bag_dir = str(tmp_path / 'out' / 'bag')
-    assert os.path.abspath(result['bag']) == bag_dir or result['bag'].endswith('out/bag')
+@pytest.mark.parametrize('sig', SIGNALS, ids=['SIGINT', 'SIGTERM'])
+def test_signal_gives_complete_bag(signal_records, sig):
+    published, result, report, bag_dir = signal_records[sig.name]
+    assert os.path.abspath(result['bag']) == bag_dir or result['bag'].endswith(
+        f'out/bag_{sig.name}')
     assert result['status'] == 'ok'
     for topic, n in published['published'].items():
         assert result['counts'][topic] == n, (topic, report)
@@ -122,8 +137,8 @@ def test_signal_gives_complete_bag(tmp_path, sig):
     assert 'reliable' in channels[topics.BODY_IMU_TOPIC].metadata['offered_qos_profiles']
 
 
-def test_log_times_are_receive_times_in_order(tmp_path):
-    published, result, _ = record(tmp_path, duration=1.0)
+def test_log_times_are_receive_times_in_order(signal_records):
+    published, result, _, _ = signal_records['SIGINT']
     from cp_estimator.bags.reader import open_bag
     from cp_msgs_py import imu
     with open_bag(result['bag'], strict=True) as bag:
@@ -275,8 +290,8 @@ def test_topics_parameter_records_other_topics_with_their_qos(tmp_path):
         assert [m.data.data for m in bag.messages(['/chatter'], raw=False)][:2] == ['hi 0', 'hi 1']
 
 
-def test_records_the_simulator_exactly(tmp_path):
-    """``ros2 run cp_sim bridge_pass`` (one short pass at real time) -> every message."""
+def _record_simulator(tmp_path):
+    """The recorder's counts of one bridge_pass run, what it published, the body IMU stamps."""
     import shutil
     if not shutil.which('ros2'):
         pytest.skip('needs the ros2 launcher')
@@ -291,19 +306,27 @@ def test_records_the_simulator_exactly(tmp_path):
         rec.p.send_signal(signal.SIGINT)
         assert rec.wait(timeout=20) == 0, group.report()
         got = rec.last_json()['counts']
-    for topic, n in sent.items():
-        assert got[topic] == n, (topic, got, sent)
     from cp_estimator.bags.reader import open_bag
     from cp_msgs_py import imu
     with open_bag(tmp_path / 'out' / 'sim', strict=True) as bag:
         stamps = [imu.imu_stamp_z_cdr(m.data)[0] for m in bag.messages([topics.BODY_IMU_TOPIC])]
+    return sent, got, stamps
+
+
+simulator_record = background_fixture('simulator_record', _record_simulator)
+
+
+def test_records_the_simulator_exactly(simulator_record):
+    """``ros2 run cp_sim bridge_pass`` (one short pass at real time) -> every message."""
+    sent, got, stamps = simulator_record
+    for topic, n in sent.items():
+        assert got[topic] == n, (topic, got, sent)
     # receive order = publish order: the 2 kHz sample grid without a gap
     assert stamps == [k * topics.SAMPLE_PERIOD_NS + stamps[0] for k in range(len(stamps))]
 
 
-def test_records_every_vehicle_with_the_contract_qos(tmp_path):
-    """Two vehicles as namespaces (/truck1/vehicle/..., /truck2/vehicle/...) discovered from
-    the graph: every message of each, the contract type and offered QoS in the metadata."""
+def _record_vehicles(tmp_path):
+    """Two vehicles' publishers, one recorder: (published, recorded counts, metadata)."""
     with ProcGroup(tmp_path) as group:
         rec = start_recorder(group, tmp_path / 'out', 'fleet')
         pubs = []
@@ -320,11 +343,20 @@ def test_records_every_vehicle_with_the_contract_qos(tmp_path):
         rec.p.send_signal(signal.SIGINT)
         assert rec.wait(timeout=20) == 0, group.report()
         counts = rec.last_json()['counts']
+    return published, counts, _metadata(tmp_path / 'out' / 'fleet')
+
+
+vehicles_record = background_fixture('vehicles_record', _record_vehicles)
+
+
+def test_records_every_vehicle_with_the_contract_qos(vehicles_record):
+    """Two vehicles as namespaces (/truck1/vehicle/..., /truck2/vehicle/...) discovered from
+    the graph: every message of each, the contract type and offered QoS in the metadata."""
+    published, counts, meta = vehicles_record
     assert set(published) == {topics.vehicle_topic(s, v) for v in ('truck1', 'truck2')
                               for s in ('body', 'axle', 'position')}
     for topic, n in published.items():
         assert counts[topic] == n, (topic, counts, published)
-    meta = _metadata(tmp_path / 'out' / 'fleet')
     by_topic = {t['topic_metadata']['name']: t['topic_metadata']
                 for t in meta['topics_with_message_count']}
     imu = by_topic['/truck2/vehicle/axle/imu']

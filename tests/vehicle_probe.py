@@ -3,13 +3,15 @@
 Subscribes (raw CDR, contract QoS, EventsExecutor) to every vehicle topic of one vehicle
 (namespace VEHICLE_ID, '-' for none) and prints, as its last stdout line, JSON per topic:
 count, stamps (ns), IMU x and z as sent, fix lat/lon, position x. Exits ``--idle`` seconds
-after the last message, or at ``--timeout``. Run it on the session's isolated domain
+after the last message (with ``--done-file PATH``, once that file exists too: the publisher
+is done, a pause between its passes is not the end), or at ``--timeout``. Run it on the session's isolated domain
 (ros_helpers.ProcGroup.ros2_run_plain).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -19,6 +21,7 @@ def main(argv=None) -> int:
     ap.add_argument('vehicle_id')
     ap.add_argument('--idle', type=float, default=3.0)
     ap.add_argument('--timeout', type=float, default=60.0)
+    ap.add_argument('--done-file', default=None)
     opts = ap.parse_args(argv)
     vid = '' if opts.vehicle_id == '-' else opts.vehicle_id
 
@@ -71,7 +74,8 @@ def main(argv=None) -> int:
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
             now = time.monotonic()
-            if last[0] is not None and now - last[0] > opts.idle:
+            if last[0] is not None and now - last[0] > opts.idle and (
+                    opts.done_file is None or os.path.exists(opts.done_file)):
                 break
             if now - start > opts.timeout:
                 break
