@@ -54,7 +54,7 @@ def pytest_collection_finish(session):
     import ros_helpers
     if session.config.option.collectonly:
         return
-    workers = int(os.environ.get("CP_TEST_BACKGROUND", "1"))
+    workers = int(os.environ.get("CP_TEST_BACKGROUND", "2"))
     names = []
     for item in session.items:
         for name in getattr(item, "fixturenames", ()):

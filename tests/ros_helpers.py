@@ -14,7 +14,8 @@
 * :func:`background_job` / :func:`job_result` - a fixture body that runs a graph (mostly
   waiting on paced publishers and DDS discovery) started ahead of its tests in a background
   thread, on a DDS domain of its own, while other tests run (tests/conftest.py starts the
-  jobs the collected tests use; ``CP_TEST_BACKGROUND=0`` runs each where it is needed).
+  jobs the collected tests use, two at a time: ``CP_TEST_BACKGROUND=N`` for N, 0 runs each
+  where it is needed).
 """
 from __future__ import annotations
 
@@ -217,6 +218,7 @@ _JOBS = {}        # name -> fn(workdir) -> result
 _FIRST = set()    # the names of jobs started before the others (the long ones)
 _FUTURES = {}     # name -> Future of a job started in the background
 _JOB_PROCS = []   # the processes the jobs started
+_DOMAINS = {}     # name -> the DDS domain of the job
 _POOL = None
 
 
@@ -253,8 +255,14 @@ def start_background(names, workdir_for, workers: int = 1) -> None:
         return
     if _POOL is None:
         _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix='graph-job')
-    for name, domain in zip(names, job_domains(len(names))):
+    for name, domain in zip(names, job_domains(len(_DOMAINS) + len(names))[len(_DOMAINS):]):
+        _DOMAINS[name] = domain
         _FUTURES[name] = _POOL.submit(_run_job, name, domain, workdir_for(name))
+
+
+def domains_in_use() -> set:
+    """The session's DDS domain, this process's own and those of the background jobs."""
+    return {session_domain_id(), int(os.environ.get('ROS_DOMAIN_ID') or 0), *_DOMAINS.values()}
 
 
 def _run_job(name, domain, workdir):

@@ -16,8 +16,8 @@ import time
 
 import pytest
 
-from ros_helpers import (ROOT, Proc, ProcGroup, background_fixture, domain_id, isolated_env,
-                         job_domains, session_domain_id, wait_for_line)
+from ros_helpers import (ROOT, Proc, ProcGroup, background_fixture, domain_id, domains_in_use,
+                         isolated_env, wait_for_line)
 
 pytestmark = pytest.mark.ros
 
@@ -118,8 +118,7 @@ def _demo_run(work):
     """`scripts/demo.py --out WORK/try_K`: (returncode, stdout, stderr, out folder, the
     processes it left behind). The demo picks a random DDS domain of its own: one that another
     graph of this session uses (running meanwhile) is not kept, the demo is started again."""
-    busy = {session_domain_id(), domain_id(), int(os.environ.get("ROS_DOMAIN_ID") or 0),
-            *job_domains(8)}
+    busy = {domain_id(), *domains_in_use()}
     for attempt in range(5):
         out = work / f"try_{attempt}"
         out.mkdir()
