@@ -158,7 +158,7 @@ def test_restarted_estimator_names_the_incomplete_crossing_then_resumes(restart_
     assert nxt['t_enter'] == pytest.approx(passes[2]['t_enter'], abs=0.01)
 
 
-def test_bridge_pass_without_subscribers(tmp_path):
+def _without_subscribers(tmp_path):
     common = ['-p', 'speed_mps:=20.0', '-p', 'approach_m:=0.0', '-p', 'runout_m:=0.0',
               '-p', 'roughness_class:=smooth']
     with ProcGroup(tmp_path) as group:
@@ -186,10 +186,37 @@ def test_bridge_pass_without_subscribers(tmp_path):
     assert summary['published']['/vehicle/axle/imu'] == n
 
 
-@pytest.mark.parametrize('sig', [signal.SIGTERM], ids=['SIGTERM'])
-def test_recorder_stopped_mid_stream_writes_a_complete_bag(tmp_path, sig):
+without_subscribers_run = background_fixture('without_subscribers_run', _without_subscribers)
+
+
+def test_bridge_pass_without_subscribers(without_subscribers_run):
+    """(the run and its checks: _without_subscribers, a background job on a DDS domain of its
+    own, where nothing subscribes)"""
+
+
+MID_STREAM_SIGNALS = (signal.SIGTERM,)
+
+
+def _mid_stream_runs(tmp_path):
+    out = {}
+    for sig in MID_STREAM_SIGNALS:
+        (tmp_path / sig.name).mkdir()
+        out[sig.name] = _stopped_mid_stream(tmp_path / sig.name, sig)
+    return out
+
+
+mid_stream_runs = background_fixture('mid_stream_runs', _mid_stream_runs)
+
+
+@pytest.mark.parametrize('sig', MID_STREAM_SIGNALS, ids=['SIGTERM'])
+def test_recorder_stopped_mid_stream_writes_a_complete_bag(mid_stream_runs, sig):
     """test_recorder stops the recorder after the publisher is done; here the signal
-    arrives while 4.2k msg/s are coming in: the bag must still be complete and exact."""
+    arrives while 4.2k msg/s are coming in: the bag must still be complete and exact
+    (the run and its checks: _stopped_mid_stream, a background job)."""
+    assert mid_stream_runs[sig.name] == 'complete'
+
+
+def _stopped_mid_stream(tmp_path, sig):
     from ruamel.yaml import YAML
     from cp_estimator.bags import reader as bag_io
     from cp_msgs_py import imu, topics
@@ -227,3 +254,4 @@ def test_recorder_stopped_mid_stream_writes_a_complete_bag(tmp_path, sig):
         assert len(stamps) > 1000, (topic, len(stamps))
         k = sorted((s - stamps[0]) // topics.SAMPLE_PERIOD_NS for s in stamps)
         assert k == list(range(k[0], k[0] + len(k))), f'{topic}: holes in what was recorded'
+    return 'complete'

@@ -212,7 +212,7 @@ def test_bad_argument_prints_usage(tmp_path):
         assert 'usage:' in rec.stderr() and 'bogus' in rec.stderr()
 
 
-def test_disk_full_keeps_what_was_recorded(tmp_path):
+def _disk_full(tmp_path):
     """RLIMIT_FSIZE makes writes fail with EFBIG past 2 MiB, as a full disk does."""
     limit = 2 * 1024 * 1024
 
@@ -251,6 +251,13 @@ def test_disk_full_keeps_what_was_recorded(tmp_path):
     assert result['recovered'][topics.BODY_IMU_TOPIC] > 2000
 
 
+disk_full_run = background_fixture('disk_full_run', _disk_full)
+
+
+def test_disk_full_keeps_what_was_recorded(disk_full_run):
+    """(the run and its checks: _disk_full, a background job)"""
+
+
 TALKER = '''
 import sys, time, rclpy
 from std_msgs.msg import String
@@ -271,7 +278,7 @@ print('{"published": 50}', flush=True)
 '''
 
 
-def test_topics_parameter_records_other_topics_with_their_qos(tmp_path):
+def _other_topics(tmp_path):
     with ProcGroup(tmp_path) as group:
         rec = start_recorder(group, tmp_path / 'out', 'other',
                              "topics:=['/chatter', '/vehicle/position']")
@@ -288,6 +295,13 @@ def test_topics_parameter_records_other_topics_with_their_qos(tmp_path):
         assert bag.topics['/chatter'].type_name == 'std_msgs/msg/String'
         assert bag.topics['/chatter'].offered_qos_profiles[0]['reliability'] == 'best_effort'
         assert [m.data.data for m in bag.messages(['/chatter'], raw=False)][:2] == ['hi 0', 'hi 1']
+
+
+other_topics_run = background_fixture('other_topics_run', _other_topics)
+
+
+def test_topics_parameter_records_other_topics_with_their_qos(other_topics_run):
+    """(the run and its checks: _other_topics, a background job)"""
 
 
 def _record_simulator(tmp_path):

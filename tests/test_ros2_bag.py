@@ -118,11 +118,15 @@ def test_play_into_the_live_estimator_gives_the_replay_reports(play_live_run):
         assert live[0][key] == want[0][key], (key, live[0][key], want[0][key])
 
 
-def test_play_loop_until_ctrl_c(drive_bag, tmp_path):
+def test_play_loop_until_ctrl_c(play_loop_run):
     """--loop replays the bag again and again (at --rate 20 a pass of the position topic
-    takes 0.2 s); SIGINT ends it cleanly with the count of what was played."""
+    takes 0.2 s); SIGINT ends it cleanly with the count of what was played (the run and its
+    checks: _play_loop, a background job)."""
+
+
+def _play_loop(tmp_path):
     import signal
-    bag, msgs = drive_bag
+    bag, msgs = _drive_bag(tmp_path)
     n_pos = sum(1 for m in msgs if m[0] == topics.POSITION_TOPIC)
     with ProcGroup(tmp_path) as group:
         play = Proc([sys.executable, LAUNCHER, 'bag', 'play', str(bag), '--rate', '20', '--loop',
@@ -135,3 +139,6 @@ def test_play_loop_until_ctrl_c(drive_bag, tmp_path):
     played = int(err.split('played ')[1].split()[0])
     assert played > 2 * n_pos, err
     assert 'Traceback' not in err
+
+
+play_loop_run = background_fixture('play_loop_run', _play_loop)
