@@ -25,12 +25,15 @@ pytestmark = pytest.mark.ros
 def _graph_run(work):
     reports = work / "live.jsonl"
     with ProcGroup(work) as group:
+        # What a user watching live types (the real ros2cli where installed, else our launcher);
+        # with its type, so that it subscribes before the estimator publishes (this topic is
+        # volatile: a subscriber late on a loaded machine would miss the crossing's frequency).
+        echo = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_frequency",
+                                     "std_msgs/msg/Float64", "--once"], "echo")
         recorder = group.ros2_run("cp_estimator", "recorder", "--ros-args", "-p", f"output_dir:={work}",
                                   "-p", "bag_name:=bag")
         estimator = group.ros2_run("cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports}")
         assert wait_for_line(estimator, "estimating CP response", 30), group.report()
-        # What a user watching live types (the real ros2cli where installed, else our launcher).
-        echo = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_frequency", "--once"], "echo")
         echo_state = group.ros2_run_plain(["ros2", "topic", "echo", "/cp/bridge_state", "--once"], "echo_state")
         # Discovery on a loaded machine can take seconds: list again as a user would.
         for _ in range(5):
@@ -39,7 +42,7 @@ def _graph_run(work):
             if "/cp/crossing_report" in listing.stdout and "/vehicle/position" in listing.stdout:
                 break
         sim = group.ros2_run("cp_sim", "bridge_pass", "--ros-args", "-p", "speed_mps:=2.0",
-                             "-p", "roughness_class:=smooth", "-p", "real_time_factor:=3.0",
+                             "-p", "roughness_class:=smooth", "-p", "real_time_factor:=2.0",
                              "-p", "approach_m:=4.0", "-p", "runout_m:=2.0", "-p", "min_subscribers:=2",
                              "-p", "wait_for_subscribers_s:=30.0")
         assert sim.wait(timeout=120) == 0, group.report()

@@ -23,14 +23,14 @@ def _crossings(path):
             if r.get("kind") == "crossing"]
 
 
-def _run(tmp_path, estimator_args, sim_args, n_expected=1):
+def _run(tmp_path, estimator_args, sim_args, n_expected=1, rtf=3.0):
     jsonl = tmp_path / "live.jsonl"
     with ProcGroup(tmp_path) as group:
         est = group.ros2_run("cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={jsonl}",
                              *estimator_args)
         assert wait_for_line(est, "estimating CP response", 30), group.report()
         sim = group.ros2_run("cp_sim", "bridge_pass", "--ros-args", "-p", "roughness_class:=smooth",
-                             "-p", "noise_ratio:=0.01", "-p", "real_time_factor:=3.0",
+                             "-p", "noise_ratio:=0.01", "-p", f"real_time_factor:={rtf}",
                              "-p", "wait_for_subscribers_s:=30.0", *sim_args)
         assert sim.wait(timeout=150) == 0, group.report()
         for _ in range(100):
@@ -76,7 +76,8 @@ def _gnss_fixes_run(tmp_path):
                         f"  span_m: 15.0\n")
     return _run(tmp_path, ["-p", f"gnss.registry_file:={registry}"], [
         "-p", "speed_mps:=4.0", "-p", "approach_m:=12.0", "-p", "runout_m:=35.0",
-        "-p", "publish_position:=false", "-p", "fix_rate_hz:=10.0", "-p", "fix_noise_m:=2.0"])
+        "-p", "publish_position:=false", "-p", "fix_rate_hz:=10.0", "-p", "fix_noise_m:=2.0"],
+        rtf=1.5)   # two 2 kHz IMUs: 6 k msg/s into the estimator, which runs beside other tests
 
 
 gnss_fixes_run = background_fixture("gnss_fixes_run", _gnss_fixes_run)
