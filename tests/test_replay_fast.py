@@ -11,6 +11,7 @@
 * ``replay_bag`` (columns + batches) equals the reference per-message loop - what the live
   node does with the same messages in the same order - report for report, array for array.
 """
+import functools
 import math
 import os
 import struct
@@ -438,7 +439,12 @@ def assert_same_state(a, b):
 
 
 def _broken_cases():
-    """The message sequences of test_segmentation, clean and broken."""
+    """The message sequences of test_segmentation, clean and broken (each a new list)."""
+    return {name: list(msgs) for name, msgs in _broken_case_lists().items()}
+
+
+@functools.lru_cache(maxsize=1)
+def _broken_case_lists():
     cases = {"clean": stream_messages(speed=5.0)}
     msgs = stream_messages(speed=5.0)
     imu_msgs = [m for m in msgs if m[0] != "pos"]
