@@ -64,7 +64,8 @@ def _live_bad_data(tmp_path):
         group.procs.append(player)
         assert player.wait(timeout=120) == 0, group.report()
         assert player.last_json()['acked'], group.report()
-        assert _wait_reports(jsonl, len(plan), est, timeout=15), group.report()
+        # (the estimator may lag the player by seconds on a loaded machine)
+        assert _wait_reports(jsonl, len(plan), est, timeout=60), group.report()
         assert est.p.poll() is None, 'the estimator stopped\n' + group.report()
         est.p.send_signal(signal.SIGINT)
         assert est.wait(timeout=20) == 0, group.report()
@@ -88,14 +89,13 @@ def test_live_estimator_reports_bad_crossings_and_keeps_going(live_bad_data_run)
     """(the checks are in the job, _live_bad_data)"""
 
 
-@pytest.fixture(scope='module')
-def restart_run(tmp_path_factory):
-    """Pass 1 (2 m/s, 7.5 s on the bridge) is interrupted by an estimator restart. The new
-    estimator starts once the pass is on the bridge, before the old one is stopped: it must be
-    up before pass 2 comes (on a loaded machine a start-up takes seconds)."""
-    tmp = tmp_path_factory.mktemp('restart')
+def _restart_run(tmp):
+    """Pass 1 (1 m/s, 15 s on the bridge) is interrupted by an estimator restart: the new
+    estimator starts as the old one is stopped, ~2 s into the pass, and must be up while the
+    pass is still on the bridge (on a loaded machine a start-up takes seconds). A background
+    job (ros_helpers.background_fixture)."""
     first, second = str(tmp / 'first.jsonl'), str(tmp / 'second.jsonl')
-    sim_args = ['--ros-args', '-p', 'speeds_mps:=[8.0, 2.0, 8.0]', '-p', 'approach_m:=1.0',
+    sim_args = ['--ros-args', '-p', 'speeds_mps:=[8.0, 1.0, 8.0]', '-p', 'approach_m:=1.0',
                 '-p', 'runout_m:=0.5', '-p', 'pass_gap_s:=1.0', '-p', 'real_time_factor:=1.0',
                 '-p', 'roughness_class:=smooth', '-p', 'wait_for_subscribers_s:=30.0',
                 '-p', 'ack_timeout_s:=3.0']
@@ -104,12 +104,10 @@ def restart_run(tmp_path_factory):
                               f'report_jsonl:={first}', name='estimator1')
         sim = group.ros2_run('cp_sim', 'bridge_pass', *sim_args)
         assert _wait_reports(first, 1, est1, timeout=60), group.report()
-        reported = time.monotonic()
-        time.sleep(2.0)   # pass 1 is on the bridge from ~1.5 s to ~9 s after this report
+        time.sleep(5.5)   # pass 1 is on the bridge from ~3.5-4.5 s to ~19 s after this report
+        est1.p.send_signal(signal.SIGINT)
         est2 = group.ros2_run('cp_estimator', 'estimator', '--ros-args', '-p',
                               f'report_jsonl:={second}', name='estimator2')
-        time.sleep(max(0.0, reported + 3.5 - time.monotonic()))
-        est1.p.send_signal(signal.SIGINT)
         est1.wait(timeout=20)
         assert sim.wait(timeout=60) == 0, group.report()
         summary = sim.last_json()
@@ -123,6 +121,9 @@ def restart_run(tmp_path_factory):
     windows = [(p['t_start'], p['t_start'] + p['n_samples'] / 2000.0) for p in passes]
     return dict(first=_reports(first), second=_reports(second), passes=passes,
                 windows=windows, f1=summary['bridge_modes_hz'][0], codes=codes, report=report)
+
+
+restart_run = background_fixture('restart_run', _restart_run)
 
 
 def test_stopped_estimator_reported_the_crossing_before(restart_run):

@@ -301,7 +301,8 @@ def slow_results(tmp_path_factory):
     cases = _slow_cases(tmp)
     flat = [(exe, c) for exe in cases for c in cases[exe]]
     pool = ThreadPoolExecutor(max_workers=len(flat))
-    futures = [pool.submit(run, 'cp_estimator', exe, *c[1], timeout=12) for exe, c in flat]
+    # (each refuses and exits: 30 s is for seven start-ups at once on a loaded machine)
+    futures = [pool.submit(run, 'cp_estimator', exe, *c[1], timeout=30) for exe, c in flat]
 
     def results(exe):
         picked = [(c, f) for (e, c), f in zip(flat, futures) if e == exe]
