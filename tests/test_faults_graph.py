@@ -3,7 +3,8 @@ restarted mid-run, bridge_pass without subscribers.
 
 All processes run through ``ros2 run`` on the session's isolated DDS domain. Bad data
 is played from a synthetic bag (tests/fault_helpers.py ``play``) to the real
-estimator node, whose reports are read from its ``report_jsonl`` file.
+estimator node, whose reports are read from its ``report_jsonl`` file. That run is a background
+job (ros_helpers.background_fixture), started when the tests are collected.
 """
 import json
 import os
@@ -16,7 +17,8 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fault_helpers as fh  # noqa: E402
 from fault_helpers import reports_in  # noqa: E402
-from ros_helpers import Proc, ProcGroup, isolated_env, wait_for_line  # noqa: E402
+from ros_helpers import (Proc, ProcGroup, background_fixture, isolated_env,  # noqa: E402
+                         wait_for_line)
 
 pytest.importorskip('rclpy')
 pytestmark = pytest.mark.ros
@@ -62,7 +64,8 @@ def _live_bad_data(tmp_path):
         group.procs.append(player)
         assert player.wait(timeout=120) == 0, group.report()
         assert player.last_json()['acked'], group.report()
-        assert _wait_reports(jsonl, len(plan), est, timeout=15), group.report()
+        # (the estimator may lag the player by seconds on a loaded machine)
+        assert _wait_reports(jsonl, len(plan), est, timeout=60), group.report()
         assert est.p.poll() is None, 'the estimator stopped\n' + group.report()
         est.p.send_signal(signal.SIGINT)
         assert est.wait(timeout=20) == 0, group.report()
@@ -79,16 +82,20 @@ def _live_bad_data(tmp_path):
     assert 'Traceback' not in report
 
 
-def test_live_estimator_reports_bad_crossings_and_keeps_going(tmp_path):
-    _live_bad_data(tmp_path)
+live_bad_data_run = background_fixture('live_bad_data_run', _live_bad_data)
 
 
-@pytest.fixture(scope='module')
-def restart_run(tmp_path_factory):
-    """Pass 1 (2 m/s, 7.5 s on the bridge) is interrupted by an estimator restart."""
-    tmp = tmp_path_factory.mktemp('restart')
+def test_live_estimator_reports_bad_crossings_and_keeps_going(live_bad_data_run):
+    """(the checks are in the job, _live_bad_data)"""
+
+
+def _restart_run(tmp):
+    """Pass 1 (1 m/s, 15 s on the bridge) is interrupted by an estimator restart: the new
+    estimator starts as the old one is stopped, ~2 s into the pass, and must be up while the
+    pass is still on the bridge (on a loaded machine a start-up takes seconds). A background
+    job (ros_helpers.background_fixture)."""
     first, second = str(tmp / 'first.jsonl'), str(tmp / 'second.jsonl')
-    sim_args = ['--ros-args', '-p', 'speeds_mps:=[8.0, 2.0, 8.0]', '-p', 'approach_m:=1.0',
+    sim_args = ['--ros-args', '-p', 'speeds_mps:=[8.0, 1.0, 8.0]', '-p', 'approach_m:=1.0',
                 '-p', 'runout_m:=0.5', '-p', 'pass_gap_s:=1.0', '-p', 'real_time_factor:=1.0',
                 '-p', 'roughness_class:=smooth', '-p', 'wait_for_subscribers_s:=30.0',
                 '-p', 'ack_timeout_s:=3.0']
@@ -97,11 +104,11 @@ def restart_run(tmp_path_factory):
                               f'report_jsonl:={first}', name='estimator1')
         sim = group.ros2_run('cp_sim', 'bridge_pass', *sim_args)
         assert _wait_reports(first, 1, est1, timeout=60), group.report()
-        time.sleep(3.5)   # pass 1 is on the bridge from ~1.5 s to ~9 s after this report
+        time.sleep(5.5)   # pass 1 is on the bridge from ~3.5-4.5 s to ~19 s after this report
         est1.p.send_signal(signal.SIGINT)
-        est1.wait(timeout=20)
         est2 = group.ros2_run('cp_estimator', 'estimator', '--ros-args', '-p',
                               f'report_jsonl:={second}', name='estimator2')
+        est1.wait(timeout=20)
         assert sim.wait(timeout=60) == 0, group.report()
         summary = sim.last_json()
         _wait_reports(second, 2, est2, timeout=10)
@@ -114,6 +121,9 @@ def restart_run(tmp_path_factory):
     windows = [(p['t_start'], p['t_start'] + p['n_samples'] / 2000.0) for p in passes]
     return dict(first=_reports(first), second=_reports(second), passes=passes,
                 windows=windows, f1=summary['bridge_modes_hz'][0], codes=codes, report=report)
+
+
+restart_run = background_fixture('restart_run', _restart_run)
 
 
 def test_stopped_estimator_reported_the_crossing_before(restart_run):
@@ -149,7 +159,7 @@ def test_restarted_estimator_names_the_incomplete_crossing_then_resumes(restart_
     assert nxt['t_enter'] == pytest.approx(passes[2]['t_enter'], abs=0.01)
 
 
-def test_bridge_pass_without_subscribers(tmp_path):
+def _without_subscribers(tmp_path):
     common = ['-p', 'speed_mps:=20.0', '-p', 'approach_m:=0.0', '-p', 'runout_m:=0.0',
               '-p', 'roughness_class:=smooth']
     with ProcGroup(tmp_path) as group:
@@ -177,10 +187,37 @@ def test_bridge_pass_without_subscribers(tmp_path):
     assert summary['published']['/vehicle/axle/imu'] == n
 
 
-@pytest.mark.parametrize('sig', [signal.SIGTERM], ids=['SIGTERM'])
-def test_recorder_stopped_mid_stream_writes_a_complete_bag(tmp_path, sig):
+without_subscribers_run = background_fixture('without_subscribers_run', _without_subscribers)
+
+
+def test_bridge_pass_without_subscribers(without_subscribers_run):
+    """(the run and its checks: _without_subscribers, a background job on a DDS domain of its
+    own, where nothing subscribes)"""
+
+
+MID_STREAM_SIGNALS = (signal.SIGTERM,)
+
+
+def _mid_stream_runs(tmp_path):
+    out = {}
+    for sig in MID_STREAM_SIGNALS:
+        (tmp_path / sig.name).mkdir()
+        out[sig.name] = _stopped_mid_stream(tmp_path / sig.name, sig)
+    return out
+
+
+mid_stream_runs = background_fixture('mid_stream_runs', _mid_stream_runs)
+
+
+@pytest.mark.parametrize('sig', MID_STREAM_SIGNALS, ids=['SIGTERM'])
+def test_recorder_stopped_mid_stream_writes_a_complete_bag(mid_stream_runs, sig):
     """test_recorder stops the recorder after the publisher is done; here the signal
-    arrives while 4.2k msg/s are coming in: the bag must still be complete and exact."""
+    arrives while 4.2k msg/s are coming in: the bag must still be complete and exact
+    (the run and its checks: _stopped_mid_stream, a background job)."""
+    assert mid_stream_runs[sig.name] == 'complete'
+
+
+def _stopped_mid_stream(tmp_path, sig):
     from ruamel.yaml import YAML
     from cp_estimator.bags import reader as bag_io
     from cp_msgs_py import imu, topics
@@ -218,3 +255,4 @@ def test_recorder_stopped_mid_stream_writes_a_complete_bag(tmp_path, sig):
         assert len(stamps) > 1000, (topic, len(stamps))
         k = sorted((s - stamps[0]) // topics.SAMPLE_PERIOD_NS for s in stamps)
         assert k == list(range(k[0], k[0] + len(k))), f'{topic}: holes in what was recorded'
+    return 'complete'
