@@ -434,10 +434,13 @@ def test_memory_bounded_over_hundreds_of_crossings():
             rss[50] = fh.rss_bytes()
             tracemalloc.start()
             traced[50] = tracemalloc.get_traced_memory()[0]
-        if c == 110:
+        if c in (110, 170):
+            # two windows: the first takes one-off growth (a stream buffer's capacity doubling
+            # once, ~0.5 MB, as the approach margin's samples first fill it); a leak grows in both
             gc.collect()
-            traced[110] = tracemalloc.get_traced_memory()[0]
-            tracemalloc.stop()
+            traced[c] = tracemalloc.get_traced_memory()[0]
+            if c == 170:
+                tracemalloc.stop()
         for i in range(n):
             st = k * fh.PERIOD_NS
             add('body', st, body[i])
@@ -455,13 +458,14 @@ def test_memory_bounded_over_hundreds_of_crossings():
     elapsed = time.monotonic() - t
     n_valid = sum(1 for v, _ in reports if v)
     print(f'{n_cross} crossings in {elapsed:.1f} s ({n_valid} valid); traced growth over 60 '
-          f'crossings {(traced[110] - traced[50]) / 1e3:.0f} kB; RSS growth from crossing 50 '
+          f'crossings {(traced[110] - traced[50]) / 1e3:.0f} kB, over the next 60 '
+          f'{(traced[170] - traced[110]) / 1e3:.0f} kB; RSS growth from crossing 50 '
           f'to {n_cross} {(rss["end"] - rss[50]) / 1e6:.2f} MB')
     assert len(reports) == n_cross
     assert n_valid >= 0.9 * n_cross
     assert _buffered(seg) <= 2 * (int(seg.config.margin_s * 2000) + 2)
     assert not seg.pending and len(baseline._values[bid]) == config.baseline_crossings
-    assert traced[110] - traced[50] < 1e6
+    assert traced[170] - traced[110] < 0.5e6 and traced[110] - traced[50] < 2e6
     assert rss['end'] - rss[50] < 15e6
 
 

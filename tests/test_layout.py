@@ -17,6 +17,7 @@ RANKS = {
     "cp_msgs_py": 0,
     "cp_estimator.signal": 1,
     "cp_estimator.bags": 1,
+    "cp_estimator.bags.zone_scan": 2.5,      # reads a bag by the crossing's bridge zones
     "cp_estimator.crossing": 2,
     "cp_estimator.registry.bridges": 1.5,    # read by the segmentation and gnss
     "cp_estimator.registry.vehicles": 2.5,   # built into the crossing's vehicle dataclasses
