@@ -80,12 +80,32 @@ def robust_line_fit(t_s: np.ndarray, x_m: np.ndarray, rounds: int = 3):
     return float(x0), float(v), tm, rms, keep
 
 
+class _Zone:
+    """The fixes of one bridge's zone while the vehicle is in it."""
+
+    def __init__(self):
+        self.fixes: List[Tuple[int, float]] = []
+        self.n_near = 0                         # fixes in its zone, whether they joined or not
+        self.outside_since: Optional[int] = None
+
+
 class FixTracker:
-    """Fixes of one vehicle in, position samples (stamp_ns, bridge_id, x_m) out."""
+    """Fixes of one vehicle in, position samples (stamp_ns, bridge_id, x_m) out.
+
+    Bridges closer together than their zones (an interchange, a viaduct then an overpass)
+    have zones that overlap: a fix joins every zone it is in, each zone closes on its own
+    once the vehicle is past ITS end, and each zone's samples (frame_id = its bridge) come
+    out whole, one zone after the other in the order the zones started - the segmenter is
+    one per vehicle and cuts one bridge at a time (the IMU samples stay held from the
+    oldest open zone's first fix, `hold_since_ns`). A fix only joins the zones whose axis is
+    within `near_m` of the nearest one's, so a parallel bridge (the other carriageway) does
+    not take the fixes of the one driven; a zone that got fewer than half of the fixes in it
+    is such a parallel road and is dropped.
+    """
 
     def __init__(self, registry: Dict[str, BridgeSite], corridor_m: float = 15.0,
                  approach_m: float = 30.0, rate_hz: float = 50.0, min_fixes: int = 8,
-                 max_zone_s: float = 120.0, extra_exit_m: float = 0.0):
+                 max_zone_s: float = 120.0, extra_exit_m: float = 0.0, near_m: float = 5.0):
         self.registry = registry
         self.corridor_m = corridor_m
         self.approach_m = approach_m
@@ -93,60 +113,92 @@ class FixTracker:
         self.min_fixes = min_fixes
         self.max_zone_s = max_zone_s
         self.extra_exit_m = extra_exit_m      # a two-axle crossing ends wheelbase later
-        self.zone: Optional[str] = None
-        self.fixes: List[Tuple[int, float]] = []
+        self.near_m = near_m
+        self.zones: Dict[str, _Zone] = {}     # open zones by bridge id, in the order they opened
+        # closed zones (first fix, bridge id, fixes) waiting for an earlier zone still open
+        self._closed: List[Tuple[int, str, List[Tuple[int, float]]]] = []
         self.problems: List[str] = []
         self.last_fit: Optional[dict] = None
         self.n_fixes = 0
-        # fix noise at the zone's edges: it ends after this long outside it (or another bridge)
+        # fix noise at the zone's edges: it ends after this long outside it
         self.leave_s = 2.0
-        self._outside_since: Optional[int] = None
+
+    @property
+    def zone(self) -> Optional[str]:
+        """The oldest open zone's bridge id (None: in no zone)."""
+        return next(iter(self.zones), None)
 
     @property
     def hold_since_ns(self) -> Optional[int]:
-        return self.fixes[0][0] if self.zone is not None and self.fixes else None
+        """The first fix of the oldest zone open or waiting to be emitted (None: none)."""
+        starts = [z.fixes[0][0] for z in self.zones.values()] + [e[0] for e in self._closed]
+        return min(starts) if starts else None
 
-    def _match(self, lat, lon):
-        best = None
+    def _matches(self, lat, lon) -> Dict[str, Tuple[float, bool]]:
+        """bridge id -> (along, joins) of every zone the fix is in; joins: its axis is within
+        near_m of the nearest axis."""
+        found = {}
         for site in self.registry.values():
             along, cross = along_track_m(lat, lon, site.entry, site.exit)
-            along, cross = float(along), float(cross)
+            along, cross = float(along), abs(float(cross))
             lo, hi = -self.approach_m, site.span_m + self.extra_exit_m + self.approach_m
-            if abs(cross) <= self.corridor_m and lo <= along <= hi:
-                if best is None or abs(cross) < best[2]:
-                    best = (site.bridge_id, along, abs(cross))
-        return best
+            if cross <= self.corridor_m and lo <= along <= hi:
+                found[site.bridge_id] = (along, cross)
+        if not found:
+            return {}
+        nearest = min(c for _, c in found.values())
+        return {k: (a, c <= nearest + self.near_m) for k, (a, c) in found.items()}
 
     def add_fix(self, stamp_ns: int, lat_deg: float, lon_deg: float, status: int = 0
                 ) -> List[Tuple[int, str, float]]:
-        """One fix; returns the position samples of a zone this fix ended (else [])."""
+        """One fix; returns the position samples of the zones this fix ended (else [])."""
         self.n_fixes += 1
         if not (status >= 0 and math.isfinite(lat_deg) and math.isfinite(lon_deg)):
             return []                       # no fix: an outage, bridged by the fit
-        match = self._match(lat_deg, lon_deg)
-        out: List[Tuple[int, str, float]] = []
-        if self.zone is not None:
-            inside = match is not None and match[0] == self.zone
+        stamp_ns = int(stamp_ns)
+        matches = self._matches(lat_deg, lon_deg)
+        ended = []
+        for bridge_id, z in self.zones.items():
+            inside = bridge_id in matches and matches[bridge_id][1]
             if inside:
-                self._outside_since = None
-            elif self._outside_since is None:
-                self._outside_since = stamp_ns
-            if (not inside and (stamp_ns - self._outside_since >= self.leave_s * 1e9
-                                or match is not None)) \
-                    or stamp_ns - self.fixes[0][0] > self.max_zone_s * 1e9:
-                out = self._close()
-        if match is not None and (self.zone is None or match[0] == self.zone):
-            if self.zone is None:
-                self.zone = match[0]
-            self.fixes.append((int(stamp_ns), match[1]))
+                z.outside_since = None
+            elif z.outside_since is None:
+                z.outside_since = stamp_ns
+            if (not inside and stamp_ns - z.outside_since >= self.leave_s * 1e9) \
+                    or stamp_ns - z.fixes[0][0] > self.max_zone_s * 1e9:
+                ended.append(bridge_id)
+        out = self._close(ended)
+        for bridge_id, (along, joins) in matches.items():
+            z = self.zones.get(bridge_id)
+            if z is None and joins:
+                z = self.zones[bridge_id] = _Zone()
+            if z is not None:
+                z.n_near += 1
+                if joins:
+                    z.fixes.append((stamp_ns, along))
         return out
 
     def flush(self) -> List[Tuple[int, str, float]]:
-        return self._close() if self.zone is not None else []
+        return self._close(list(self.zones))
 
-    def _close(self) -> List[Tuple[int, str, float]]:
-        bridge_id, fixes = self.zone, self.fixes
-        self.zone, self.fixes, self._outside_since = None, [], None
+    def _close(self, ended: List[str]) -> List[Tuple[int, str, float]]:
+        """Close these zones; out come the samples of each closed zone whole, in the order the
+        zones started, and only once every zone that started earlier has closed too: the
+        segmenter finalises a crossing by dropping the IMU samples before its exit."""
+        for bridge_id in ended:
+            z = self.zones.pop(bridge_id)
+            if len(z.fixes) * 2 < z.n_near:
+                continue        # mostly nearer another bridge's axis: a parallel road
+            self._closed.append((z.fixes[0][0], bridge_id, z.fixes))
+        self._closed.sort(key=lambda e: e[0])
+        oldest_open = min((z.fixes[0][0] for z in self.zones.values()), default=None)
+        out: List[Tuple[int, str, float]] = []
+        while self._closed and (oldest_open is None or self._closed[0][0] <= oldest_open):
+            _, bridge_id, fixes = self._closed.pop(0)
+            out += self._fit(bridge_id, fixes)
+        return out
+
+    def _fit(self, bridge_id: str, fixes: List[Tuple[int, float]]) -> List[Tuple[int, str, float]]:
         site = self.registry[bridge_id]
         t_ns = np.array([f[0] for f in fixes], np.int64)
         x = np.array([f[1] for f in fixes], float)

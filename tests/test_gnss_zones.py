@@ -1,0 +1,110 @@
+"""GNSS map-matching of bridges closer together than their zones (crossing.gnss.FixTracker,
+crossing.vehicles.Vehicle, crossing.zones): overlapping zones are tracked at once, each
+bridge's crossing is cut whole, a parallel bridge does not take the fixes of the one driven."""
+import numpy as np
+import pytest
+
+from cp_estimator.crossing.gnss import FixTracker, parse_registry
+from cp_estimator.crossing.segmentation import SegmenterConfig
+from cp_estimator.crossing.vehicles import Vehicle
+from cp_estimator.crossing.zones import ZoneGate, spans_of
+from cp_msgs_py.geo import from_local_m
+
+NS = 1_000_000_000
+ANCHOR = (48.137, 11.575)
+SPEED = 5.0              # m/s, east along the road from x = -60 m at t = 0
+# two bridges on one straight road (east of ANCHOR, metres): b1 0..15, 20 m of road, b2 35..60,
+# so b2's zone (from 5 m) starts on b1 and b1's (to 45 m) ends on b2
+BRIDGES = {"b1": (0.0, 15.0), "b2": (35.0, 60.0)}
+
+
+def _registry(bridges, north_m=0.0):
+    doc = {}
+    for name, (a, b) in bridges.items():
+        entry, exit_ = from_local_m(a, north_m, *ANCHOR), from_local_m(b, north_m, *ANCHOR)
+        doc[name] = {"entry": [float(v) for v in entry], "exit": [float(v) for v in exit_],
+                     "span_m": b - a}
+    return doc
+
+
+def _fixes(rng, duration_s=30.0, rate_hz=10.0, sigma_m=1.0):
+    for t in np.arange(0.0, duration_s, 1.0 / rate_hz):
+        x = -60.0 + SPEED * t
+        lat, lon = from_local_m(x + rng.normal(0, sigma_m), rng.normal(0, sigma_m), *ANCHOR)
+        yield int(round(t * NS)), float(lat), float(lon)
+
+
+def _entry_exit_s(samples, bridge_id, span_m):
+    ts = np.array([s for s, b, _ in samples if b == bridge_id]) * 1e-9
+    xs = np.array([x for _, b, x in samples if b == bridge_id])
+    return float(np.interp(0.0, xs, ts)), float(np.interp(span_m, xs, ts))
+
+
+def test_overlapping_zones_each_give_a_whole_crossing_one_after_the_other():
+    tracker = FixTracker(parse_registry(_registry(BRIDGES)))
+    out = []
+    for stamp, lat, lon in _fixes(np.random.default_rng(3)):
+        out += tracker.add_fix(stamp, lat, lon)
+    out += tracker.flush()
+    ids = [b for _, b, _ in out]
+    # each bridge's samples whole, b1's first (the segmenter cuts one bridge at a time)
+    assert ids == ["b1"] * ids.count("b1") + ["b2"] * ids.count("b2") and ids.count("b2") > 0
+    for bridge_id, (a, b) in BRIDGES.items():
+        t_in, t_out = _entry_exit_s(out, bridge_id, b - a)
+        assert t_in == pytest.approx((a + 60.0) / SPEED, abs=0.1)
+        assert t_out == pytest.approx((b + 60.0) / SPEED, abs=0.1)
+        xs = [x for _, k, x in out if k == bridge_id]
+        assert xs[0] < 0.0 and xs[-1] > b - a      # before the entry to past the exit
+    assert not tracker.problems
+
+
+def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
+    config = SegmenterConfig(bridge_lengths_m={k: b - a for k, (a, b) in BRIDGES.items()})
+    vehicle = Vehicle("bus", config, parse_registry(_registry(BRIDGES)))
+    rng = np.random.default_rng(4)
+    imu_hz, segments = 200, []
+    fixes = list(_fixes(rng))
+    step = NS // imu_hz
+    k = 0
+    for stamp in range(0, fixes[-1][0] + 1, step):
+        for stream in ("body", "axle"):
+            vehicle.segmenter.add_imu(stream, stamp, (0.0, 0.0, 9.81 + rng.normal(0, 0.01)))
+        while k < len(fixes) and fixes[k][0] <= stamp:
+            segments += vehicle.add_fix(*fixes[k])
+            k += 1
+    segments += vehicle.flush()
+    assert [s.bridge_id for s in segments] == ["b1", "b2"]
+    for s in segments:
+        a, b = BRIDGES[s.bridge_id]
+        assert s.complete, s.reason
+        assert s.t_enter_s == pytest.approx((a + 60.0) / SPEED, abs=0.1)
+        assert s.t_exit_s == pytest.approx((b + 60.0) / SPEED, abs=0.1)
+        assert s.speed_mps == pytest.approx(SPEED, rel=0.03)
+
+
+def test_a_parallel_bridge_does_not_take_the_fixes_of_the_one_driven():
+    # the other carriageway: b1 again 12 m north, within the corridor of the road driven
+    registry = {**_registry({"b1": BRIDGES["b1"]}), **_registry({"twin": BRIDGES["b1"]}, 12.0)}
+    tracker = FixTracker(parse_registry(registry))
+    out = []
+    for stamp, lat, lon in _fixes(np.random.default_rng(5), duration_s=20.0, sigma_m=2.0):
+        out += tracker.add_fix(stamp, lat, lon)
+    out += tracker.flush()
+    assert {b for _, b, _ in out} == {"b1"}
+
+
+def test_zone_gate_takes_the_union_of_overlapping_zones():
+    sites = parse_registry(_registry(BRIDGES))
+    gate = ZoneGate({k: b - a for k, (a, b) in BRIDGES.items()}, sites, margin_m=30.0)
+    xs = np.arange(-100.0, 151.0, 1.0)
+    lat, lon = from_local_m(xs, np.zeros_like(xs), *ANCHOR)
+    inside = gate.at_fixes(lat, lon)
+    # b1's zone -30..45 and b2's 5..90 overlap: one zone from -30 to 90 m, no hole
+    assert inside[(xs >= -29.0) & (xs <= 89.0)].all()
+    assert not inside[(xs < -31.0) | (xs > 91.0)].any()
+    stamps = ((xs + 100.0) / SPEED * NS).astype(np.int64)
+    spans = spans_of(stamps, inside, 0, 0, int(stamps[0]), int(stamps[-1]))
+    assert len(spans) == 1
+    # vehicle/position: each bridge's own interval, so the zones' union is where either holds
+    assert gate.at_positions("b1", [44.0, 46.0]).tolist() == [True, False]
+    assert gate.at_positions("b2", [-29.0, -31.0]).tolist() == [True, False]
