@@ -82,6 +82,23 @@ def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
         assert s.speed_mps == pytest.approx(SPEED, rel=0.03)
 
 
+def test_a_zone_ending_first_waits_for_the_zone_that_started_before_it():
+    # a zone inside another (a bridge on a long viaduct's line): the inner one ends first but
+    # comes out second, the segmenter dropping the IMU before each crossing's exit
+    tracker = FixTracker(parse_registry(_registry({"long": (-50.0, 100.0), "inner": (0.0, 10.0)})))
+    out, first_out_s = [], None
+    for stamp, lat, lon in _fixes(np.random.default_rng(6), duration_s=50.0):
+        got = tracker.add_fix(stamp, lat, lon)
+        if got and first_out_s is None:
+            first_out_s = stamp * 1e-9
+        out += got
+    ids = [b for _, b, _ in out]
+    assert ids == ["long"] * ids.count("long") + ["inner"] * ids.count("inner")
+    assert ids.count("inner") > 0
+    assert first_out_s > (100.0 + 30.0 + 60.0) / SPEED        # once past the long zone's end
+    assert tracker.hold_since_ns is None
+
+
 def test_a_parallel_bridge_does_not_take_the_fixes_of_the_one_driven():
     # the other carriageway: b1 again 12 m north, within the corridor of the road driven
     registry = {**_registry({"b1": BRIDGES["b1"]}), **_registry({"twin": BRIDGES["b1"]}, 12.0)}
@@ -90,7 +107,7 @@ def test_a_parallel_bridge_does_not_take_the_fixes_of_the_one_driven():
     for stamp, lat, lon in _fixes(np.random.default_rng(5), duration_s=20.0, sigma_m=2.0):
         out += tracker.add_fix(stamp, lat, lon)
     out += tracker.flush()
-    assert {b for _, b, _ in out} == {"b1"}
+    assert {b for _, b, _ in out} == {"b1"} and not tracker.problems
 
 
 def test_zone_gate_takes_the_union_of_overlapping_zones():
@@ -108,3 +125,41 @@ def test_zone_gate_takes_the_union_of_overlapping_zones():
     # vehicle/position: each bridge's own interval, so the zones' union is where either holds
     assert gate.at_positions("b1", [44.0, 46.0]).tolist() == [True, False]
     assert gate.at_positions("b2", [-29.0, -31.0]).tolist() == [True, False]
+
+
+def test_a_simulated_bus_round_of_close_bridges_cuts_every_crossing_from_the_fixes():
+    from cp_sim.bridge_pass import config, route as rt, route_sim
+    # the bus round of the report: 10, 15 and 25 m with 25 and 35 m of road between them
+    route = rt.parse_route({
+        'anchor': {'lat': 53.3, 'lon': -6.2, 'heading_deg': 90.0}, 'lead_in_m': 40.0,
+        'bridges': [{'id': 'b10', 'span_m': 10.0, 'speed_mps': 8.0, 'road_after_m': 25.0},
+                    {'id': 'b15', 'span_m': 15.0, 'speed_mps': 8.0, 'road_after_m': 35.0},
+                    {'id': 'b25', 'span_m': 25.0, 'speed_mps': 8.0, 'road_after_m': 60.0}]})
+    cfg = config.validate({'fix_rate_hz': 10.0, 'fix_noise_m': 2.0, 'publish_position': False})
+    rp = route_sim.simulate_route_pass(cfg, route, 0)
+    start_ns = 10 ** 12
+    events = []                 # (stamp, IMU before a fix of the same stamp, stream, value)
+    for st in route_sim.plan_route_streams(cfg, route, rp, 0, start_ns):
+        if st.key == 'fix':
+            events += [(s, 1, 'fix', v) for s, v in zip(st.stamps_ns, zip(*st.values))]
+        elif st.kind == 'xyz':
+            events += [(s, 0, st.key, v) for s, v in zip(st.stamps_ns, zip(*st.values))]
+        elif st.kind == 'z':
+            events += [(s, 0, st.key, v) for s, v in zip(st.stamps_ns, st.values[0])]
+    config_ = SegmenterConfig(bridge_lengths_m={b.id: b.span_m for b in route.bridges})
+    vehicle = Vehicle('bus', config_, parse_registry(rt.registry(route)))
+    segments = []
+    for stamp, is_fix, stream, value in sorted(events, key=lambda e: e[:2]):
+        if is_fix:
+            segments += vehicle.add_fix(stamp, *value)
+        else:
+            vehicle.segmenter.add_imu(stream, stamp, value)
+    segments += vehicle.flush()
+    truth = route_sim.segment_summary(rp, start_ns)
+    assert [s.bridge_id for s in segments] == [t['bridge_id'] for t in truth]
+    for s, t in zip(segments, truth):
+        assert s.complete, (s.bridge_id, s.reason)
+        # 2 m fixes: the joints within a few % of the span in time
+        assert s.t_enter_s == pytest.approx(t['t_enter'], abs=0.1)
+        assert s.t_exit_s == pytest.approx(t['t_exit'], abs=0.1)
+    assert not vehicle.tracker.problems

@@ -10,8 +10,9 @@ A bridge registry (YAML) names, per bridge id, the entry and exit joint coordina
 (`bridges: {...}` around it is accepted too.) `FixTracker` map-matches each fix to the bridge it
 is near (cp_msgs_py.geo.along_track_m: along = distance past the entry on the entry->exit
 axis, cross = offset from it): a fix within `corridor_m` of the axis and from `approach_m`
-before the entry to `approach_m` past the exit belongs to that bridge's zone. When the vehicle
-leaves the zone, a robust constant-speed fit (least squares, then fixes off by more than 3
+before the entry to `approach_m` past the exit belongs to that bridge's zone (to every zone it
+is in: bridges closer together than 2 x approach_m have zones that overlap, see FixTracker).
+When the vehicle leaves the zone, a robust constant-speed fit (least squares, then fixes off by more than 3
 robust sigmas dropped, three times) over the zone's fixes gives x(t) = x0 + v (t - tm), which
 is emitted as position samples at `rate_hz` over the zone - the same samples
 /vehicle/position would have carried, so the segmentation is unchanged.

@@ -8,6 +8,10 @@ A vehicle is in a bridge's zone from ``margin_m`` before the entry to ``margin_m
   distance of :func:`cp_msgs_py.geo.along_track_m` (the map-matching of ``gnss.FixTracker``),
   within ``corridor_m`` of the bridge axis.
 
+Bridges closer together than their zones have zones that overlap: a sample is in a zone when
+it is in any bridge's (the union), so the recording or the read runs on from one bridge's zone
+into the next without a hole (``gnss.FixTracker`` tracks such zones at once, each on its own).
+
 Both are vectorised (a replay's first pass judges every fix of an hour at once) and used alike
 by the recorder's ``geofence`` (one sample at a time) and replay's zone read
 (:func:`zone_spans`: log-time intervals, then only the bag's chunks overlapping them are read).
