@@ -32,7 +32,7 @@ from cp_estimator.commands.replay import replay_bag  # noqa: E402
 T_DRIVE_S = 60  # s between the drives' clocks, so t_exit orders them
 
 
-def _shift(msgs, dt_ns):
+def _shift(msgs, dt_ns, bridge_id=None):
     from cp_msgs_py import imu, position, topics
     out = []
     for topic, type_name, t, data in msgs:
@@ -43,7 +43,7 @@ def _shift(msgs, dt_ns):
             data = w.pack(stamp + dt_ns, z)
         elif type_name == topics.POSITION_TYPE:
             p = position.parse_position(data)
-            data = position.PositionCdrWriter(p.bridge_id).pack(p.stamp_ns + dt_ns, p.x_m)
+            data = position.PositionCdrWriter(bridge_id or p.bridge_id).pack(p.stamp_ns + dt_ns, p.x_m)
         out.append((topic, type_name, t + dt_ns, data))
     return out
 
@@ -239,3 +239,77 @@ def test_summary_rounds_the_fused_numbers_to_what_they_mean():
     none = fleet.fused_text({'f1_hz': None, 'reason': 'baseline in progress', 'change_pct': None,
                              'alarm': False, 'temperature_c': None})
     assert none == 'no fused f1 (baseline in progress), change n/a, alarm False, no temperature'
+
+
+def _state(bridge, f1, change, z, alarm, n_used=20):
+    return {'bridge_id': bridge, 'n_used': n_used, 'f1_hz': f1,
+            'f1_ci_low_hz': None if f1 is None else f1 - 0.0512,
+            'f1_ci_high_hz': None if f1 is None else f1 + 0.0488,
+            'change_pct': change, 'z_change': z, 'alarm': alarm}
+
+
+def test_network_rows_rank_by_concern():
+    from cp_estimator.commands import network
+    t0 = 1_765_000_000.0
+    records = [{'bridge_id': b, 't_exit': t0 + 60 * i} for i, b in
+               enumerate(['calm', 'drop', 'alarmed', 'none', 'drop', 'rise', 'young'])]
+    records.append({'bridge_id': 'simclock', 't_exit': 123.45})
+    states = {'calm': _state('calm', 5.61234, -0.4, 0.8, False),
+              'drop': _state('drop', 5.4, -3.1, 1.9, False),
+              'alarmed': _state('alarmed', 5.0, -11.5, 9.0, True),
+              'rise': _state('rise', 5.9, 4.0, 3.0, False),
+              'young': _state('young', 5.7, None, None, False, n_used=8),
+              'none': _state('none', None, None, None, False, n_used=2)}
+    spans = {'calm': (15.0, 'bridges.file'), 'creek': (42.5, 'bridges.file')}
+    rows = network.network_rows(records, states, spans, registry_bridges=['calm', 'creek'])
+    # alarm; then signed z ascending (-1.9 before -0.8 before +3.0), an estimate without a
+    # baseline (no z) after those; then no estimate (seen, or only in the registry) by id
+    assert [r['bridge'] for r in rows] == ['alarmed', 'drop', 'calm', 'rise', 'young',
+                                           'creek', 'none', 'simclock']
+    assert [r['rank'] for r in rows] == list(range(1, 9))
+    by = {r['bridge']: r for r in rows}
+    assert by['drop']['crossings'] == 2 and by['drop']['z'] == -1.9
+    assert by['creek']['crossings'] == 0 and by['creek']['span_m'] == 42.5
+    assert by['none']['span_source'] == 'default' and by['none']['span_m'] == 15.0
+    assert by['drop']['last_seen'] == '2025-12-06T05:50:40Z'      # t0 + 4 min, UTC
+    assert by['simclock']['last_seen'] == 't=123.5 s'              # not an epoch clock
+    csv_text = network.network_csv(rows)
+    lines = csv_text.splitlines()
+    assert lines[0].split(',') == list(network.COLUMNS)
+    assert lines[3] == '3,calm,15.0,bridges.file,1,20,5.612,5.561,5.661,-0.40,-0.80,no,2025-12-06T05:46:40Z'
+    assert lines[6].startswith('6,creek,42.5,bridges.file,0,0,,,,,,no,')
+    text = network.network_text(rows).splitlines()
+    assert text[0].startswith('network: 8 bridges')
+    widths = {len(ln) for ln in text[1:3]}
+    assert len(text) == 3 + 8 and max(len(ln) for ln in text[3:]) <= max(widths)
+    assert 'ALARM' in text[3] and '[4.949, 5.049]' in text[3] and '-11.50' in text[3]
+
+
+def test_network_table_of_two_bridges(tmp_path):
+    """Two bridges (two drives on 'creek', one on 'sim_bridge') and a bridge registry that
+    also names a bridge never crossed: network.csv / network.txt, one row each, the text
+    table also on stdout."""
+    root = tmp_path / 'archive'
+    for i, (bridge, rel) in enumerate([('sim_bridge', 'a/drive0'), ('creek', 'a/drive1'),
+                                       ('creek', 'b/drive2')]):
+        msgs = recorder_bag(tmp_path / f'ref{i}', speed=8.0 + i, crossings=1, seed=i)
+        shutil.rmtree(tmp_path / f'ref{i}')
+        write_drive(root / rel, _shift(msgs, (i + 1) * T_DRIVE_S * 1_000_000_000, bridge), 'zstd')
+    registry = tmp_path / 'bridges.yaml'
+    registry.write_text('sim_bridge: 15.0\ncreek: 15.0\nold_mill: 31.5\n')
+    out = tmp_path / 'out'
+    with ProcGroup(tmp_path) as group:
+        proc = group.ros2_run('cp_estimator', 'fleet', str(root), '--workers', '2', '--out', str(out),
+                              '-p', f'bridges.file={registry}', name='fleet')
+        assert proc.wait(timeout=180) == 0, proc.report()
+        stdout = proc.stdout()
+    rows = (out / 'network.csv').read_text().splitlines()
+    assert len(rows) == 4, rows
+    got = {r.split(',')[1]: r.split(',') for r in rows[1:]}
+    assert set(got) == {'sim_bridge', 'creek', 'old_mill'}
+    assert got['creek'][4] == '2' and got['sim_bridge'][4] == '1' and got['old_mill'][4] == '0'
+    assert got['old_mill'][2:4] == ['31.5', 'bridges.file']
+    assert got['creek'][12].endswith('Z') and got['creek'][12][:2] == '20'   # ISO UTC of t_exit
+    text = (out / 'network.txt').read_text()
+    assert text.startswith('network: 3 bridges') and text.strip() in stdout
+    assert 'old_mill' in text.splitlines()[-1] or 'old_mill' in text

@@ -28,9 +28,11 @@ Output: one line per crossing on stdout (``--json``: one JSON object per line, `
 changed at that crossing: fusion/alarm.py), a progress bar and a summary on stderr. A bag that
 cannot be read is reported in one line (``fleet: skipped BAG: reason``) and the rest still runs.
 ``--out DIR`` writes crossings.jsonl, bridge_states.jsonl, alarm_events.jsonl,
-trend_<bridge>.png (f_cp per crossing, the fused f1 with its 95 % CI, alarms marked) and
+trend_<bridge>.png (f_cp per crossing, the fused f1 with its 95 % CI, alarms marked),
 summary.txt (numbers rounded to what they mean: f1 and its CI in mHz, the change to 0.01 %; the
-JSON keeps full precision).
+JSON keeps full precision) and the network table (``commands.network``: one row per bridge,
+ranked by concern) as network.csv and network.txt; the text table also ends every run (on
+stdout, on stderr with ``--json``).
 
 Exit status: 0 when at least one bag was read, 1 when none could be, 2 on bad arguments.
 """
@@ -43,6 +45,8 @@ import os
 import sys
 import time
 from pathlib import Path
+
+from cp_estimator.commands import network
 
 USAGE_EPILOG = """\
 examples:
@@ -400,7 +404,8 @@ def build_parser():
     ap.add_argument('--json', action='store_true',
                     help='JSON lines on stdout ("kind": "crossing" / "bridge_state")')
     ap.add_argument('--out', metavar='DIR', help='write crossings.jsonl, bridge_states.jsonl, '
-                    'trend_<bridge>.png and summary.txt into DIR')
+                    'alarm_events.jsonl, trend_<bridge>.png, summary.txt and network.csv / '
+                    'network.txt into DIR')
     ap.add_argument('--scheduler', metavar='ADDRESS',
                     help='run on an existing Dask cluster (e.g. tcp://10.0.0.5:8786) instead of '
                          'a local one; the workers need the workspace and the bag paths')
@@ -475,8 +480,9 @@ def main(argv=None) -> int:
         res['bag'] = shown
     records, evidence = time_ordered(results, with_evidence=True)
     from cp_estimator.estimator_config import build_configs
+    config = build_configs(values)
     events = []
-    states, final_states = fuse(records, evidence, build_configs(values), events)
+    states, final_states = fuse(records, evidence, config, events)
     from cp_estimator.crossing.analysis import event_text, report_line
     from cp_msgs_py.report import CrossingReport
     for rec, state, crossing_events in zip(records, states, events):
@@ -496,10 +502,15 @@ def main(argv=None) -> int:
                 print('  ' + event_text(ev))
     sys.stdout.flush()
     summary = summary_text(bags, results, records, final_states, run, find_problems)
+    table = network.network_rows(records, final_states, network.spans_of(config, values),
+                                 network.registry_bridges(config, values))
     if out is not None:
         write_outputs(out, records, states, final_states, summary, events)
+        (out / 'network.csv').write_text(network.network_csv(table))
+        (out / 'network.txt').write_text(network.network_text(table) + '\n')
         print(f'fleet: results written to {out}', file=sys.stderr)
     print(summary.splitlines()[0], file=sys.stderr)
+    print(network.network_text(table), file=sys.stderr if args.json else sys.stdout)
     return 0 if any('error' not in r for r in results) else 1
 
 
