@@ -8,7 +8,7 @@ import pytest
 from scipy import signal
 
 from cp_estimator.signal.derivatives import low_pass
-from cp_estimator.fusion.modal_fit import ModalFitConfig, modal_profile, mode_shape, tyre_force
+from cp_estimator.fusion.modal_fit import ModalFitConfig, modal_profile, mode_shape, tyre_force, tyre_force_parts
 
 L = 15.0
 F1 = 5.66
@@ -65,6 +65,54 @@ def test_two_axle_profile_peaks_at_f1():
     f = np.arange(4.0, 8.0, 0.02)
     fe = modal_profile(t[::k], [xf[::k], xr[::k]], [Pf[::k], Pr[::k]], tr[::k], r[::k], f, L, tau_s=tau)
     assert abs(_peak(f, fe) - F1) / F1 < 0.003
+
+
+def _band_noise(rng, t, lo, hi, fs):
+    b, a = signal.butter(2, [lo / (fs / 2), hi / (fs / 2)], "band")
+    return signal.lfilter(b, a, rng.normal(size=t.size))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_force_parts_free_the_fit_from_the_assumed_mass_ratio(seed):
+    # A light body (1 t per axle) on an 8.9 t assumption: the assumed total force weights the
+    # body's part 8.9 x too much, which moves the peak; the parts, a scale each, do not care.
+    rng = np.random.default_rng(seed)
+    fs, v = 2000.0, 4.0
+    t = np.arange(0, L / v, 1 / fs)
+    x = v * t
+    ab = 0.8 * _band_noise(rng, t, 1.0, 9.0, fs)
+    aw = 2.0 * _band_noise(rng, t, 4.0, 15.0, fs)
+    mb, mw = 1000.0, 1100.0
+    P_true = tyre_force(ab, aw, mb, mw)
+    (g,) = bridge_at_contact(t, [x], [P_true])
+    r = g * 1e-5
+    r = r + rng.normal(0, 0.2 * np.std(r), t.size)
+    k, f = 10, np.arange(4.0, 8.0, 0.01)
+    assumed = tyre_force(ab, aw, 8900.0, mw)
+    parts = tyre_force_parts(ab, aw, 8900.0, mw)
+    assert np.allclose(parts.sum(axis=0), assumed)
+    fe_parts = modal_profile(t[::k], [x[::k]], [parts[:, ::k]], t[::k], r[::k], f, L)
+    fe_true = modal_profile(t[::k], [x[::k]], [P_true[::k]], t[::k], r[::k], f, L)
+    fe_assumed = modal_profile(t[::k], [x[::k]], [assumed[::k]], t[::k], r[::k], f, L)
+    assert abs(_peak(f, fe_parts) - F1) / F1 < 0.003
+    # the parts span the true force: they explain at least what it does, at every candidate
+    assert np.all(fe_parts >= fe_true - 1e-9)
+    assert fe_parts.max() > 0.6
+    assert fe_assumed.max() < fe_parts.max()
+    assert abs(_peak(f, fe_assumed) - F1) / F1 > 0.004     # the bias the parts remove (0.6-2.3 %)
+
+
+def test_force_parts_of_one_total_reduce_to_the_total_fit():
+    # parts that are proportional to one force: the same explained fraction as that force
+    rng = np.random.default_rng(5)
+    fs, v = 200.0, 5.0
+    t = np.arange(0, L / v, 1 / fs)
+    P = 98e3 + 2e3 * _band_noise(rng, t, 1.0, 20.0, fs)
+    (g,) = bridge_at_contact(t, [v * t], [P])
+    f = np.arange(4.0, 8.0, 0.05)
+    one = modal_profile(t, [v * t], [P], t, g, f, L)
+    two = modal_profile(t, [v * t], [np.stack([0.3 * P, 0.7 * P])], t, g, f, L)
+    np.testing.assert_allclose(two, one, rtol=1e-6, atol=1e-9)
 
 
 def test_tyre_force_static_and_config():

@@ -89,7 +89,7 @@ import numpy as np
 
 from cp_estimator.fusion.road_learning import RoadLearner, RoadLearningConfig
 from cp_estimator.signal.spectrum import Spectrum, SpectrumConfig, amplitude_spectrum, identify_peak
-from cp_estimator.fusion.modal_fit import ModalFitConfig, best_offset, modal_profile, tyre_force
+from cp_estimator.fusion.modal_fit import ModalFitConfig, best_offset, modal_profile, tyre_force, tyre_force_parts
 from cp_estimator.crossing.two_axle import TwoAxleConfig, comb_gain, two_axle_residual
 
 KINDS = ("single_axle", "two_axle")
@@ -275,14 +275,15 @@ class CrossingEvidence:
 
 def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int, front, rear=None,
                             x_m=None, wheelbase_m: float | None = None, length_m: float = 15.0,
-                            body_mass_kg: float = 8900.0, axle_mass_kg: float = 1100.0
-                            ) -> CrossingEvidence:
+                            body_mass_kg: float = 8900.0, axle_mass_kg: float = 1100.0,
+                            force_parts: bool = False) -> CrossingEvidence:
     """CrossingEvidence from the pipeline's per-axle ``CrossingEstimate``(s).
 
     front (and rear) must come from ``process_crossing`` on the same samples; an
     estimate whose arrays are empty (data rejected) gives invalid evidence. x_m: the
     front axle's reported positions of those samples. body_mass_kg / axle_mass_kg: the
-    quarter car of each axle (Table 2; the pipeline's ``PipelineConfig.vehicle``).
+    quarter car of each axle (Table 2; the pipeline's ``PipelineConfig.vehicle``). force_parts:
+    each force as its body and axle parts (modal_fit.tyre_force_parts: masses only assumed).
     """
     kind = "two_axle" if rear is not None else "single_axle"
     ok = front.cp_acc_mps2.size > 0 and (rear is None or rear.cp_acc_mps2.size == front.cp_acc_mps2.size)
@@ -297,7 +298,8 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
     def force(est):
         if not ok or est.body_acc_mps2.size != est.cp_acc_mps2.size or est.axle_acc_mps2.size != est.cp_acc_mps2.size:
             return None
-        return tyre_force(est.body_acc_mps2, est.axle_acc_mps2, body_mass_kg, axle_mass_kg)
+        split = tyre_force_parts if force_parts else tyre_force
+        return split(est.body_acc_mps2, est.axle_acc_mps2, body_mass_kg, axle_mass_kg)
     return CrossingEvidence(
         bridge_id=str(bridge_id), vehicle_id=str(vehicle_id), crossing_index=int(crossing_index),
         t_exit_s=float(front.t_end_s), speed_mps=float(front.speed_mps), kind=kind,
@@ -351,7 +353,7 @@ def _hann_dft(x: np.ndarray, fs: float, f: np.ndarray, step_hz: float = 0.0025) 
 
 def _decimate(t: np.ndarray, y: np.ndarray, fs: float, fs_out: float) -> tuple[np.ndarray, np.ndarray, float]:
     k = max(1, int(round(fs / fs_out)))
-    return t[::k].copy(), y[::k].copy(), fs / k
+    return t[::k].copy(), y[..., ::k].copy(), fs / k   # y (n,) or (parts, n)
 
 
 def pooled_peak(A: np.ndarray, G: np.ndarray, f: np.ndarray, counts: np.ndarray | None, floor: float

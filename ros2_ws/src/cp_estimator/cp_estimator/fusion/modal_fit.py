@@ -29,6 +29,19 @@ mass and the sign are unknown),
 is the crossing's evidence. Summed over crossings (fusion.py) its peak is f1: the
 forcing, the modulation and the comb are in the model, not in the noise.
 
+Vehicle masses. The model is the bridge ALONE driven by the measured contact force, so it
+identifies the bridge's own f1 however heavy the vehicle (the coupled system's lower
+frequency, f1/sqrt(1 + μφ²), μ = vehicle / modal mass, is the same bridge under that force):
+with the registry's true masses the fused f1 stays within 0.15 % for 4–45 t on 8–10 m spans
+(μ up to 1.1; docs/vehicle_mass_and_traffic.md). What biases it is an ASSUMED body-to-axle
+mass ratio: P − W = M_b ÿ_b + M_w ÿ_w with the defaults' M_b (8900 kg per axle) on a 1 t or
+21 t body weights the body's part wrongly and shifts the peak (+1.7 % / −1.4 % on 8 m); the
+static share does not matter. So when the masses are only assumed (no registry entry,
+``fit_mass_ratio``), each axle's force comes as its two parts ``tyre_force_parts``,
+[M_b (g + ÿ_b), M_w (g + ÿ_w)], each driving the mode with its own scale; FE(f) is then the
+fraction the best combination of the parts explains (a k-regressor projection), free of both
+masses (shared by the axles).
+
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
 low).
@@ -78,6 +91,10 @@ class ModalFitConfig:
     position_search_m: float = 0.0
     position_step_m: float = 0.5
     coarse_step_hz: float = 0.1
+    # a vehicle whose masses the estimator only assumes (not in the vehicle registry): fit the
+    # tyre force's body and axle parts with a scale each (tyre_force_parts) instead of trusting
+    # the assumed body-to-axle mass ratio (module docstring, 'Vehicle masses')
+    fit_mass_ratio: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
@@ -98,6 +115,16 @@ def tyre_force(body_acc_mps2, axle_acc_mps2, body_mass_kg: float, axle_mass_kg: 
     """P = (M_b + M_w) g + M_b ÿ_b + M_w ÿ_w (N, compression > 0)."""
     return ((body_mass_kg + axle_mass_kg) * gravity_mps2 + body_mass_kg * np.asarray(body_acc_mps2, dtype=float)
             + axle_mass_kg * np.asarray(axle_acc_mps2, dtype=float))
+
+
+def tyre_force_parts(body_acc_mps2, axle_acc_mps2, body_mass_kg: float, axle_mass_kg: float,
+                     gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:
+    """The tyre force's body and axle parts, (2, n): [M_b (g + ÿ_b), M_w (g + ÿ_w)] (their sum is
+    ``tyre_force``). Given to ``modal_profile`` as one axle's force, they are fitted with a
+    scale each: the fit no longer depends on the body-to-axle mass ratio the estimator assumed
+    (module docstring, 'Vehicle masses')."""
+    return np.stack([body_mass_kg * (gravity_mps2 + np.asarray(body_acc_mps2, dtype=float)),
+                     axle_mass_kg * (gravity_mps2 + np.asarray(axle_acc_mps2, dtype=float))])
 
 
 def mode_shape(x_m, length_m: float) -> np.ndarray:
@@ -144,7 +171,9 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
     er = float(rb @ rb)
     phis = [mode_shape(x, length_m) for x in x_axles]
-    p = np.zeros_like(t)
+    # a force per axle (n,), or its k parts (k, n) fitted with a scale each (tyre_force_parts)
+    k_parts = int(np.asarray(forces[0]).shape[0]) if np.ndim(forces[0]) == 2 else 0
+    p = np.zeros_like(t) if not k_parts else np.zeros((k_parts, t.size))
     for ph, P in zip(phis, forces):
         p += ph * np.asarray(P, dtype=float)
     # the products φ(x_a) q are formed on the residual's own time grid (q is smooth, so it
@@ -164,6 +193,8 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     for lo in range(0, f_grid.size, _BLOCK):
         fb = f_grid[lo:lo + _BLOCK]
         Q = np.array([_sdof(p, fs, float(f), config.damping_ratio) for f in fb])
+        if k_parts:
+            Q = Q.reshape(fb.size * k_parts, t.size)     # rows (f, part)
         if on_own_grid:
             U = ph_r * Q                       # the spline through q, at its own knots, is q
         else:
@@ -174,9 +205,23 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
         S = np.gradient(np.gradient(U, dtr, axis=1), dtr, axis=1)
         S -= S.mean(axis=1, keepdims=True)
         Sb = zero_phase_butter(S, fs, config.band_hz, axis=1)
+        if k_parts:
+            num[lo:lo + fb.size], den[lo:lo + fb.size] = _explained_by_parts(Sb.reshape(fb.size, k_parts, -1), rb, er)
+            continue
         num[lo:lo + fb.size] = (Sb @ rb) ** 2
         den[lo:lo + fb.size] = np.einsum("ij,ij->i", Sb, Sb) * er
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def _explained_by_parts(Sb: np.ndarray, rb: np.ndarray, er: float) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) with num / den the fraction of |rb|² the best combination of the k model
+    parts explains, vᵀ G⁻¹ v / |rb|² (G = Sb Sbᵀ, v = Sb rb per candidate), for Sb (B, k, n).
+    A tiny ridge (1e-12 of the trace) keeps a part that is all zero from making G singular."""
+    v = Sb @ rb                                              # (B, k)
+    G = np.einsum("bkn,bln->bkl", Sb, Sb)
+    ridge = (1e-12 * np.trace(G, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(G.shape[1])
+    c = np.linalg.solve(G + ridge, v[..., None])[..., 0]
+    return np.einsum("bk,bk->b", c, v), np.full(v.shape[0], er)
 
 
 def best_offset(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,

@@ -48,7 +48,7 @@ from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, pro
 from cp_estimator.crossing.segmentation import CrossingSegment
 from cp_estimator.crossing.rigid_body_cp import tyre_forces
 from cp_estimator.crossing.two_axle import two_axle_residual
-from cp_estimator.registry.vehicles import VehicleParams, VehicleRegistry
+from cp_estimator.registry.vehicles import REGISTRY, VehicleParams, VehicleRegistry
 from cp_estimator.registry.bridges import warn_unknown
 
 TWO_AXLE_STREAMS = ("body", "axle", "rear_body", "rear_axle")
@@ -73,10 +73,13 @@ def _invalid_evidence(segment: CrossingSegment, kind: str, reason: str, length_m
         t_s=empty, cp_front=empty, valid=False, reason=reason, length_m=length_m)
 
 
-def _axle_masses(pipeline: PipelineConfig) -> dict:
+def _axle_masses(pipeline: PipelineConfig, fusion: FusionConfig, vehicle: Optional[VehicleParams]) -> dict:
     """The quarter car of each axle (the pipeline's vehicle): the tyre force the modal fit is
-    driven by, P - W = Mv yV'' + Mw yW'', uses its masses."""
-    return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg}
+    driven by, P - W = Mv yV'' + Mw yW'', uses its masses. Masses the registry does not give are
+    assumed: then (``modal.fit_mass_ratio``) the body and axle parts go to the fit separately."""
+    assumed = vehicle is None or vehicle.source != REGISTRY
+    return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg,
+            "force_parts": bool(assumed and fusion.modal.fit_mass_ratio)}
 
 
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
@@ -110,7 +113,7 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     if not two_axle:
         evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                            estimate, None, x_m=segment.speed_mps * estimate.t_s,
-                                           length_m=length_m, **_axle_masses(pipeline))
+                                           length_m=length_m, **_axle_masses(pipeline, fusion, vehicle))
         evidence.t_exit_s = float(segment.t_exit_s)
         return CrossingOutcome(report, estimate, evidence)
     # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
@@ -119,7 +122,7 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline)
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                        front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
-                                       **_axle_masses(pipeline))
+                                       **_axle_masses(pipeline, fusion, vehicle))
     evidence.t_exit_s = float(segment.t_exit_s)
     if vehicle is not None and vehicle.body is not None and evidence.force_rear is not None:
         # the rigid body's tyre forces: both body IMUs load each axle unless Mb is diagonal

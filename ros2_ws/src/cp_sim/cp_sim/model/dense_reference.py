@@ -17,6 +17,8 @@ from cp_sim.model.vbi import (Crossing, Scenario, axles, build_crossing, contact
 
 def simulate_dense(sc: Scenario) -> Crossing:
     """Integrate the coupled FE + vehicle equations on all free bridge DOFs."""
+    if sc.traffic:
+        raise NotImplementedError("simulate_dense: other traffic (Scenario.traffic) is the modal solver's only")
     Mb, Kb, free = bridge_fe.reduced_matrices(sc.bridge, sc.crack)
     Cb = bridge_fe.rayleigh_damping_matrix(sc.bridge, Mb, Kb)
     nb = free.size

@@ -37,6 +37,12 @@ which for c = 1 is the scalar s = α / (1 + α gᵀu) of the single-axle solver;
 system is solved per step by Gaussian elimination (``_solve_small``). The tyre dashpot
 (cT ≠ 0) enters the same kernel as its RHS part U cT Gᵀ(2z/Δt + v) and α_j = kT_j + 2cT_j/Δt.
 
+Other traffic (``Scenario.traffic``, traffic.py): further vehicles as moving forces on the
+modal coordinates, F_k = −Σ_o φ(x_o(t_k)) P_o(t_k) (their static weight plus, optionally, a
+rigid-ground quarter car's dynamic part), precomputed per step and added as K̂0⁻¹[:, :nb] F_k
+to the kernel's right-hand side; not coupled (no mass on the deck, no feedback). Without
+traffic the kernel skips that term and gives the same bits as before (tests/test_traffic.py).
+
 ``dense_reference.py`` integrates the same equations on the full FE DOFs by assembling
 and solving the coupled matrix every step; tests/test_vbi.py checks the two agree.
 
@@ -78,6 +84,7 @@ from cp_sim.model.bridge_fe import BridgeParams
 from cp_sim.model.damage import Crack
 from cp_sim.model.noise import add_noise
 from cp_sim.model.road import RoadParams, generate_profile
+from cp_sim.model.traffic import OtherVehicle, modal_forces
 from cp_sim.model.vehicle import HalfCar, MovingForce, QuarterCar, SprungMass
 from cp_sim.model.wheel import Wheel, contact, disk_envelope
 
@@ -112,6 +119,7 @@ class Scenario:
     n_modes: int = 10
     gravity_mps2: float = GRAVITY_MPS2
     road_lateral_offset_m: float = 0.0
+    traffic: tuple = ()   # other vehicles on the bridge (traffic.OtherVehicle): moving forces
 
     def __post_init__(self):
         if not np.isfinite(self.speed_mps) or not 0.01 <= self.speed_mps <= 100:
@@ -134,6 +142,8 @@ class Scenario:
         y = self.road_lateral_offset_m
         if not np.isfinite(y) or abs(y) > 10.0:
             raise ValueError(f"road_lateral_offset_m={y!r}: must be in [-10, 10] m")
+        if not (isinstance(self.traffic, tuple) and all(isinstance(o, OtherVehicle) for o in self.traffic)):
+            raise ValueError(f"traffic={self.traffic!r}: must be a tuple of traffic.OtherVehicle")
 
     @property
     def dt_s(self) -> float:
@@ -383,6 +393,13 @@ def build_crossing(sc: Scenario, kin: Kinematics, gb: np.ndarray, mid_row: np.nd
         scenario=sc, **rear)
 
 
+def _consistent_acceleration(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, z0, v0):
+    """M⁻¹ (F0 − K z0 − C v0) with the tyre coupling (F0 = −B0 − Gᵀ(kT h0 + cT ḣ0))."""
+    F0 = -B0 - G0.T @ (ax.kT * h0 + ax.cT * np.asarray(hdot0))
+    r = F0 - K0 @ z0 - G0.T @ (ax.kT * (G0 @ z0)) - C0 @ v0 - G0.T @ (ax.cT * (G0 @ v0))
+    return np.linalg.solve(M, r)
+
+
 def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv):
     """Vehicle at rest in static equilibrium on rigid ground at road levels h0 (per contact);
     consistent acceleration. ``G0`` (c, m) contact rows, ``B0`` (m,) the static load vector
@@ -452,8 +469,20 @@ class _Prepared:
         self.M, self.K0, self.C0 = M, K0, C0
         G0 = contact_rows(ax, gb[:, :1], nv)[:, 0]
         B0 = np.concatenate([ax.W @ gb[:, 0], np.zeros(nv)])
+        # other traffic: its modal load per step (traffic.py); none: an empty array, and the
+        # kernel's no-traffic path is the one it always was
+        self.fext = np.zeros((0, nb))
+        if sc.traffic:
+            self.fext = modal_forces(sc.traffic, kin.t_s, float(sc.bridge.length_m), int(sc.bridge.n_elements),
+                                     mm.shapes_full, sc.road, sc.gravity_mps2)
+            B0 = B0 - np.concatenate([self.fext[0], np.zeros(nv)])
         self.z0, self.v0, self.a0 = initial_state(M, K0, C0, G0, B0, ax, kin.h_m[:, 0],
                                                   kin.hdot_mps[:, 0], nb, nv)
+        if sc.traffic:
+            # a vehicle already on the span at t = 0: the deck starts in its static deflection
+            self.z0[:nb] += self.fext[0] / mm.omega_rad_s ** 2
+            self.a0 = _consistent_acceleration(M, K0, C0, G0, B0, ax, kin.h_m[:, 0], kin.hdot_mps[:, 0],
+                                               self.z0, self.v0)
 
 
 def simulate(scenario: Scenario) -> Crossing:
@@ -472,7 +501,7 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> List[Crossing]:
         X = np.empty((p.n, 3 * m))
         _integrate(_csr(p.P), _csr(p.Ainv[:, :p.nb]), p.Ainv, p.gb, np.array(p.kin.h_m), np.array(p.kin.hdot_mps), p.ax.W, p.ax.kT,
                    p.ax.cT, np.array(p.ax.tyre_dofs, dtype=np.int64), p.c0, p.c1, p.c2,
-                   np.concatenate([p.z0, p.v0, p.a0]), X)
+                   np.concatenate([p.z0, p.v0, p.a0]), X, p.fext)
         Z, V, A = X[:, :m], X[:, m:2 * m], X[:, 2 * m:]
         out.append(build_crossing(sc, p.kin, p.gb, p.mid_row, Z, V, A, p.nb, p.modal.frequencies_hz))
     return out
@@ -490,7 +519,7 @@ def _csr(A: np.ndarray):
 
 
 @numba.njit(cache=True)
-def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X):  # pragma: no cover
+def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, X, fext):  # pragma: no cover
     """Newmark (γ = ½, β = ¼) with the rank-c Woodbury solve, one crossing, in place in X.
 
     Per step k (x = [z; v; a] of the previous step, g_j, u_j = K̂0⁻¹ g_j of this step):
@@ -500,6 +529,8 @@ def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, 
     with K̂0⁻¹ F_k = −Σ_j (W_j K̂0⁻¹[gb_j; 0] + u_j (kT_j h_j + cT_j ḣ_j)). For c = 1 this is
     Sherman–Morrison, s = α gᵀy / (1 + α gᵀu). gb (c, n, nb), h, hdot (c, n), X (n, 3m);
     P and K̂0⁻¹[:, :nb] come as their non-zeros (``_csr``), K̂0⁻¹ dense for the tyre columns.
+    ``fext`` (n, nb): other traffic's modal load (traffic.py), adding K̂0⁻¹[:, :nb] fext_k to
+    y; (0, nb) for none (the branch is skipped and the sums are the no-traffic ones).
     """
     p_ptr, p_idx, p_val = Pcsr
     a_ptr, a_idx, a_val = Abcsr
@@ -515,6 +546,7 @@ def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, 
     cap = np.zeros((nc, nc))
     r = np.zeros(nc)
     alpha = kT + c2 * cT
+    has_ext = fext.shape[0] > 0
     for k in range(1, n):
         xo = X[k - 1]
         xn = X[k]
@@ -538,6 +570,9 @@ def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, 
                 acc += p_val[q] * xo[p_idx[q]]
             for j in range(nc):
                 acc -= W[j] * ub[j, i] + u[j, i] * (kT[j] * h[j, k] + cT[j] * hdot[j, k])
+            if has_ext:
+                for q in range(a_ptr[i], a_ptr[i + 1]):
+                    acc += a_val[q] * fext[k, a_idx[q]]
             y[i] = acc
         for j in range(nc):
             if cT[j] != 0.0:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import List, Optional, Sequence
 
 import numpy as np
@@ -69,8 +69,19 @@ class FleetTrialConfig:
     span_m: float = 15.0
     deck_depth_m: float = 0.0
     known: str = "table1"
+    # the vehicle's body mass (0 = the model's default: 17800 kg half car, 8900 kg quarter car;
+    # axles, suspension and tyres stay the defaults) and whether the estimator's vehicle
+    # registry holds the true vehicle (False: the product's defaults for every vehicle)
+    body_mass_kg: float = 0.0
+    vehicle_known: bool = False
+    # other traffic on the bridge during each crossing: 0-2 vehicles at a time (cp_sim.model.traffic)
+    traffic_max: int = 0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.body_mass_kg) and self.body_mass_kg >= 0):
+            raise ValueError(f"body_mass_kg={self.body_mass_kg!r}: must be >= 0 (0 = the default)")
+        if self.traffic_max not in (0, 1, 2):
+            raise ValueError(f"traffic_max={self.traffic_max!r}: must be 0, 1 or 2")
         if self.known not in KNOWN:
             raise ValueError(f"known={self.known!r}: must be one of {KNOWN}")
         if not (np.isfinite(self.span_m) and 0 < self.span_m <= 500):
@@ -105,19 +116,46 @@ def vehicle_of(cfg: FleetTrialConfig, i: int) -> str:
     return "quarter_car" if i % 2 == 0 else "half_car"
 
 
+def vehicle_models(cfg: FleetTrialConfig) -> dict:
+    """The simulated vehicle of each kind (the body mass of ``cfg.body_mass_kg`` when > 0)."""
+    from cp_sim.model.vehicle import HalfCar, QuarterCar
+    body = {"body_mass_kg": float(cfg.body_mass_kg)} if cfg.body_mass_kg > 0 else {}
+    return {"quarter_car": QuarterCar(**body), "half_car": HalfCar(**body)}
+
+
+def vehicle_registry(cfg: FleetTrialConfig):
+    """The estimator's vehicle registry when ``cfg.vehicle_known`` (each kind's true parameters,
+    as a calibrated registry entry would give them), else None (the product's defaults)."""
+    if not cfg.vehicle_known:
+        return None
+    from cp_estimator.crossing.rigid_body_cp import AXLE_FIELDS, Axle, TwoAxleVehicle
+    from cp_estimator.crossing.cp_response import QuarterCar as EstQuarterCar
+    from cp_estimator.registry.vehicles import REGISTRY, VehicleParams, VehicleRegistry
+    entries = {}
+    for kind, v in vehicle_models(cfg).items():
+        if kind == "quarter_car":
+            qc = EstQuarterCar(body_mass_kg=v.body_mass_kg, **{k: getattr(v, k) for k in AXLE_FIELDS})
+            entries[kind] = VehicleParams(kind, REGISTRY, 0.0, (qc,))
+            continue
+        axles = tuple(Axle(v.axle_masses_kg[j], v.suspension_stiffnesses_n_per_m[j],
+                           v.suspension_dampings_n_s_per_m[j], v.tyre_stiffnesses_n_per_m[j]) for j in (0, 1))
+        rigid = TwoAxleVehicle(v.wheelbase_m, v.body_mass_kg, v.pitch_inertia, v.a_m, axles)
+        entries[kind] = VehicleParams(kind, REGISTRY, v.wheelbase_m, (rigid.quarter_car(0), rigid.quarter_car(1)), rigid)
+    return VehicleRegistry(entries=entries)
+
+
 def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     from cp_sim.model.bridge_fe import BridgeParams
     from cp_sim.model.damage import Crack
     from cp_sim.model.road import RoadParams
     from cp_sim.model.vbi import Scenario
-    from cp_sim.model.vehicle import HalfCar, QuarterCar
     rng = np.random.default_rng([int(road_seed), 2026])
     n = cfg.n_baseline + cfg.n_after
     speeds = rng.uniform(cfg.speed_min_mps, cfg.speed_max_mps, n)
     wander = rng.normal(0.0, cfg.wander_std_m, n) if cfg.wander_std_m > 0 else np.zeros(n)
     pos_err = rng.normal(0.0, cfg.position_error_std_m, n) if cfg.position_error_std_m > 0 else np.zeros(n)
     noise_seeds = rng.integers(0, 2**31 - 1, n)
-    kinds = {"quarter_car": QuarterCar(), "half_car": HalfCar()}
+    kinds = vehicle_models(cfg)
     road = RoadParams(gd_n0_m3=cfg.gd_n0_m3, seed=int(road_seed)) if cfg.gd_n0_m3 > 0 else None
     crack = Crack(location_frac=cfg.crack_location_frac, depth_frac=cfg.crack_depth_frac) \
         if cfg.crack_depth_frac > 0 else None
@@ -131,6 +169,12 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
                             road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
                             road_lateral_offset_m=float(wander[i])))
+    if cfg.traffic_max > 0:
+        # drawn from its own stream so that the crossings without traffic stay as they were
+        from cp_sim.model.traffic import random_traffic
+        for i, sc in enumerate(scs):
+            duration = sc.n_steps / sc.fs_hz
+            scs[i] = replace(sc, traffic=random_traffic([int(road_seed), 2027, i], cfg.span_m, duration, cfg.traffic_max))
     return scs, pos_err
 
 
@@ -206,7 +250,7 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     wheelbase = max((float(c.wheelbase_m) for c in crossings if c.wheelbase_m), default=0.0)
     # the live node's monitor: one per estimator, every vehicle's crossings into one fusion
     monitor = BridgeMonitor(pipeline, fc, {"b1": L}, wheelbase, baseline_crossings=3,
-                            per_bridge={"b1": (pipeline, fc)})
+                            vehicles=vehicle_registry(cfg), per_bridge={"b1": (pipeline, fc)})
     per, states = [], []
     start_ns = 0
     for i, c in enumerate(crossings):
