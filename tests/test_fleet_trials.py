@@ -1,5 +1,6 @@
 """Fleet trial harness (cp_sim.study.fleet_trials): a tiny trial end to end (~10 s), and the
 crossings reaching the estimator as bridge_pass's messages cut by the product's segmenter."""
+import dataclasses
 import json
 
 import numpy as np
@@ -69,3 +70,24 @@ def test_a_crossing_is_cut_by_the_segmenter_from_the_messages_bridge_pass_sends(
     # the segmenter says so (the crossing is then not used), as the live estimator would
     seg = crossing_segment(c, -6.0, "b1", "truck", 0, 0, bp)
     assert not seg.complete and "cut short" in seg.reason
+
+
+def test_vehicle_mass_and_traffic_options():
+    from cp_sim.study.fleet_trials import vehicle_models, vehicle_registry
+    base = FleetTrialConfig(vehicle="half_car", n_baseline=3, n_after=1)
+    heavy = FleetTrialConfig(vehicle="half_car", n_baseline=3, n_after=1, body_mass_kg=40e3, vehicle_known=True)
+    assert vehicle_models(heavy)["half_car"].body_mass_kg == 40e3
+    assert vehicle_registry(base) is None
+    entry = vehicle_registry(heavy).of("half_car")
+    assert entry.source == "registry" and entry.wheelbase_m == 4.0
+    assert entry.body.body_mass_kg == 40e3 and entry.axle(0).body_mass_kg == pytest.approx(20e3)
+    # traffic comes from its own random stream: the crossings are otherwise the same
+    scs0, _ = _scenarios(base, 3)
+    scs2, _ = _scenarios(FleetTrialConfig(vehicle="half_car", n_baseline=3, n_after=1, traffic_max=2), 3)
+    assert all(not s.traffic for s in scs0)
+    assert [dataclasses.replace(s, traffic=()) for s in scs2] == scs0
+    assert any(s.traffic for s in scs2)
+    with pytest.raises(ValueError, match="traffic_max"):
+        FleetTrialConfig(traffic_max=3)
+    with pytest.raises(ValueError, match="body_mass_kg"):
+        FleetTrialConfig(body_mass_kg=-1.0)
