@@ -4,7 +4,7 @@
     python bench/bench_vehicle_mass.py --spans 15 --traffic 0,2 --seeds 0-2
 
 One line per (span, body mass, vehicle known?, traffic_max, road): cp_sim.study.fleet_trials.run_trial
-(half car, class A, 2 % noise, 2-10 m/s, exact positions, deck 10 m wide and L/20 deep, the
+(half car unless --vehicle, class A, 2 % noise, 2-10 m/s, exact positions, deck 10 m wide and L/20 deep, the
 registry knows span_m only), the fused f1 after the last crossing against the FE f1 of the
 bridge alone, its CI, the coupled-system estimate f1/sqrt(1 + mu) (mu = vehicle mass / the
 bridge's modal mass m L / 2) for scale; with ``--crack`` the crossings after the baseline see a
@@ -60,6 +60,7 @@ def main(argv=None):
     p.add_argument("--after", type=int, default=0, help="crossings after the baseline")
     p.add_argument("--crack", type=float, default=0.0, help="crack depth fraction after the baseline")
     p.add_argument("--depth-ratio", type=float, default=20.0)
+    p.add_argument("--vehicle", default="half_car", choices=("quarter_car", "half_car"))
     p.add_argument("--assume-masses", action="store_true",
                    help="modal.fit_mass_ratio off: trust the default masses (the fit before the fix)")
     a = p.parse_args(argv)
@@ -68,7 +69,7 @@ def main(argv=None):
         for mass in (float(x) for x in a.masses.split(",")):
             for known in (bool(int(x)) for x in a.known.split(",")):
                 for traffic in (int(x) for x in a.traffic.split(",")):
-                    cfg = FleetTrialConfig(vehicle="half_car", n_baseline=a.crossings, n_after=a.after,
+                    cfg = FleetTrialConfig(vehicle=a.vehicle, n_baseline=a.crossings, n_after=a.after,
                                            crack_depth_frac=a.crack, span_m=span, deck_depth_m=span / a.depth_ratio,
                                            known="span", body_mass_kg=mass, vehicle_known=known,
                                            traffic_max=traffic)

@@ -32,7 +32,7 @@ forcing, the modulation and the comb are in the model, not in the noise.
 Vehicle masses. The model is the bridge ALONE driven by the measured contact force, so it
 identifies the bridge's own f1 however heavy the vehicle (the coupled system's lower
 frequency, f1/sqrt(1 + μφ²), μ = vehicle / modal mass, is the same bridge under that force):
-with the registry's true masses the fused f1 stays within 0.15 % for 4–45 t on 8–10 m spans
+with the registry's true masses the fused f1 stays within 0.2 % for 4–45 t on 8–15 m spans
 (μ up to 1.1; docs/vehicle_mass_and_traffic.md). What biases it is an ASSUMED body-to-axle
 mass ratio: P − W = M_b ÿ_b + M_w ÿ_w with the defaults' M_b (8900 kg per axle) on a 1 t or
 21 t body weights the body's part wrongly and shifts the peak (+1.7 % / −1.4 % on 8 m); the
