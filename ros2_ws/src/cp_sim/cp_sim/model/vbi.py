@@ -419,10 +419,7 @@ def initial_state(M, K0, C0, G0, B0, ax: Axles, h0, hdot0, nb, nv):
                 rhs[td] += ax.kT[j] * h0[j]
         z0[nb:] = np.linalg.solve(Kv, rhs)
     v0 = np.zeros(m)
-    F0 = -B0 - G0.T @ (ax.kT * h0 + ax.cT * np.asarray(hdot0))
-    r = F0 - K0 @ z0 - G0.T @ (ax.kT * (G0 @ z0)) - C0 @ v0 - G0.T @ (ax.cT * (G0 @ v0))
-    a0 = np.linalg.solve(M, r)
-    return z0, v0, a0
+    return z0, v0, _consistent_acceleration(M, K0, C0, G0, B0, ax, h0, hdot0, z0, v0)
 
 
 # ---------------------------------------------------------------------------
