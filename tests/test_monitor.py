@@ -108,17 +108,18 @@ def test_a_broken_state_file_is_refused_in_one_line(tmp_path):
 
 
 def test_assumed_vehicle_masses_go_to_the_modal_fit_as_force_parts():
-    # masses the registry does not give are only assumed: the fit gets the body and axle parts
-    # of the tyre force (modal_fit.tyre_force_parts), a registry entry's masses are trusted
+    # masses the registry does not give are only assumed: a two-axle fit gets the body and axle
+    # parts of the tyre force (modal_fit.tyre_force_parts), a registry entry's masses are trusted
     from cp_estimator.crossing.pipeline import PipelineConfig
     from cp_estimator.fusion.fleet_fusion import FusionConfig
     from cp_estimator.fusion.modal_fit import ModalFitConfig
     from cp_estimator.fusion.monitor import _axle_masses
     from cp_estimator.registry.vehicles import VehicleRegistry
     pipe, fusion = PipelineConfig(), FusionConfig()
-    assert _axle_masses(pipe, fusion, None)["force_parts"]
-    assert _axle_masses(pipe, fusion, VehicleRegistry().of("any"))["force_parts"]      # defaults
+    assert _axle_masses(pipe, fusion, None, True)["force_parts"]
+    assert _axle_masses(pipe, fusion, VehicleRegistry().of("any"), True)["force_parts"]      # defaults
+    assert not _axle_masses(pipe, fusion, None, False)["force_parts"]     # single axle: as before
     off = FusionConfig(modal=ModalFitConfig(fit_mass_ratio=False))
-    assert not _axle_masses(pipe, off, None)["force_parts"]
+    assert not _axle_masses(pipe, off, None, True)["force_parts"]
     entry = dataclasses.replace(VehicleRegistry().of("any"), source="registry")
-    assert not _axle_masses(pipe, fusion, entry)["force_parts"]
+    assert not _axle_masses(pipe, fusion, entry, True)["force_parts"]

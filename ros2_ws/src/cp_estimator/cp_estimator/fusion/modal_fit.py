@@ -36,8 +36,9 @@ with the registry's true masses the fused f1 stays within 0.2 % for 4–45 t on 
 (μ up to 1.1; docs/vehicle_mass_and_traffic.md). What biases it is an ASSUMED body-to-axle
 mass ratio: P − W = M_b ÿ_b + M_w ÿ_w with the defaults' M_b (8900 kg per axle) on a 1 t or
 21 t body weights the body's part wrongly and shifts the peak (+1.7 % / −1.4 % on 8 m); the
-static share does not matter. So when the masses are only assumed (no registry entry,
-``fit_mass_ratio``), each axle's force comes as its two parts ``tyre_force_parts``,
+static share does not matter. So when a two-axle vehicle's masses are only assumed (no
+registry entry, ``fit_mass_ratio``; the single-axle path keeps the assumed force, see
+monitor._axle_masses), each axle's force comes as its two parts ``tyre_force_parts``,
 [M_b (g + ÿ_b), M_w (g + ÿ_w)], each driving the mode with its own scale; FE(f) is then the
 fraction the best combination of the parts explains (a k-regressor projection), free of both
 masses (shared by the axles).

@@ -73,13 +73,16 @@ def _invalid_evidence(segment: CrossingSegment, kind: str, reason: str, length_m
         t_s=empty, cp_front=empty, valid=False, reason=reason, length_m=length_m)
 
 
-def _axle_masses(pipeline: PipelineConfig, fusion: FusionConfig, vehicle: Optional[VehicleParams]) -> dict:
+def _axle_masses(pipeline: PipelineConfig, fusion: FusionConfig, vehicle: Optional[VehicleParams],
+                 two_axle: bool) -> dict:
     """The quarter car of each axle (the pipeline's vehicle): the tyre force the modal fit is
     driven by, P - W = Mv yV'' + Mw yW'', uses its masses. Masses the registry does not give are
-    assumed: then (``modal.fit_mass_ratio``) the body and axle parts go to the fit separately."""
+    assumed: then (``modal.fit_mass_ratio``) a two-axle vehicle's body and axle parts go to the
+    fit separately (measured there; on the single-axle learned-road path the parts were worse on
+    one road of three: docs/vehicle_mass_and_traffic.md)."""
     assumed = vehicle is None or vehicle.source != REGISTRY
     return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg,
-            "force_parts": bool(assumed and fusion.modal.fit_mass_ratio)}
+            "force_parts": bool(assumed and fusion.modal.fit_mass_ratio and two_axle)}
 
 
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
@@ -113,7 +116,7 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     if not two_axle:
         evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                            estimate, None, x_m=segment.speed_mps * estimate.t_s,
-                                           length_m=length_m, **_axle_masses(pipeline, fusion, vehicle))
+                                           length_m=length_m, **_axle_masses(pipeline, fusion, vehicle, False))
         evidence.t_exit_s = float(segment.t_exit_s)
         return CrossingOutcome(report, estimate, evidence)
     # Two axles: both CPs over the whole window (front entry .. rear exit), same grid.
@@ -122,7 +125,7 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline)
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
                                        front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
-                                       **_axle_masses(pipeline, fusion, vehicle))
+                                       **_axle_masses(pipeline, fusion, vehicle, True))
     evidence.t_exit_s = float(segment.t_exit_s)
     if vehicle is not None and vehicle.body is not None and evidence.force_rear is not None:
         # the rigid body's tyre forces: both body IMUs load each axle unless Mb is diagonal
