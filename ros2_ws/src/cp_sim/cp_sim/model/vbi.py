@@ -567,10 +567,15 @@ def _integrate(Pcsr, Abcsr, Ainv, gb, h, hdot, W, kT, cT, tyre, c0, c1, c2, x0, 
                 acc += p_val[q] * xo[p_idx[q]]
             for j in range(nc):
                 acc -= W[j] * ub[j, i] + u[j, i] * (kT[j] * h[j, k] + cT[j] * hdot[j, k])
-            if has_ext:
+            y[i] = acc
+        if has_ext:
+            # other traffic: + K̂0⁻¹[:, :nb] fext_k, a loop of its own so that the row loop
+            # above is the no-traffic kernel's, unchanged
+            for i in range(m):
+                acc = 0.0
                 for q in range(a_ptr[i], a_ptr[i + 1]):
                     acc += a_val[q] * fext[k, a_idx[q]]
-            y[i] = acc
+                y[i] += acc
         for j in range(nc):
             if cT[j] != 0.0:
                 acc = 0.0
