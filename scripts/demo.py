@@ -44,10 +44,14 @@ def log(text):
     print(f"[demo] {text}", flush=True)
 
 
-def start(args, out_path, env):
+def start(args, out_path, env, procs):
+    """`ros2 run ARGS` in a session of its own, registered in `procs` at once (the cleanup of a
+    demo interrupted right after a start must still find it)."""
     fh = open(out_path, "w")
-    return subprocess.Popen(["ros2", "run", *args], stdout=fh, stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True), fh
+    proc = subprocess.Popen(["ros2", "run", *args], stdout=fh, stderr=subprocess.STDOUT, env=env,
+                            start_new_session=True)
+    procs.append(proc)
+    return proc, fh
 
 
 def stop(proc, sig=signal.SIGINT, timeout=20):
@@ -214,12 +218,10 @@ def main(argv=None):
         reports_path = os.path.join(run_dir, "live_reports.jsonl")
         state_path = os.path.join(run_dir, "bridge_state.json")
         recorder, _ = start(["cp_estimator", "recorder", "--ros-args", "-p", f"output_dir:={run_dir}",
-                             "-p", "bag_name:=bag"], os.path.join(run_dir, "recorder.log"), env)
-        procs.append(recorder)
+                             "-p", "bag_name:=bag"], os.path.join(run_dir, "recorder.log"), env, procs)
         estimator, _ = start(["cp_estimator", "estimator", "--ros-args", "-p", f"report_jsonl:={reports_path}",
                               "-p", f"state_file:={state_path}", *fusion],
-                             os.path.join(run_dir, "estimator.log"), env)
-        procs.append(estimator)
+                             os.path.join(run_dir, "estimator.log"), env, procs)
 
         n = args.intact + args.cracked
         depths = [0.0] * args.intact + [CRACK[1]] * args.cracked
@@ -239,8 +241,7 @@ def main(argv=None):
         for extra in args.bridge_pass_arg:
             cmd += ["-p", extra]
         sim_log = os.path.join(run_dir, "bridge_pass.log")
-        sim, _ = start(cmd, sim_log, env)
-        procs.append(sim)
+        sim, _ = start(cmd, sim_log, env, procs)
         if sim.wait(timeout=240) != 0:
             raise StageError(f"bridge_pass exited with {sim.returncode}; see {sim_log}")
         summary = last_json_line(sim_log) or {}
@@ -310,6 +311,9 @@ def main(argv=None):
     except (StageError, subprocess.TimeoutExpired) as exc:
         print(f"demo: FAILED: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:            # Ctrl-C (or SIGINT from a test): stop everything it started
+        print("demo: interrupted", file=sys.stderr)
+        return 130
     finally:
         for proc in procs:
             stop(proc, signal.SIGINT, timeout=10)

@@ -7,9 +7,11 @@ The demo (a fleet on the class-A road, a crack and the alarm) is run end to end 
 Both runs are background jobs (ros_helpers.background_fixture): started when the tests are
 collected, each on a DDS domain of its own, they overlap the unit tests.
 """
+import contextlib
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -122,6 +124,7 @@ def _demo_run(work):
     processes it left behind). The demo picks a random DDS domain of its own: one that another
     graph of this session uses (running meanwhile) is not kept, the demo is started again."""
     busy = {domain_id(), *domains_in_use()}
+    left_by_retries = []     # a demo stopped with SIGINT must stop what it started, too
     for attempt in range(5):
         out = work / f"try_{attempt}"
         out.mkdir()
@@ -132,6 +135,11 @@ def _demo_run(work):
         domain = demo.stdout().split("DDS domain ")[-1].split(",")[0].split()[0]
         if domain.isdigit() and int(domain) in busy and demo.p.poll() is None:
             demo.stop(grace=20)      # SIGINT: the demo stops its processes
+            left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+            for pid in left:         # fail the test below, but leave no process running
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(int(pid), signal.SIGKILL)
+            left_by_retries += left
             continue
         try:
             rc = demo.wait(timeout=400)
@@ -140,7 +148,7 @@ def _demo_run(work):
             demo.stop(grace=20)
         (run_dir,) = list(out.iterdir())
         leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
-        return rc, stdout, stderr, out, leftovers.stdout.strip()
+        return rc, stdout, stderr, out, " ".join(leftovers.stdout.split() + left_by_retries)
     raise AssertionError(f"the demo chose a DDS domain in use 5 times: {sorted(busy)}")
 
 
