@@ -258,6 +258,15 @@ def start_background(names, workdir_for, workers: int = 1) -> None:
     for name, domain in zip(names, job_domains(len(_DOMAINS) + len(names))[len(_DOMAINS):]):
         _DOMAINS[name] = domain
         _FUTURES[name] = _POOL.submit(_run_job, name, domain, workdir_for(name))
+        if name in _FIRST:
+            # a job registered first (the demo: recorder, estimator and simulator at 3x real
+            # time, then a replay that must equal the live node) runs with the machine to
+            # itself: beside the unit tests and another graph its recorder lost seconds of
+            # IMU messages on 2 cores, and the replay then rightly disagreed
+            try:
+                _FUTURES[name].result()
+            except Exception:   # noqa: BLE001 - reported by the job's own test
+                pass
 
 
 def domains_in_use() -> set:

@@ -432,13 +432,17 @@ def test_memory_bounded_over_hundreds_of_crossings():
         if c == 50:
             gc.collect()
             rss[50] = fh.rss_bytes()
-            tracemalloc.start()
-            traced[50] = tracemalloc.get_traced_memory()[0]
+            tracemalloc.start(6)
+            traced[50] = 0
         if c in (110, 170):
             # two windows: the first takes one-off growth (a stream buffer's capacity doubling
-            # once, ~0.5 MB, as the approach margin's samples first fill it); a leak grows in both
+            # once, ~0.5 MB, as the approach margin's samples first fill it); a leak grows in
+            # both. Only what the product's code allocated counts: the session's background
+            # jobs read their processes' output on threads of this process meanwhile.
             gc.collect()
-            traced[c] = tracemalloc.get_traced_memory()[0]
+            ours = tracemalloc.take_snapshot().filter_traces(
+                [tracemalloc.Filter(True, "*/cp_estimator/*", all_frames=True)])
+            traced[c] = sum(stat.size for stat in ours.statistics("filename"))
             if c == 170:
                 tracemalloc.stop()
         for i in range(n):

@@ -70,7 +70,10 @@ def test_signals_reach_the_executable(tmp_path, sig, code):
             "while true; do sleep 0.05; done\n")
     prefix = make_prefix(tmp_path, "a", "pkg", {"waiter": body})
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
-    proc = subprocess.Popen([sys.executable, LAUNCHER, "run", "pkg", "waiter"], env=env)
+    # the signal mask a shell gives a command it starts (empty): a thread of this test process
+    # (DDS, the background jobs) may block SIGINT, and a blocked mask is inherited through exec
+    proc = subprocess.Popen([sys.executable, LAUNCHER, "run", "pkg", "waiter"], env=env,
+                            preexec_fn=lambda: signal.pthread_sigmask(signal.SIG_SETMASK, []))
     deadline = time.monotonic() + 20
     while not ready.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
