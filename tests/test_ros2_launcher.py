@@ -63,6 +63,16 @@ def test_non_executable_files_are_not_run(tmp_path):
     assert "No executable found" in launch(["run", "pkg", "tool"], [prefix]).stderr
 
 
+def _as_a_shell_starts_it():
+    """The signal state an interactive shell gives a command (default dispositions, nothing
+    blocked). The test process may have SIGINT ignored or blocked by then (an in-process Dask
+    cluster, DDS threads), and both are inherited through exec: bash cannot trap a signal
+    that was ignored when it started."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 43), (signal.SIGINT, 42)])
 def test_signals_reach_the_executable(tmp_path, sig, code):
     ready = tmp_path / "ready"
@@ -70,10 +80,8 @@ def test_signals_reach_the_executable(tmp_path, sig, code):
             "while true; do sleep 0.05; done\n")
     prefix = make_prefix(tmp_path, "a", "pkg", {"waiter": body})
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
-    # the signal mask a shell gives a command it starts (empty): a thread of this test process
-    # (DDS, the background jobs) may block SIGINT, and a blocked mask is inherited through exec
     proc = subprocess.Popen([sys.executable, LAUNCHER, "run", "pkg", "waiter"], env=env,
-                            preexec_fn=lambda: signal.pthread_sigmask(signal.SIG_SETMASK, []))
+                            preexec_fn=_as_a_shell_starts_it)
     deadline = time.monotonic() + 20
     while not ready.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
