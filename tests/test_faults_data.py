@@ -22,6 +22,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fault_helpers as fh  # noqa: E402
 from fault_helpers import assert_clean_error, json_lines, reports_in, run, run_many  # noqa: E402
+from ros_helpers import wait_background_idle  # noqa: E402
 
 from cp_msgs_py import topics  # noqa: E402
 
@@ -412,6 +413,9 @@ def test_memory_bounded_off_the_bridge():
 
 def test_memory_bounded_over_hundreds_of_crossings():
     import tracemalloc
+    # this process's own memory is measured: the session's background graph jobs, whose
+    # output threads live in this process too, must be over first
+    wait_background_idle()
     from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
     seg, config = _segmenter()
     baseline = BaselineTracker(config.baseline_crossings)
@@ -432,17 +436,13 @@ def test_memory_bounded_over_hundreds_of_crossings():
         if c == 50:
             gc.collect()
             rss[50] = fh.rss_bytes()
-            tracemalloc.start(6)
-            traced[50] = 0
+            tracemalloc.start()
+            traced[50] = tracemalloc.get_traced_memory()[0]
         if c in (110, 170):
             # two windows: the first takes one-off growth (a stream buffer's capacity doubling
-            # once, ~0.5 MB, as the approach margin's samples first fill it); a leak grows in
-            # both. Only what the product's code allocated counts: the session's background
-            # jobs read their processes' output on threads of this process meanwhile.
+            # once, ~0.5 MB, as the approach margin's samples first fill it); a leak grows in both
             gc.collect()
-            ours = tracemalloc.take_snapshot().filter_traces(
-                [tracemalloc.Filter(True, "*/cp_estimator/*", all_frames=True)])
-            traced[c] = sum(stat.size for stat in ours.statistics("filename"))
+            traced[c] = tracemalloc.get_traced_memory()[0]
             if c == 170:
                 tracemalloc.stop()
         for i in range(n):
