@@ -1,6 +1,7 @@
 """Bridges of other spans, the estimator told only span_m: fused f1 after n crossings (JSON lines).
 
     python bench/bench_bridge_network.py --spans 8,10,15,20,25,30,40 --seeds 0-2 > out.jsonl
+    python bench/bench_bridge_network.py --seeds 0-19 --crack 0.2 > out.jsonl   # the issue's 20 roads
 
 Per span one line per road (cp_sim.study.fleet_trials.run_trial, half car, class A, 2 % noise,
 2-10 m/s, the deck 10 m wide and L/20 deep unless --depth-ratio), then one summary line per
@@ -28,7 +29,8 @@ VEHICLE_HZ = (1.887, 11.35)
 def trial_line(cfg, seed):
     t0 = time.time()
     tr = run_trial(cfg, seed)
-    s, f = tr["states"][-1], tr["f_intact_hz"]
+    n_b = cfg.n_baseline
+    s, f = tr["states"][n_b - 1], tr["f_intact_hz"]     # the intact bridge after its crossings
     err = None if s["f1_hz"] is None else round(100 * (s["f1_hz"] - f) / f, 3)
     fits = [c["f_residual_hz"] for c in tr["crossings"] if c["residual_valid"] and c["f_residual_hz"]]
     on_vehicle = sum(any(abs(x - v) < 0.05 * v for v in VEHICLE_HZ) for x in fits)
@@ -37,6 +39,10 @@ def trial_line(cfg, seed):
                 covers=bool(s["valid"] and s["f1_ci_low_hz"] <= f <= s["f1_ci_high_hz"]),
                 first_valid=next((j + 1 for j, st in enumerate(tr["states"]) if st["valid"]), None),
                 single_fits=len(fits), single_fits_on_vehicle_hz=on_vehicle, reason=s["reason"],
+                alarms_intact=sum(bool(st["alarm"]) for st in tr["states"][:n_b]),
+                crack_alarm_after=(next((j + 1 for j, st in enumerate(tr["states"][n_b:]) if st["alarm"]), None)
+                                   if cfg.n_after else None),
+                f_cracked_hz=round(tr["f_after_hz"], 4) if cfg.n_after else None,
                 wall_s=round(time.time() - t0, 1))
 
 
@@ -48,9 +54,12 @@ def main(argv=None):
     p.add_argument("--crossings", type=int, default=24)
     p.add_argument("--depth-ratio", type=float, default=20.0, help="deck depth = span / this")
     p.add_argument("--known", default="span", choices=("span", "depth", "table1"))
+    p.add_argument("--crack", type=float, default=0.0, help="midspan crack depth (fraction) after the crossings")
+    p.add_argument("--after", type=int, default=24, help="crossings over the cracked bridge (with --crack)")
     a = p.parse_args(argv)
     for span in (float(x) for x in a.spans.split(",")):
-        cfg = FleetTrialConfig(vehicle=a.vehicle, n_baseline=a.crossings, n_after=0, span_m=span,
+        cfg = FleetTrialConfig(vehicle=a.vehicle, n_baseline=a.crossings, n_after=a.after if a.crack > 0 else 0,
+                               crack_depth_frac=a.crack, span_m=span,
                                deck_depth_m=span / a.depth_ratio, known=a.known)
         fc = trial_settings(cfg, FusionConfig())[1]
         rows = []
@@ -62,6 +71,9 @@ def main(argv=None):
                               candidates_hz=[round(x, 2) for x in fc.prior_band_hz], n_candidates=int(fc.grid_hz.size),
                               valid=f"{len(errs)}/{len(rows)}", err_pct=errs,
                               within_1pct=sum(abs(e) < 1 for e in errs), ci_covers=sum(r["covers"] for r in rows),
+                              false_alarm_trials=sum(r["alarms_intact"] > 0 for r in rows),
+                              crack_alarmed=(f"{sum(r['crack_alarm_after'] is not None for r in rows)}/{len(rows)}"
+                                             if a.crack > 0 else None),
                               single_fits_on_vehicle_hz=f"{sum(r['single_fits_on_vehicle_hz'] for r in rows)}/"
                                                         f"{sum(r['single_fits'] for r in rows)}")), flush=True)
     return 0

@@ -102,6 +102,24 @@ def test_a_speed_error_is_fitted_away(clean):
     assert np.all(np.abs(_z(res, truth)) < 2.0) and res.tau_sigma_s[0] > 0
 
 
+def test_a_gnss_speed_error_of_two_percent_is_searched_within_the_tolerance(noisy):
+    # a speed from GNSS fixes is 1-3 % off: τ then lies ~16 samples from wheelbase/v, beyond
+    # the Gauss-Newton step; the identity's residual is searched within speed_tolerance first
+    t, *acc = _road(noisy)
+    truth = study.true_coefficients(study.BASE)
+    st = cal.stretch_statistics(t, *acc, noisy.fs_hz, speed_mps=V * 1.02, wheelbase_m=4.0)
+    assert st.tau_source == "speed+residual" and st.tau_start_s == pytest.approx(4.0 / (V * 1.02))
+    assert st.tau_s == pytest.approx(4.0 / V, abs=2e-5)
+    assert np.all(np.abs(_z(cal.combine([st]), truth)) < 2.0)
+    trusted = cal.CalibrationConfig(speed_tolerance=0.0)      # the speed taken as exact: far off
+    r0 = cal.combine([cal.stretch_statistics(t, *acc, noisy.fs_hz, speed_mps=V * 1.02, wheelbase_m=4.0,
+                                             config=trusted)], trusted)
+    assert np.max(np.abs(_z(r0, truth))) > 10.0 and abs(r0.coefficients[0] / truth[0] - 1) > 0.3
+    # an exact speed keeps its τ (a flat residual is not searched away)
+    exact = cal.stretch_statistics(t, *acc, noisy.fs_hz, speed_mps=V, wheelbase_m=4.0)
+    assert exact.tau_start_s == pytest.approx(4.0 / V) and exact.tau_s == pytest.approx(4.0 / V, abs=2e-5)
+
+
 def test_too_short_and_too_smooth_are_refused_with_a_reason(clean):
     t, *acc = _road(clean, clean.t_s[0] + 11.0, clean.t_s[0] + 13.0)  # 2 s − τ − edges
     st = cal.stretch_statistics(t, *acc, clean.fs_hz, speed_mps=V, wheelbase_m=4.0)

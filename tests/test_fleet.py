@@ -239,6 +239,17 @@ def test_summary_rounds_the_fused_numbers_to_what_they_mean():
     none = fleet.fused_text({'f1_hz': None, 'reason': 'baseline in progress', 'change_pct': None,
                              'alarm': False, 'temperature_c': None})
     assert none == 'no fused f1 (baseline in progress), change n/a, alarm False, no temperature'
+    normalised = dict(state, alarm_basis='temperature-normalised', change_normalised_pct=-0.4321,
+                      f1_expected_hz=5.7456, temperature_window_c=11.04, temperature_compensation='temperature-normalised')
+    assert fleet.fused_text(normalised) == (
+        'fused f1 5.723 Hz [5.696, 5.751], change +0.06 % raw, -0.43 % against 5.746 Hz expected at 11.0 degC, '
+        'alarm True (acknowledged, test False), 11.2 degC (file)')
+    seasonal = dict(state, temperature_c=None, alarm_basis='seasonal', change_normalised_pct=-1.0,
+                    f1_expected_hz=5.78, temperature_compensation='not temperature-compensated',
+                    baseline_spans_seasons=False)
+    assert fleet.fused_text(seasonal).endswith(
+        'change +0.06 % raw, -1.00 % against the seasonal baseline 5.780 Hz, alarm True (acknowledged, test False), '
+        'no temperature, not temperature-compensated (the seasonal baseline does not span a year yet)')
 
 
 def _state(bridge, f1, change, z, alarm, n_used=20):

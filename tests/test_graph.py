@@ -3,7 +3,7 @@
 One run of bridge_pass -> estimator + recorder on a smooth road at 2 m/s serves these checks:
 the live f_cp is within 1 % of the FE f1, a fused bridge state follows the crossing live, the
 bag holds exactly the messages published, and replay of that bag reproduces the live report.
-The demo (a fleet on the class-A road, a crack and the alarm) is run end to end as well.
+The demo (a truck on a round of three bridges, GNSS only, a crack on one) is run end to end as well.
 Both runs are background jobs (ros_helpers.background_fixture): started when the tests are
 collected, each on a DDS domain of its own, they overlap the unit tests.
 """
@@ -156,24 +156,36 @@ demo_run = background_fixture("demo_run", _demo_run, first=True)   # ~100 s: fir
 
 
 def test_demo_runs_end_to_end(demo_run):
-    """make demo: a two-axle truck on the class-A road, the fused estimate with its CI, then a
-    crack and the alarm, replayed from the bag to the same crossings and states."""
+    """make demo: a truck with unequal axles and a wrong registry entry drives a round of three
+    bridges (10, 15, 25 m) twelve times, GNSS only; its self-calibration replaces the registry's
+    tyre stiffnesses; one fused state and one alarm per bridge: the cracked 25 m bridge alone
+    alarms; replay and fleet on the bag give the live node's states."""
     rc, stdout, stderr, out, leftovers = demo_run
     assert rc == 0, stdout[-3000:] + stderr[-3000:]
     assert "replay reproduces the live reports and fused states: yes" in stdout
+    assert "fleet on the bag gives the same final states: yes" in stdout
     (run_dir,) = list(out.iterdir())
     lines = [json.loads(line) for line in (run_dir / "live_reports.jsonl").read_text().splitlines()]
     crossings = [r for r in lines if r["kind"] == "crossing"]
     states = [r for r in lines if r["kind"] == "bridge_state"]
-    assert len(crossings) == len(states) == 22
-    assert all(r["vehicle_id"] == "truck1" for r in crossings)
-    intact = [s for s in states[:12] if s["valid"]]
-    assert intact, "no fused estimate over the intact bridge"
-    assert abs(intact[-1]["f1_hz"] - 5.659) / 5.659 < 0.01, intact[-1]
-    assert intact[-1]["f1_ci_low_hz"] <= intact[-1]["f1_hz"] <= intact[-1]["f1_ci_high_hz"]
-    assert not any(s["alarm"] for s in states[:12]), "alarm before the crack"
-    assert any(s["alarm"] for s in states[12:]), "no alarm after the 20 % crack"
-    assert (run_dir / "fleet.png").stat().st_size > 10_000
+    bridges = ("canal_10m", "river_15m", "rail_25m")
+    assert len(crossings) == len(states) == 36
+    assert {r["bridge_id"] for r in crossings} == set(bridges) and all(r["vehicle_id"] == "truck1" for r in crossings)
+    assert all(r["vehicle_params"] == "registry" for r in crossings)
+    # the calibration converges on the road between the bridges and is used from then on
+    labels = [r["calibration"] for r in crossings]
+    assert labels[0].startswith("nominal") and labels[-1].startswith("calibrated"), labels
+    kt = crossings[-1]["cal_tyre_stiffness_rear_n_per_m"], crossings[-1]["cal_tyre_stiffness_rear_n_per_m_sigma"]
+    assert abs(kt[0] - 4.5e6) < max(3 * kt[1], 0.05 * 4.5e6), kt      # truth 4.5, the registry's 3.9 MN/m
+    # per bridge: the intact 25 m bridge within 1 % of FE, then its alarm; no alarm elsewhere
+    rail = [s for s in states if s["bridge_id"] == "rail_25m"]
+    intact = [s for s in rail[:8] if s["valid"]]
+    assert intact and abs(intact[-1]["f1_hz"] - 3.393) / 3.393 < 0.01, intact[-1]
+    assert not any(s["alarm"] for s in rail[:8]) and any(s["alarm"] for s in rail[8:])
+    assert not any(s["alarm"] for s in states if s["bridge_id"] != "rail_25m")
+    assert "The network after the round" in stdout
+    assert (run_dir / "network.png").stat().st_size > 10_000
+    assert (run_dir / "fleet" / "network.txt").exists()
     assert (run_dir / "bridge_state.json").exists()
     assert (run_dir / "bag" / "metadata.yaml").exists()
     assert leftovers == "", "the demo left processes behind"

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from cp_estimator.fusion.fleet_fusion import BridgeState as Fused, FusionConfig
-from cp_estimator.fusion.thermal_baseline import NORMALISED, RAW, ThermalBook, ThermalConfig, fit
+from cp_estimator.fusion.thermal_baseline import (NORMALISED, NOT_COMPENSATED, RAW, SEASONAL, ThermalBook,
+                                                  ThermalConfig, fit)
 
 F0 = 5.70
 
@@ -108,6 +109,29 @@ def test_disabled_or_without_temperature_is_raw():
         book.observe("b", fused(i + 1, F0), 5.0 + i, False, fc)
     test, extra = book.observe("b", fused(6, 5.4, raw_alarm=True), math.nan, False, fc)
     assert extra["alarm_basis"] == RAW and test["alarm"]
+
+
+def test_without_a_thermometer_the_seasonal_baseline_learns_a_year_then_the_season_alone_is_silent():
+    """No temperature: the state says "not temperature-compensated"; the baseline is the spread
+    of the f1 seen; it learns a year first, then the season no longer fires, a 6 % drop does."""
+    fc = FusionConfig(window_crossings=4)
+    rng = np.random.default_rng(5)
+    t1, f1 = year(rng)
+    t2, f2 = year(rng, crack_day=250, drop=0.06)
+    f = np.concatenate([f1, f2])
+    book = ThermalBook(ThermalConfig(min_crossings=20))
+    latched, rows = False, []
+    for i, fi in enumerate(f):
+        test, extra = book.observe("b", fused(i + 1, fi), None, latched, fc, t_s=i * 86400.0)
+        latched = latched or test["alarm"]
+        rows.append((test["alarm"], extra))
+    assert {e["temperature_compensation"] for _, e in rows} == {NOT_COMPENSATED}
+    assert [e["alarm_basis"] for _, e in rows[20:]] == [SEASONAL] * (len(f) - 20)
+    assert not rows[300][1]["baseline_spans_seasons"] and rows[400][1]["baseline_spans_seasons"]
+    assert not any(a for a, _ in rows[366:365 + 250])     # year 2 before the drop: the season alone
+    assert any(a for a, _ in rows[365 + 250:365 + 260])
+    # the raw change against the first weeks sees the summer (what the seasonal baseline avoids)
+    assert sum((F0 - fi) / F0 > 0.02 for fi in f2[:250]) > 20
 
 
 def test_monitor_tests_the_normalised_change_and_restores_it(tmp_path):

@@ -24,6 +24,7 @@ setup(
             "bridge_pass = cp_sim.bridge_pass.node:main",
             "modes = cp_sim.modes_cli:main",
             "study = cp_sim.study.run:main",
+            "year = cp_sim.study.year:main",
             "pass_listener = cp_sim.bridge_pass.listener:main",
         ],
     },

@@ -374,11 +374,19 @@ def fused_text(s: dict) -> str:
           else f"no fused f1 ({s.get('reason') or 'unknown'})")
     change = (f"change {s.get('change_pct'):+.2f} %" if _finite(s.get('change_pct'))
               else 'change n/a')
+    if s.get('alarm_basis') in ('temperature-normalised', 'seasonal') and _finite(s.get('change_normalised_pct')):
+        against = (f"{_rounded(s.get('f1_expected_hz'), 3)} Hz expected at "
+                   f"{_rounded(s.get('temperature_window_c'), 1)} degC" if s['alarm_basis'] != 'seasonal'
+                   else f"the seasonal baseline {_rounded(s.get('f1_expected_hz'), 3)} Hz")
+        change += f" raw, {s['change_normalised_pct']:+.2f} % against {against}"
     alarm = f"alarm {s.get('alarm')}"
     if s.get('alarm_state'):
         alarm += f" ({s['alarm_state']}, test {s.get('alarm_test')})"
     temperature = (f"{s['temperature_c']:.1f} degC ({s.get('temperature_source')})"
                    if _finite(s.get('temperature_c')) else 'no temperature')
+    if s.get('temperature_compensation') == 'not temperature-compensated':
+        temperature += (', not temperature-compensated (the seasonal baseline '
+                        + ('spans a year)' if s.get('baseline_spans_seasons') else 'does not span a year yet)'))
     return f'{f1}, {change}, {alarm}, {temperature}'
 
 

@@ -82,6 +82,9 @@ from cp_estimator.signal.noise_floor import filtered_noise_covariance, noise_gri
 
 CHANNELS = ("axle_front", "body_front", "axle_rear", "body_rear")
 TAU_REFINE_SAMPLES = 6.0  # ± the τ search of the identity residual around the cross-correlation τ
+# a τ found in the speed's tolerance replaces the speed's only if it lowers the identity's
+# residual by this share: a 1 % speed error multiplies it several times, noise moves it by less
+WIDE_TAU_GAIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,10 @@ class CalibrationConfig:
     fit_tau: τ is corrected per stretch with θ (Gauss-Newton on the column ċ_F(t − τ),
         iterated, within ±TAU_REFINE_SAMPLES), and that column stays in the fit so σ(θ)
         includes τ's uncertainty.
+    speed_tolerance: relative uncertainty of a given speed (a GNSS-derived speed is off by
+        1-3 %): τ = wheelbase/v is first searched on the identity's residual within ±this of
+        it ('speed+residual'; 0 = trust the speed). A 1 % error is ~10 samples of τ at 1 kHz,
+        beyond the Gauss-Newton step's reach: held there, σ(β) was 30-70 % instead of 1.6 %.
     """
 
     cutoff_hz: float = 15.0
@@ -123,6 +130,7 @@ class CalibrationConfig:
     max_relative_sigma: float = 0.05
     min_blocks: int = 8
     fit_tau: bool = True
+    speed_tolerance: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("cutoff_hz", "block_s", "min_duration_s", "min_snr", "min_sensitivity",
@@ -130,6 +138,8 @@ class CalibrationConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r}: must be finite and > 0")
+        if not (np.isfinite(self.speed_tolerance) and 0 <= self.speed_tolerance < 0.5):
+            raise ValueError(f"speed_tolerance={self.speed_tolerance!r}: must be in [0, 0.5)")
         for name in ("edge_s", "min_axle_rms_mps2", "relative_floor"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -295,8 +305,10 @@ def _tau_column(t, sig, tau, te, X, y, S, s, psd, fs_hz, deriv):
     return col, float(np.trapezoid(w, f))
 
 
-def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
-    """τ minimising the residual of the corrected fit on τ0 ± TAU_REFINE_SAMPLES/fs (bounded Brent)."""
+def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz, half_s=None):
+    """τ minimising the residual of the corrected fit on τ0 ± half_s (default
+    TAU_REFINE_SAMPLES/fs): a scan on a grid of 2 samples where the interval is wider than
+    the refinement's, then bounded Brent around its best point."""
     n = te.size
 
     def energy(tau):
@@ -307,9 +319,16 @@ def _refine_tau(t, sig, tau0, te, keep, S, s, fs_hz):
 
     from scipy.optimize import minimize_scalar
 
-    half = TAU_REFINE_SAMPLES / fs_hz
-    opt = minimize_scalar(energy, bounds=(tau0 - half, tau0 + half), method="bounded",
+    local = TAU_REFINE_SAMPLES / fs_hz
+    half = local if half_s is None else max(float(half_s), local)
+    start = tau0
+    if half > local:    # the residual has side lobes ~1/(2 cutoff) apart: find the main one first
+        grid = tau0 + np.arange(-half, half + 1e-12, 2.0 / fs_hz)
+        tau0 = float(grid[int(np.argmin([energy(x) for x in grid]))])
+    opt = minimize_scalar(energy, bounds=(tau0 - local, tau0 + local), method="bounded",
                           options={"xatol": 1e-4 / fs_hz})
+    if half > local and opt.fun > (1.0 - WIDE_TAU_GAIN) * energy(start):
+        return float(start)     # not clearly better than the speed's τ: the residual is flat (alike axles)
     return float(opt.x)
 
 
@@ -358,7 +377,9 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         tau, _peak = estimate_delay(t, chans[0], chans[2], tau0, fs_hz, TwoAxleConfig(tau_search_frac=frac))
     if not (np.isfinite(tau) and tau > 0):
         raise ValueError(f"tau={tau!r}: must be finite and > 0 s")
-    usable = (t[-1] - t[0]) - tau - 2 * config.edge_s
+    # how far τ may move from this start: the speed's error, then the refinement's ± samples
+    search_s = config.speed_tolerance * tau if source == "speed" else 0.0
+    usable = (t[-1] - t[0]) - tau - search_s - 2 * config.edge_s
     if usable < config.min_duration_s:
         return _refused(f"too short: {max(usable, 0):.2f} s of road usable after τ = {tau:.2f} s and the "
                         f"edges, need {config.min_duration_s:g} s", tau, source, max(usable, 0.0), t.size)
@@ -375,7 +396,8 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         if not all(np.isfinite(p) and p >= 0 for p in psd):
             raise ValueError(f"noise_psd={noise_psd!r}: must be finite and >= 0")
     # road excitation against noise, in the calibration band
-    te = t[(t >= t[0] + tau + (TAU_REFINE_SAMPLES + 1) / fs_hz + config.edge_s) & (t <= t[-1] - config.edge_s)]
+    reach = search_s + ((2 * TAU_REFINE_SAMPLES + 1) if search_s > 0 else (TAU_REFINE_SAMPLES + 1)) / fs_hz
+    te = t[(t >= t[0] + tau + reach + config.edge_s) & (t <= t[-1] - config.edge_s)]
     keep = (t >= te[0]) & (t <= te[-1])
     rms = [float(np.std(sig[k][0][keep])) for k in (0, 2)]
     noise_rms = [np.sqrt(filtered_noise_covariance(psd[k], fs_hz, deriv)[0, 0]) for k in (0, 2)]
@@ -390,9 +412,13 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         # identity's own residual is not: minimised within ±TAU_REFINE_SAMPLES
         tau = _refine_tau(t, sig, tau, te, keep, S, s, fs_hz)
         source = "xcorr+residual"
+    tau_start = tau
+    if search_s > 0:
+        tau = _refine_tau(t, sig, tau, te, keep, S, s, fs_hz, search_s)
+        source = "speed+residual" if tau != tau_start else source
     X, y = _design(t, sig, tau, te, keep)
     col, var7 = None, 0.0
-    tau_start = tau
+    tau_gn = tau
     for _ in range(5 if config.fit_tau else 0):
         # Gauss-Newton on τ within this stretch: the linear step is exact only for small δτ
         # (a 1e-3 speed error at 10 m/s gives a step within 10 % of the truth), so iterate
@@ -403,8 +429,8 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
         Sa = np.pad(S, ((0, 1), (0, 1)))
         Sa[6, 6] = var7
         step = _solve_scaled(Xa.T @ Xa - te.size * Sa, Xa.T @ y - te.size * np.append(s, 0.0))[6]
-        new_tau = float(np.clip(tau + step, tau_start - TAU_REFINE_SAMPLES / fs_hz,
-                                tau_start + TAU_REFINE_SAMPLES / fs_hz))
+        new_tau = float(np.clip(tau + step, tau_gn - TAU_REFINE_SAMPLES / fs_hz,
+                                tau_gn + TAU_REFINE_SAMPLES / fs_hz))
         if not np.isfinite(new_tau) or abs(new_tau - tau) < 0.01 / fs_hz:
             break
         tau = new_tau

@@ -324,7 +324,8 @@ class BridgeMonitor:
             self.temperatures[bridge_id] = [float(temperature_c), temperature_source]
         # the alarm tests the temperature-normalised change once the bridge has a model of f1(T)
         tested, self.thermal_keys[bridge_id] = self.thermal.observe(
-            bridge_id, fused.to_dict(), temperature_c, self.alarms.alarm(bridge_id).latched, self.settings(bridge_id)[1])
+            bridge_id, fused.to_dict(), temperature_c, self.alarms.alarm(bridge_id).latched, self.settings(bridge_id)[1],
+            float(evidence.t_exit_s))
         self.events = self.alarms.observe(bridge_id, tested, float(evidence.t_exit_s))
         state = self._state(fused)
         if self.state_path:

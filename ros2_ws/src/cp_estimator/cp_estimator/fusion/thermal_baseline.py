@@ -43,6 +43,16 @@ z = |f1 − f_exp(T)| / σ_pred(T) at the window's temperature; the fusion's one
 "temperature-normalised"), or the raw ones (``alarm_basis`` "raw") when there is no model yet
 or no temperature. ``baseline_covers_temperature``: the model exists and T lies within the
 temperatures learned ± ``coverage_margin_c``.
+
+Without a temperature (neither ``vehicle/temperature`` nor ``temperature.file`` for the
+crossings of the window) the state says ``temperature_compensation`` "not
+temperature-compensated" and the test is against a *seasonal* baseline (``alarm_basis``
+"seasonal"): the same robust fit with every point at one temperature, i.e. a constant f1 whose
+σ_r is the spread of all the fused f1 learned so far, the seasons' swing included, learned by
+every estimate until its points span a year (``baseline_spans_seasons``, from the crossings'
+stamps), then by the same rule as the model (these points are kept for every bridge, with or
+without a thermometer). In that first year a season not yet seen can raise the alarm (and a
+change in it is learned as a season); after it the season alone does not.
 """
 from __future__ import annotations
 
@@ -53,7 +63,10 @@ from typing import Dict, Mapping, Optional
 
 import numpy as np
 
-RAW, NORMALISED = "raw", "temperature-normalised"
+RAW, NORMALISED, SEASONAL = "raw", "temperature-normalised", "seasonal"
+COMPENSATED, NOT_COMPENSATED, LEARNING, DISABLED = ("temperature-normalised", "not temperature-compensated",
+                                                   "learning the temperature law", "disabled")
+_YEAR_S = 365.25 * 86400.0
 _HUBER_K = 1.345
 _MAX_POINTS = 5000      # ~7 years of 2 crossings a day; the oldest go first
 
@@ -176,18 +189,29 @@ class BridgeThermal:
     def __init__(self, window: int = 20):
         self.temps: deque = deque(maxlen=max(int(window), 1))   # °C (NaN unknown) of used crossings
         self.points: list = []          # [T_window_c, f1_hz, sigma_hz]
+        self.seasonal: list = []        # [t_s, f1_hz, sigma_hz]: the no-temperature baseline's points
         self.n_used = 0
         self.model: Optional[ThermalModel] = None
+        self.seasonal_model: Optional[ThermalModel] = None
 
     def refit(self, config: ThermalConfig, window: int) -> None:
-        self.model = None
+        self.model = self.seasonal_model = None
         if len(self.points) >= config.min_crossings:
             t, f, s = np.array(self.points).T
             self.model = fit(t, f, s, config, correlation=window)
+        if len(self.seasonal) >= config.min_crossings:
+            _, f, s = np.array(self.seasonal).T
+            # every point at 0 °C: the slopes drop out (their design columns are 0), leaving a
+            # robust constant whose residual σ is the spread of the f1 seen, seasons included
+            self.seasonal_model = fit(np.zeros_like(f), f, s, config, correlation=window)
+
+    def spans_seasons(self) -> bool:
+        """The seasonal baseline's points span a year of stamps."""
+        return len(self.seasonal) >= 2 and self.seasonal[-1][0] - self.seasonal[0][0] >= _YEAR_S
 
     def to_dict(self) -> dict:
         return {"temps": [None if not math.isfinite(v) else v for v in self.temps],
-                "points": self.points, "n_used": self.n_used}
+                "points": self.points, "seasonal": self.seasonal, "n_used": self.n_used}
 
 
 class ThermalBook:
@@ -208,10 +232,11 @@ class ThermalBook:
         return b
 
     def observe(self, bridge_id: str, fused: Mapping, temperature_c: float, latched: bool,
-                fusion) -> tuple:
+                fusion, t_s: float = math.nan) -> tuple:
         """A fused state (fleet_fusion.BridgeState.to_dict) with this crossing's air
         temperature; ``latched``: the bridge's alarm before it; ``fusion``: the bridge's
-        FusionConfig (window, z_alarm, min_change_pct, alarm_direction).
+        FusionConfig (window, z_alarm, min_change_pct, alarm_direction); ``t_s``: the
+        crossing's time (stamp clock, s; for the seasonal baseline's span).
 
         Returns (the fused keys the alarm book is to test, the state's thermal extras)."""
         nan = math.nan
@@ -225,35 +250,63 @@ class ThermalBook:
         pooled = [v for v in list(b.temps)[-n_window:] if math.isfinite(v)] if n_window else []
         t_window = float(np.mean(pooled)) if pooled and len(pooled) * 2 >= n_window else nan
         f1, sigma = fused.get("f1_hz"), fused.get("sigma_hz")
-        valid = bool(fused.get("valid")) and f1 is not None and math.isfinite(t_window)
+        estimate = bool(fused.get("valid")) and f1 is not None
+        valid = estimate and math.isfinite(t_window)
         extra = dict(alarm_basis=RAW, f1_expected_hz=nan, sigma_expected_hz=nan, change_normalised_pct=nan,
                      z_normalised=nan, baseline_covers_temperature=False, temperature_window_c=t_window,
-                     thermal_points=len(b.points), alarm_test_raw=bool(fused.get("alarm")))
+                     thermal_points=len(b.points), alarm_test_raw=bool(fused.get("alarm")),
+                     temperature_compensation=DISABLED, baseline_spans_seasons=b.spans_seasons())
         if not cfg.enable:
             return dict(fused), extra
-        if b.model is None and len(b.points) >= cfg.min_crossings:
+        if (b.model is None and len(b.points) >= cfg.min_crossings) or \
+                (b.seasonal_model is None and len(b.seasonal) >= cfg.min_crossings):
             b.refit(cfg, fusion.window_crossings)    # a restored book
+        extra["temperature_compensation"] = (NOT_COMPENSATED if not math.isfinite(t_window)
+                                             else COMPENSATED if b.model is not None else LEARNING)
         test = dict(fused)
-        z = nan
+        z = z_seasonal = nan
+        if b.seasonal_model is not None and estimate:
+            f_s, s_s = b.seasonal_model.predict(0.0)
+            z_seasonal = abs(f1 - f_s) / s_s
+            if not math.isfinite(t_window):     # no thermometer: the test against the seasonal spread
+                change = 100.0 * (f1 - f_s) / f_s
+                test.update(self._test(change, z_seasonal, fusion))
+                extra.update(alarm_basis=SEASONAL, alarm_test=test["alarm"], f1_expected_hz=f_s,
+                             sigma_expected_hz=s_s, change_normalised_pct=change, z_normalised=z_seasonal)
         if b.model is not None and valid:
             f_exp, s_exp = b.model.predict(t_window)
             change = 100.0 * (f1 - f_exp) / f_exp
             z = abs(f1 - f_exp) / s_exp
-            drop = -change if fusion.alarm_direction == "decrease" else abs(change)
-            alarm = bool(z > fusion.z_alarm and drop > fusion.min_change_pct)
-            test.update(change_pct=change, z_change=z, alarm=alarm)
+            test.update(self._test(change, z, fusion))
             above, below = b.model.slopes_pct_per_c()
-            extra.update(alarm_basis=NORMALISED, alarm_test=alarm, f1_expected_hz=f_exp, sigma_expected_hz=s_exp,
+            extra.update(alarm_basis=NORMALISED, alarm_test=test["alarm"], f1_expected_hz=f_exp, sigma_expected_hz=s_exp,
                          change_normalised_pct=change, z_normalised=z,
                          baseline_covers_temperature=b.model.covers(t_window, cfg.coverage_margin_c),
                          thermal_f0_hz=float(b.model.theta[0]), thermal_slope_above_pct_per_c=above,
                          thermal_slope_below_pct_per_c=below)
         # learn: while training every point; then those inside the interval, alarm not latched
+        changed = False
         if valid and sigma is not None and (b.model is None or (not latched and z < fusion.z_alarm)):
             b.points.append([t_window, float(f1), float(sigma)])
             del b.points[:-_MAX_POINTS]
+            changed = True
+        # the seasonal baseline learns every estimate until it spans a year (a bridge without a
+        # thermometer needs its seasons seen once), then by the same rule as the model
+        if estimate and sigma is not None and math.isfinite(t_s) and (
+                not b.spans_seasons() or (not latched and (b.seasonal_model is None or z_seasonal < fusion.z_alarm))):
+            b.seasonal.append([float(t_s), float(f1), float(sigma)])
+            del b.seasonal[:-_MAX_POINTS]
+            changed = True
+        if changed:
             b.refit(cfg, fusion.window_crossings)
+        extra["baseline_spans_seasons"] = b.spans_seasons()
         return test, extra
+
+    @staticmethod
+    def _test(change_pct: float, z: float, fusion) -> dict:
+        """The fusion's one-sided test on a change against an expected f1."""
+        drop = -change_pct if fusion.alarm_direction == "decrease" else abs(change_pct)
+        return dict(change_pct=change_pct, z_change=z, alarm=bool(z > fusion.z_alarm and drop > fusion.min_change_pct))
 
     def to_dict(self) -> dict:
         return {k: b.to_dict() for k, b in self.bridges.items()}
@@ -265,5 +318,6 @@ class ThermalBook:
             b = BridgeThermal(windows.get(k, 20))
             b.temps.extend(math.nan if x is None else float(x) for x in v.get("temps", []))
             b.points = [list(map(float, p)) for p in v.get("points", [])]
+            b.seasonal = [list(map(float, p)) for p in v.get("seasonal", [])]
             b.n_used = int(v.get("n_used", 0))
             self.bridges[k] = b

@@ -87,6 +87,12 @@ class FleetTrialConfig:
     crossings_per_day: int = 0
     start_day_of_year: float = 0.0
     weather_seed: int = 0
+    # WeatherParams overrides (mean_c, seasonal_amplitude_c, daily_amplitude_c, ...; None: its
+    # defaults, the Swiss Plateau); the seed is always weather_seed + the road's seed
+    weather: Optional[dict] = None
+    # whether the vehicle reports the air temperature (False: the monitor gets none, its
+    # seasonal baseline, not temperature-compensated)
+    thermometer: bool = True
     # the vehicle's body mass (0 = the model's default: 17800 kg half car, 8900 kg quarter car;
     # axles, suspension and tyres stay the defaults) and whether the estimator's vehicle
     # registry holds the true vehicle (False: the product's defaults for every vehicle)
@@ -205,7 +211,8 @@ def weather_of(cfg: FleetTrialConfig, road_seed: int):
         return np.zeros(0), np.zeros(0)
     n = cfg.n_baseline + cfg.n_after
     days = crossing_days(-(-n // cfg.crossings_per_day), cfg.crossings_per_day, cfg.start_day_of_year)[:n]
-    return days, air_temperature_c(days, WeatherParams(seed=cfg.weather_seed + int(road_seed)))
+    overrides = {k: v for k, v in (cfg.weather or {}).items() if k != "seed"}
+    return days, air_temperature_c(days, WeatherParams(**overrides, seed=cfg.weather_seed + int(road_seed)))
 
 
 def ceiling_estimate(c, mask, band=(3.0, 12.0)):
@@ -303,10 +310,12 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     per, states = [], []
     start_ns = 0
     for i, c in enumerate(crossings):
+        if days.size:   # stamped at the crossing's moment of the year, as bridge_pass's stamp_origin:=weather
+            start_ns = int(round(days[i] * 86400e9))
         outcome = crossing_evidence(monitor, c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i, start_ns, bp_cfg)
         start_ns = sim.next_pass_start_ns(bp_cfg, start_ns, c.t_s.size)
         weather = dict(day=float(days[i]), temperature_c=float(temps[i])) if days.size else {}
-        bs = monitor.fuse(outcome.evidence, *((temps[i], "vehicle") if days.size else ()))
+        bs = monitor.fuse(outcome.evidence, *((temps[i], "vehicle") if days.size and cfg.thermometer else ()))
         fusion = monitor.fusion.bridges["b1"]
         st = fusion.state
         on = (c.x_m >= 0) & (c.x_m <= L)
@@ -333,7 +342,8 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
 
 THERMAL_STATE_KEYS = ("f1_expected_hz", "change_normalised_pct", "z_normalised", "baseline_covers_temperature",
                       "alarm_basis", "alarm_test", "alarm_state", "sigma_expected_hz", "temperature_window_c",
-                      "thermal_f0_hz", "thermal_slope_above_pct_per_c", "thermal_slope_below_pct_per_c")
+                      "thermal_f0_hz", "thermal_slope_above_pct_per_c", "thermal_slope_below_pct_per_c",
+                      "temperature_compensation", "baseline_spans_seasons")
 
 
 def _jsonable(v):
