@@ -114,7 +114,7 @@ class CalibrationConfig:
         includes τ's uncertainty.
     speed_tolerance: relative uncertainty of a given speed (a GNSS-derived speed is off by
         1-3 %): τ = wheelbase/v is first searched on the identity's residual within ±this of
-        it ('speed+residual'; 0 = trust the speed). A 1 % error is ~10 samples of τ at 1 kHz,
+        it ('speed+residual'; 0 = trust the speed). A 2 % error at 10 m/s is 16 samples of τ at 2 kHz,
         beyond the Gauss-Newton step's reach: held there, σ(β) was 30-70 % instead of 1.6 %.
     """
 

@@ -107,8 +107,7 @@ def measure(trial: dict) -> dict:
     n_b = trial["config"]["n_baseline"]
     n = len(trial["states"])
     out = dict(case=trial["case"], year=trial["year"], start_day=trial["config"]["start_day_of_year"],
-               n=n, n_baseline=n_b, crack_day=trial["crossings"][n_b]["day"] if n_b < n else None,
-               f_drop_pct=100.0 * (trial["f_after_hz"] / trial["f_intact_hz"] - 1.0) if n_b < n else 0.0)
+               n=n, n_baseline=n_b, crack_day=trial["crossings"][n_b]["day"] if n_b < n else None)
     for mode in MODES:
         rows = alarm_runs(trial, mode)
         before = rows[:n_b]
