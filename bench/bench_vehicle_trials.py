@@ -22,12 +22,15 @@ the crossings from the crack to the first alarm.
 """
 import argparse
 import json
+import os
 import sys
 import time
 
 import numpy as np
 
 from bench_fleet import seeds_arg
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 TRUCK = dict(body_mass_kg=15500.0, axle_mass_kg=700.0, suspension_stiffness_n_per_m=1.2e6,
              suspension_damping_n_s_per_m=2.5e4, tyre_stiffness_n_per_m=1.8e6, wheelbase_m=4.0,
@@ -47,11 +50,13 @@ def entry(truck: dict) -> dict:
                        "tyre_stiffness_n_per_m": truck[p + "tyre_stiffness_n_per_m"]} for p in ("", "rear_")]}
 
 
-EMPTY_TRUCK = {"wheelbase_m": 4.0, "body": {"mass_kg": 11000, "pitch_inertia_kg_m2": 36000, "cg_behind_front_axle_m": 2.4},
-               "axles": [{"axle_mass_kg": 700, "suspension_stiffness_n_per_m": 1.2e6, "suspension_damping_n_s_per_m": 2.5e4,
-                          "tyre_stiffness_n_per_m": 1.6e6},
-                         {"axle_mass_kg": 1400, "suspension_stiffness_n_per_m": 3.0e6, "suspension_damping_n_s_per_m": 5.0e4,
-                          "tyre_stiffness_n_per_m": 3.9e6}]}
+def empty_truck() -> dict:
+    """The operator's data sheet of the demo's truck: its entry in scripts/demo/vehicles.yaml."""
+    import yaml
+    with open(os.path.join(ROOT, "scripts", "demo", "vehicles.yaml"), encoding="utf-8") as fh:
+        return yaml.safe_load(fh)["truck1"]
+
+
 CASES = ("known", "selfcal", "urban", "highway", "traffic")
 TOLERANCE_PCT = {"highway": 2.0}
 
@@ -68,7 +73,7 @@ def config(case: str, seed: int):
                      pitch_inertia_kg_m2=TRUCK["pitch_inertia_kg_m2"] * payload)
         # 30 m of road before the bridge (the segment keeps it): a 10 m approach leaves < 1 s per
         # crossing after τ and the edges, and the calibration never gets its 8 blocks
-        return FleetTrialConfig(**base, truck=truck, registry=EMPTY_TRUCK, calibration=True, approach_m=30.0), payload
+        return FleetTrialConfig(**base, truck=truck, registry=empty_truck(), calibration=True, approach_m=30.0), payload
     speeds = (8.0, 15.0) if case == "urban" else (15.0, 25.0)
     n = 48 if case == "highway" else 24
     return FleetTrialConfig(**dict(base, n_baseline=n), speed_min_mps=speeds[0], speed_max_mps=speeds[1]), 1.0
