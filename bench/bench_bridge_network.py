@@ -2,16 +2,20 @@
 
     python bench/bench_bridge_network.py --spans 8,10,15,20,25,30,40 --seeds 0-2 > out.jsonl
     python bench/bench_bridge_network.py --seeds 0-19 --crack 0.2 > out.jsonl   # the issue's 20 roads
+    python bench/bench_bridge_network.py --seeds 0-19 --crack 0.2 --as-bags /tmp/b   # and as bags
 
 Per span one line per road (cp_sim.study.fleet_trials.run_trial, half car, class A, 2 % noise,
 2-10 m/s, the deck 10 m wide and L/20 deep unless --depth-ratio), then one summary line per
 span: FE f1, the fused error after the last crossing, CI coverage, and how many valid
 single-crossing fits landed on the vehicle's own frequencies (body 1.887 Hz, axle hop
 11.35 Hz, paper Table 2; ±5 %) — the CP response and the two-axle residual should remove them.
+--as-bags: each trial also as a bag (cp_sim.bridge_pass.trial_bags), replayed with only bridges.file;
+replay_same says whether every fused state equals the in-process one.
 """
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 
@@ -21,14 +25,16 @@ for pkg in ("cp_msgs_py", "cp_sim", "cp_estimator"):
 
 from bench_fleet import seeds_arg  # noqa: E402
 from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial, trial_settings  # noqa: E402
+from cp_sim.bridge_pass.trial_bags import replay_summary  # noqa: E402
 from cp_estimator.fusion.fleet_fusion import FusionConfig  # noqa: E402
 
 VEHICLE_HZ = (1.887, 11.35)
 
 
-def trial_line(cfg, seed):
+def trial_line(cfg, seed, bags=None):
     t0 = time.time()
-    tr = run_trial(cfg, seed)
+    bag_dir = None if bags is None else os.path.join(bags, f"span{cfg.span_m:g}_road{seed}")
+    tr = run_trial(cfg, seed, bag_dir=bag_dir)
     n_b = cfg.n_baseline
     s, f = tr["states"][n_b - 1], tr["f_intact_hz"]     # the intact bridge after its crossings
     err = None if s["f1_hz"] is None else round(100 * (s["f1_hz"] - f) / f, 3)
@@ -43,7 +49,14 @@ def trial_line(cfg, seed):
                 crack_alarm_after=(next((j + 1 for j, st in enumerate(tr["states"][n_b:]) if st["alarm"]), None)
                                    if cfg.n_after else None),
                 f_cracked_hz=round(tr["f_after_hz"], 4) if cfg.n_after else None,
-                wall_s=round(time.time() - t0, 1))
+                **(as_bag(tr, n_b, bag_dir) if bag_dir else {}), wall_s=round(time.time() - t0, 1))
+
+
+def as_bag(tr, n_b, bag_dir):
+    """The trial's bag through replay with only bridges.file (the bag is deleted after)."""
+    out = replay_summary(tr, n_b, 1.0)
+    shutil.rmtree(bag_dir)
+    return out
 
 
 def main(argv=None):
@@ -56,6 +69,8 @@ def main(argv=None):
     p.add_argument("--known", default="span", choices=("span", "depth", "table1"))
     p.add_argument("--crack", type=float, default=0.0, help="midspan crack depth (fraction) after the crossings")
     p.add_argument("--after", type=int, default=24, help="crossings over the cracked bridge (with --crack)")
+    p.add_argument("--as-bags", metavar="DIR", help="also write each trial as a bag under DIR, replay it with "
+                   "only bridges.file and compare (replay_* fields; each bag is deleted after)")
     a = p.parse_args(argv)
     for span in (float(x) for x in a.spans.split(",")):
         cfg = FleetTrialConfig(vehicle=a.vehicle, n_baseline=a.crossings, n_after=a.after if a.crack > 0 else 0,
@@ -64,7 +79,7 @@ def main(argv=None):
         fc = trial_settings(cfg, FusionConfig())[1]
         rows = []
         for seed in a.seeds:
-            rows.append(trial_line(cfg, seed))
+            rows.append(trial_line(cfg, seed, a.as_bags))
             print(json.dumps(rows[-1]), flush=True)
         errs = [r["err_pct"] for r in rows if r["valid"]]
         print(json.dumps(dict(summary=True, span_m=span, fe_f1_hz=rows[0]["fe_f1_hz"],
@@ -75,7 +90,11 @@ def main(argv=None):
                               crack_alarmed=(f"{sum(r['crack_alarm_after'] is not None for r in rows)}/{len(rows)}"
                                              if a.crack > 0 else None),
                               single_fits_on_vehicle_hz=f"{sum(r['single_fits_on_vehicle_hz'] for r in rows)}/"
-                                                        f"{sum(r['single_fits'] for r in rows)}")), flush=True)
+                                                        f"{sum(r['single_fits'] for r in rows)}",
+                              **(dict(replay_same=f"{sum(r['replay_same'] for r in rows)}/{len(rows)}",
+                                      replay_within_1pct=sum(r["replay_within"] for r in rows),
+                                      replay_crack_alarmed=sum(r["replay_crack_alarm_after"] is not None for r in rows))
+                                 if a.as_bags else {}))), flush=True)
     return 0
 
 

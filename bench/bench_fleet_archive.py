@@ -2,6 +2,7 @@
 """Fleet archive benchmark: bags/s of `fleet` on 1 and 2 local Dask workers, and the scaling.
 
     python bench/bench_fleet_archive.py [--bags 8] [--crossings 2] [--workers 1,2]
+    python bench/bench_fleet_archive.py --sim --vehicle half_car --bags 365   # docs/fleet.md's archive
 
 Builds an archive of ``--bags`` zstd bags (each ``--crossings`` simulated crossings of the
 15 m bridge at 8 m/s, 2 kHz body/axle IMU + 200 Hz position, the tests' synthetic drive),
@@ -38,39 +39,32 @@ def make_archive(root: Path, n_bags: int, crossings: int) -> list[str]:
 
 
 def make_sim_archive(root: Path, n_bags: int, seed: int = 7, crack_after: int | None = None,
-                     compression: str = 'zstd') -> tuple[list[str], list[float]]:
+                     compression: str = 'zstd', vehicle: str = 'quarter_car') -> tuple[list[str], list[float]]:
     """An archive of simulated drives (cp_sim.model.vbi, the fleet trials' scenarios: class-A road,
-    quarter car, 2-10 m/s, 2 % noise), one crossing per bag, alternating vehicles truck0 /
-    truck1 (namespaces), stamps 60 s apart; with crack_after=k the bridge is cracked (40 %
-    at midspan) from the k-th drive on. Returns (bags, FE f1 of each drive)."""
-    import numpy as np
-    from cp_estimator.bags.writer import writer_class  # noqa: F401 - via write_drive
-    from cp_msgs_py import imu, position, topics
+    the quarter car or the two-axle half car, 2-10 m/s, 2 % noise), one crossing per bag
+    (bridge_pass's messages, cp_sim.bridge_pass.trial_bags), alternating vehicles truck0 / truck1
+    (namespaces), stamps 60 s apart; with crack_after=k the bridge is cracked (40 % at midspan)
+    from the k-th drive on. Returns (bags, FE f1 of each drive)."""
+    from cp_sim.bridge_pass import config as bridge_pass_config
     from cp_sim.study.fleet_trials import FleetTrialConfig, _scenarios
+    from cp_sim.bridge_pass.trial_bags import TrialBag
     from cp_sim.model.vbi import simulate_batch
-    from test_compression import write_drive
     n_after = 0 if crack_after is None else n_bags - crack_after
-    cfg = FleetTrialConfig(n_baseline=n_bags - n_after, n_after=n_after,
+    cfg = FleetTrialConfig(vehicle=vehicle, n_baseline=n_bags - n_after, n_after=n_after,
                            crack_depth_frac=0.4 if n_after else 0.0)
-    crossings = simulate_batch(_scenarios(cfg, seed)[0])
+    scenarios = _scenarios(cfg, seed)[0]
+    bp_cfg = bridge_pass_config.validate({})
     bags, f1 = [], []
-    g = topics.STANDARD_GRAVITY
-    for i, c in enumerate(crossings):
-        vehicle = f'truck{i % 2}'
-        t0 = (1_765_000_000 + 60 * i) * 1_000_000_000
-        stamps = t0 + np.round(np.asarray(c.t_s) * 1e9).astype(np.int64)
-        body = imu.ImuCdrWriter(topics.BODY_IMU_FRAME_ID)
-        axle = imu.ImuCdrWriter(topics.AXLE_IMU_FRAME_ID)
-        pos = position.PositionCdrWriter(topics.DEFAULT_BRIDGE_ID)
-        tb, ta, tp = (topics.vehicle_topic(s, vehicle) for s in ('body', 'axle', 'position'))
-        msgs = []
-        for k, s in enumerate(stamps.tolist()):
-            msgs.append((tb, topics.IMU_TYPE, s + 50_000, body.pack(s, g + float(c.body_acc_meas_mps2[k]))))
-            msgs.append((ta, topics.IMU_TYPE, s + 60_000, axle.pack(s, g + float(c.axle_acc_meas_mps2[k]))))
-            if k % topics.POSITION_DECIMATION == 0:
-                msgs.append((tp, topics.POSITION_TYPE, s + 70_000, pos.pack(s, float(c.x_m[k]))))
-        bags.append(str(write_drive(root / 'archive' / vehicle / f'drive{i:03d}', msgs, compression)))
-        f1.append(float(c.frequencies_hz[0]))
+    for lo in range(0, len(scenarios), 50):    # 50 crossings in memory at a time
+        for j, c in enumerate(simulate_batch(scenarios[lo:lo + 50])):
+            i = lo + j
+            vehicle_id = f'truck{i % 2}'
+            path = root / 'archive' / vehicle_id / f'drive{i:03d}'
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with TrialBag(path, vehicle_id, compression) as bag:
+                bag.add_pass(c, 0.0, i, (1_765_000_000 + 60 * i) * 1_000_000_000, bp_cfg)
+            bags.append(str(path))
+            f1.append(float(c.frequencies_hz[0]))
     return bags, f1
 
 
@@ -108,6 +102,8 @@ def main(argv=None) -> int:
     ap.add_argument('--sim', action='store_true',
                     help='simulated drives (cp_sim, class-A road, one crossing per bag) '
                          'instead of the synthetic sine drives')
+    ap.add_argument('--vehicle', default='quarter_car', choices=('quarter_car', 'half_car'),
+                    help='--sim: the simulated vehicle (half_car: two axles)')
     a = ap.parse_args(argv)
     from cp_estimator.commands import fleet
     if a.replay_compression:
@@ -119,7 +115,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         if a.sim:
-            bags, f1 = make_sim_archive(Path(tmp), a.bags)
+            bags, f1 = make_sim_archive(Path(tmp), a.bags, vehicle=a.vehicle)
             out['fe_f1_hz'] = f1[0]
             out['crossings_per_bag'] = 1
         else:

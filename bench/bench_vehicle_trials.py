@@ -2,6 +2,7 @@
 
     python bench/bench_vehicle_trials.py --cases known,selfcal --seeds 0-19 > out.jsonl
     python bench/bench_vehicle_trials.py --table out.jsonl [more.jsonl ...]
+    python bench/bench_vehicle_trials.py --seeds 0-19 --as-bags /tmp/b > out.jsonl   # and as bags
 
 One trial per (case, road): cp_sim.study.fleet_trials.run_trial through the product's cut and
 monitor (class A, 800 mm disk, 2 % noise, exact positions, the 15 m Table 1 bridge), n intact
@@ -12,13 +13,19 @@ crossings then 24 with a 20 % midspan crack (FE f1 -5.1 %). Cases:
 * ``selfcal``: the same truck with a payload drawn per trial from x0.5-x1.5 of its 15.5 t body
   (J with it), the estimator given the empty truck's data sheet (scripts/demo/vehicles.yaml's
   entry) and self-calibrating from 30 m of road before each crossing, 2-10 m/s, 24 intact;
+* ``trip`` / ``trip4``: as ``selfcal``, but the payload drawn per trip (x0.5-x1.5), a trip of 1 or 4
+  crossings, the trips an hour apart (each a new drive: the calibration starts over);
+  ``trip_road``: one crossing per trip after 150 m of road, the estimator keeping 25 s of it
+  (``segmentation.margin_s``) for the calibration;
 * ``urban`` / ``highway``: the default two-axle vehicle (identical ends), the product's
   defaults, 8-15 m/s (24 intact) / 15-25 m/s (48 intact);
 * ``traffic``: ``known`` with 0-2 other vehicles on the bridge (cars and trucks, both ways).
 
 Per trial: the fused f1 after the intact crossings against FE (within 1 %, or 2 % for the
 highway), whether its 95 % CI covers FE, any alarm on the intact bridge (its crossings), and
-the crossings from the crack to the first alarm.
+the crossings from the crack to the first alarm. --as-bags: each trial also as a bag
+(cp_sim.bridge_pass.trial_bags), replayed with only the registry files (bridges.file, vehicles.file);
+replay_same says whether every fused state equals the in-process one.
 """
 import argparse
 import json
@@ -57,7 +64,7 @@ def empty_truck() -> dict:
         return yaml.safe_load(fh)["truck1"]
 
 
-CASES = ("known", "selfcal", "urban", "highway", "traffic")
+CASES = ("known", "selfcal", "trip", "trip4", "trip_road", "urban", "highway", "traffic")
 TOLERANCE_PCT = {"highway": 2.0}
 
 
@@ -67,6 +74,16 @@ def config(case: str, seed: int):
     if case in ("known", "traffic"):
         return FleetTrialConfig(**base, truck=TRUCK, registry=entry(TRUCK), calibration=False,
                                 traffic_max=2 if case == "traffic" else 0), 1.0
+    if case in ("trip", "trip4"):
+        # a payload per trip (x0.5-x1.5), each trip a new drive an hour after the last: 1 or 4
+        # crossings per trip; the estimator as in selfcal
+        return FleetTrialConfig(**base, truck=TRUCK, registry=empty_truck(), calibration=True, approach_m=30.0,
+                                payload_range=(0.5, 1.5), crossings_per_trip=1 if case == "trip" else 4), None
+    if case == "trip_road":
+        # one crossing per trip, 150 m of road before the bridge of which the estimator keeps
+        # the last 25 s (segmentation.margin_s): the road one trip gives the calibration
+        return FleetTrialConfig(**base, truck=TRUCK, registry=empty_truck(), calibration=True, approach_m=150.0,
+                                payload_range=(0.5, 1.5), crossings_per_trip=1, margin_s=25.0), None
     if case == "selfcal":
         payload = float(np.random.default_rng([seed, 21]).uniform(0.5, 1.5))
         truck = dict(TRUCK, body_mass_kg=TRUCK["body_mass_kg"] * payload,
@@ -79,23 +96,34 @@ def config(case: str, seed: int):
     return FleetTrialConfig(**dict(base, n_baseline=n), speed_min_mps=speeds[0], speed_max_mps=speeds[1]), 1.0
 
 
-def trial_line(case: str, seed: int) -> dict:
+def trial_line(case: str, seed: int, bags: str | None = None) -> dict:
     from cp_sim.study.fleet_trials import run_trial
     cfg, payload = config(case, seed)
     t0 = time.time()
-    tr = run_trial(cfg, seed)
+    bag_dir = None if bags is None else os.path.join(bags, f"{case}_road{seed}")
+    tr = run_trial(cfg, seed, bag_dir=bag_dir)
     n_b, f = cfg.n_baseline, tr["f_intact_hz"]
     s = tr["states"][n_b - 1]
     err = None if s["f1_hz"] is None else 100 * (s["f1_hz"] - f) / f
     cal = [c.get("calibration", "") for c in tr["crossings"]]
-    return dict(case=case, seed=seed, payload=round(payload, 3), fe_f1_hz=round(f, 4), f1_hz=s["f1_hz"],
+    return dict(case=case, seed=seed, payload=None if payload is None else round(payload, 3), fe_f1_hz=round(f, 4), f1_hz=s["f1_hz"],
                 err_pct=None if err is None else round(err, 3), valid=bool(s["valid"]), reason=s["reason"],
                 covers=bool(s["valid"] and s["f1_ci_low_hz"] <= f <= s["f1_ci_high_hz"]),
                 within=bool(err is not None and abs(err) < TOLERANCE_PCT.get(case, 1.0)),
                 alarms_intact=sum(bool(st["alarm"]) for st in tr["states"][:n_b]), n_intact=n_b,
                 crack_alarm_after=next((j + 1 for j, st in enumerate(tr["states"][n_b:]) if st["alarm"]), None),
                 calibrated_from=next((i + 1 for i, c in enumerate(cal) if c.startswith("calibrated")), None),
+                **(as_bag(tr, n_b, bag_dir, TOLERANCE_PCT.get(case, 1.0)) if bag_dir else {}),
                 wall_s=round(time.time() - t0, 1))
+
+
+def as_bag(tr, n_b, bag_dir, tol_pct):
+    """The trial's bag through replay with only the registry files (the bag is deleted after)."""
+    import shutil
+    from cp_sim.bridge_pass.trial_bags import replay_summary
+    out = replay_summary(tr, n_b, tol_pct)
+    shutil.rmtree(bag_dir)
+    return out
 
 
 def table(rows: list) -> str:
@@ -124,6 +152,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--seeds", type=seeds_arg, default=[0, 1, 2])
     ap.add_argument("--table", nargs="+", metavar="JSONL", help="print the Markdown table of these results")
+    ap.add_argument("--as-bags", metavar="DIR", help="also write each trial as a bag under DIR, replay it with "
+                    "only the registry files and compare (replay_* fields; each bag is deleted after)")
     a = ap.parse_args(argv)
     if a.table:
         rows = [json.loads(line) for p in a.table for line in open(p) if line.strip()]
@@ -133,7 +163,7 @@ def main(argv=None) -> int:
         if case not in CASES:
             ap.error(f"--cases: {case!r} not one of {CASES}")
         for seed in a.seeds:
-            print(json.dumps(trial_line(case, seed)), flush=True)
+            print(json.dumps(trial_line(case, seed, a.as_bags)), flush=True)
     return 0
 
 

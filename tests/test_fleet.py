@@ -6,6 +6,7 @@ file. The fleet, as a process, on the default local Dask cluster and on a ``dask
 ``replay_bag`` gives for each bag (bit for bit, after the "bag" key it adds), in t_exit order,
 and skip the damaged file with one line.
 """
+import dataclasses
 import json
 import os
 import shutil
@@ -15,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -225,6 +227,56 @@ def test_simulated_fleet_fuses_to_the_fe_frequency(tmp_path):
     assert final['f1_ci_low_hz'] < f1[0] < final['f1_ci_high_hz'], (final, f1[0])
     assert abs(final['f1_hz'] - f1[0]) / f1[0] < 0.05
     assert (out / 'trend_sim_bridge.png').stat().st_size > 10_000
+
+
+def test_a_two_axle_crossings_profile_from_the_worker_fuses_to_the_same_states(tmp_path):
+    """fleet's workers send a two-axle crossing's share of the fusion (FleetFusion.with_profile),
+    not its arrays: fused on the client it gives the states the arrays give, bit for bit, and
+    it is a fraction of their size; single-axle evidence is left as it is."""
+    import pickle
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                    'bench'))
+    from bench_fleet_archive import make_sim_archive
+    from cp_estimator.fusion.monitor import BridgeMonitor, state_json
+    bags, _ = make_sim_archive(tmp_path, 6, vehicle='half_car')
+    results = [fleet.process_bag(b, {}) for b in bags]
+    records, light = fleet.time_ordered(results, with_evidence=True)
+    config = build_configs({})
+    heavy = []
+    for rec in records:
+        _, info = replay_bag(rec['bag'], config, fuse=False)
+        heavy += info['evidence']
+    assert all(e.kind == 'two_axle' and e.profile is not None and e.t_s.size == 0 for e in light)
+    assert all(e.profile is None and e.t_s.size > 1000 for e in heavy)
+    assert len(pickle.dumps(light)) < 0.2 * len(pickle.dumps(heavy))
+    a, b = BridgeMonitor.from_config(config), BridgeMonitor.from_config(config)
+    states = [(state_json(a.fuse(x)), state_json(b.fuse(y))) for x, y in zip(light, heavy)]
+    assert all(x == y for x, y in states)
+    assert states[-1][0]['n_used'] == 6
+    single = dataclasses.replace(heavy[0], kind='single_axle', cp_rear=None, x_m=np.zeros(heavy[0].t_s.size))
+    assert a.fusion.with_profile(single) is single
+
+
+def test_the_local_workers_keep_their_heap_and_run_no_profiler():
+    """distributed's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which hands every
+    freed block back to the kernel and keeps the warm-up's resident heap off; the local
+    cluster's workers start without it (a user's own setting is inherited) and without the
+    10 ms stack sampler."""
+    import logging
+
+    import dask
+    from distributed import Client, LocalCluster
+    with dask.config.set(fleet.local_worker_config()):
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        (env,) = client.run(lambda: os.environ.get('MALLOC_TRIM_THRESHOLD_')).values()
+        (profile,) = client.run(lambda: dask.config.get('distributed.worker.profile.enabled')).values()
+        (heap,) = client.run(fleet._warm_up).values()
+        (blas,) = client.run(lambda: os.environ.get('OPENBLAS_NUM_THREADS')).values()
+    assert env is None and profile is False and blas == '1'
+    assert 'pre-touched and kept' in heap, heap
+    assert dask.config.get('distributed.nanny.pre-spawn-environ')['MALLOC_TRIM_THRESHOLD_'] == 65536
 
 
 def test_summary_rounds_the_fused_numbers_to_what_they_mean():

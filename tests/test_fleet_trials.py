@@ -91,3 +91,49 @@ def test_vehicle_mass_and_traffic_options():
         FleetTrialConfig(traffic_max=3)
     with pytest.raises(ValueError, match="body_mass_kg"):
         FleetTrialConfig(body_mass_kg=-1.0)
+
+
+UNEQUAL_TRUCK = dict(body_mass_kg=15500.0, axle_mass_kg=700.0, suspension_stiffness_n_per_m=1.2e6,
+                     suspension_damping_n_s_per_m=2.5e4, tyre_stiffness_n_per_m=1.8e6, wheelbase_m=4.0,
+                     front_axle_to_cg_m=2.84, pitch_inertia_kg_m2=51000.0, rear_axle_mass_kg=1400.0,
+                     rear_suspension_stiffness_n_per_m=3.0e6, rear_suspension_damping_n_s_per_m=5.0e4,
+                     rear_tyre_stiffness_n_per_m=4.5e6)
+
+
+def data_sheet() -> dict:
+    """The empty truck's data sheet, what the estimator is told: scripts/demo/vehicles.yaml."""
+    import os
+    import yaml
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "demo",
+                        "vehicles.yaml")
+    with open(path, encoding="utf-8") as fh:
+        return yaml.safe_load(fh)["truck1"]
+
+
+def test_a_trial_as_a_bag_replays_to_its_states_with_only_the_registry_files(tmp_path):
+    """A payload per trip (trips of 3 crossings an hour apart): each trip is a new drive, its
+    calibration starts from the data sheet again; written as a bag (trial_bags.py) and replayed
+    with only bridges.file and vehicles.file, the bag gives the in-process trial's states."""
+    import subprocess
+    from cp_sim.bridge_pass.trial_bags import replay_trial, same_state
+    cfg = FleetTrialConfig(vehicle="half_car", n_baseline=6, n_after=0, known="span", truck=UNEQUAL_TRUCK,
+                           registry=data_sheet(), calibration=True, approach_m=30.0, payload_range=(0.5, 1.5),
+                           crossings_per_trip=3)
+    tr = run_trial(cfg, road_seed=2, bag_dir=str(tmp_path / "trial"))
+    road = [c["calibration"] for c in tr["crossings"]]
+    assert all(r.startswith("nominal") for r in (road[0], road[3])), road     # each trip starts over
+    seconds = [float(r.split("(")[1].split(" s")[0]) if r.startswith("nominal") else None for r in road]
+    assert seconds[3] is not None and seconds[1] is not None and seconds[3] < seconds[1], road
+    values = tr["replay"]["values"]
+    assert set(values) == {"bridges.file", "vehicles.file", "calibration.enabled"}
+    rep = replay_trial(tr)
+    assert rep["same"] and rep["n_crossings"] == 6, rep["first_differing"]
+    # the command line gives the same last state
+    out = subprocess.run(["ros2", "run", "cp_estimator", "replay", tr["replay"]["bag"], "--json",
+                          "-p", f"bridges.file={values['bridges.file']}",
+                          "-p", f"vehicles.file={values['vehicles.file']}"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    states = [json.loads(ln) for ln in out.stdout.splitlines() if '"bridge_state"' in ln]
+    assert len(states) == 6
+    assert same_state(states[-1], rep["states"][-1])

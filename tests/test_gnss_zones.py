@@ -82,6 +82,35 @@ def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
         assert s.speed_mps == pytest.approx(SPEED, rel=0.03)
 
 
+@pytest.mark.parametrize("positions_from_s", [0.0, 8.0])
+def test_a_vehicle_with_positions_and_fixes_cuts_each_crossing_once(positions_from_s):
+    """The simulator's route publishes vehicle/position and vehicle/fix: the positions are the
+    vehicle's source from the first one on, its fixes are dropped (an open GNSS zone too), and
+    each bridge is cut once, as from the positions alone. Without the rule: 4 crossings."""
+    config = SegmenterConfig(bridge_lengths_m={k: b - a for k, (a, b) in BRIDGES.items()})
+    vehicle = Vehicle("bus", config, parse_registry(_registry(BRIDGES)))
+    rng = np.random.default_rng(4)
+    fixes = list(_fixes(rng))
+    step, k, segments = NS // 200, 0, []
+    for stamp in range(0, fixes[-1][0] + 1, step):
+        for stream in ("body", "axle"):
+            vehicle.segmenter.add_imu(stream, stamp, (0.0, 0.0, 9.81 + rng.normal(0, 0.01)))
+        while k < len(fixes) and fixes[k][0] <= stamp:
+            segments += vehicle.add_fix(*fixes[k])
+            k += 1
+        t = stamp * 1e-9
+        if t >= positions_from_s and stamp % (NS // 50) == 0:      # 50 Hz positions on the bridge driven
+            x = -60.0 + SPEED * t
+            for bridge_id, (a, b) in BRIDGES.items():
+                if a - 5.0 <= x <= b + 5.0:
+                    segments += vehicle.add_position(stamp, bridge_id, x - a)
+                    break
+    segments += vehicle.flush()
+    assert [s.bridge_id for s in segments] == ["b1", "b2"]
+    assert all(s.complete for s in segments) and vehicle.position_heard and vehicle.tracker is None
+    assert vehicle.add_fix(*fixes[0]) == []
+
+
 def test_a_zone_ending_first_waits_for_the_zone_that_started_before_it():
     # a zone inside another (a bridge on a long viaduct's line): the inner one ends first but
     # comes out second, the segmenter dropping the IMU before each crossing's exit

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cp_estimator.signal.spectrum import SpectrumConfig, amplitude_spectrum, identify_frequency
+from cp_estimator.signal.spectrum import Spectrum, SpectrumConfig, amplitude_spectrum, identify_frequency, identify_peak
 
 FS = 2000.0
 
@@ -61,7 +61,8 @@ def test_band_is_configurable():
 @pytest.mark.parametrize(
     "kw",
     [dict(window="nope"), dict(zero_pad_factor=0), dict(band_low_hz=-1.0), dict(band_high_hz=0.5),
-     dict(min_prominence_ratio=0.5), dict(min_peak_to_median=0.0), dict(plot_max_hz=0.0)],
+     dict(min_prominence_ratio=0.5), dict(min_peak_to_median=0.0), dict(plot_max_hz=0.0),
+     dict(background_excludes_hz=-0.1)],
 )
 def test_bad_config(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
@@ -171,3 +172,33 @@ def test_a_false_band_limit_shows_in_the_lines():
     full = amplitude_spectrum(x, FS, max_hz=22.0)
     fast = amplitude_spectrum(x, FS, max_hz=22.0, band_limit=DerivativeConfig().band_limit())
     assert np.max(np.abs(fast.amplitude - full.amplitude)) > 1e-2 * full.amplitude.max()
+
+
+#: a pooled modal-fit profile of 20 highway crossings (15-25 m/s) of the 15 m Table 1 bridge,
+#: 4-8 Hz every 0.1 Hz, normalised (road 5 of docs/vehicle_trials.md; FE f1 5.659 Hz)
+HIGHWAY_PROFILE = np.array([
+    0.427, 0.483, 0.517, 0.537, 0.527, 0.511, 0.540, 0.589, 0.613, 0.628, 0.644, 0.678, 0.743, 0.826,
+    0.905, 0.967, 0.999, 0.987, 0.931, 0.838, 0.723, 0.603, 0.499, 0.420, 0.366, 0.332, 0.307, 0.286,
+    0.263, 0.238, 0.212, 0.187, 0.164, 0.144, 0.126, 0.113, 0.106, 0.104, 0.109, 0.120, 0.137])
+
+
+def test_the_background_of_a_broad_lobe_in_a_narrow_band_leaves_the_lobe_out():
+    """Fast crossings pool to a main lobe ~v/L wide: in a 4-8 Hz band the band median sits on the
+    lobe's own flank and refuses a clear peak; measured beyond the lobe (the fastest crossing's
+    v/L), the peak stands well over its background and passes. A profile without a peak is
+    refused either way, and a band that lies inside the lobe has no background to measure."""
+    f = np.linspace(4.0, 8.0, HIGHWAY_PROFILE.size)
+    res_hz = 24.6 / 15.0
+    pooled = Spectrum(f, HIGHWAY_PROFILE, res_hz, 16)
+    rule = dict(band_low_hz=4.0, band_high_hz=8.0, min_prominence_ratio=1.5, min_peak_to_median=2.57)
+    plain = identify_peak(pooled, SpectrumConfig(**rule))
+    assert not plain.valid and "the band median (need" in plain.reason and plain.peak_to_median < 2.1
+    lobe = identify_peak(pooled, SpectrumConfig(**rule, background_excludes_hz=res_hz))
+    assert lobe.valid and lobe.frequency_hz == pytest.approx(5.63, abs=0.03) and lobe.peak_to_median > 5
+    for seed in range(5):   # the same band and rule on a profile of noise alone
+        noise = np.abs(np.random.default_rng(seed).standard_normal(f.size)) + 1.0
+        assert not identify_peak(Spectrum(f, noise, res_hz, 16),
+                                 SpectrumConfig(**rule, background_excludes_hz=res_hz)).valid
+    narrow = identify_peak(pooled, SpectrumConfig(**dict(rule, band_low_hz=4.5, band_high_hz=7.0),
+                                                  background_excludes_hz=res_hz))
+    assert not narrow.valid and "no background" in narrow.reason

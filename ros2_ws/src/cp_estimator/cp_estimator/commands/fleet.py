@@ -61,6 +61,10 @@ class UsageError(Exception):
     pass
 
 
+#: heap touched once per worker (the live node's heap_reserve_mb default)
+WORKER_HEAP_RESERVE_MB = 64
+
+
 # --- the archive ---------------------------------------------------------------------------
 
 def find_bags(paths) -> tuple[list[str], list[str]]:
@@ -115,12 +119,16 @@ def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
 
     The records are the crossing records of ``replay --json`` (JSON-able), never the
     estimates; ``evidence`` (per crossing, for the fusion: ``monitor.analyse_crossing``'s, the
-    same the live node and replay fuse) is the one array-bearing part: the CPs with their
-    times and positions (tens of kB per crossing). The bag is not fused on the worker: the
-    archive is fused once, in time order, on the client."""
+    same the live node and replay fuse) is the one array-bearing part. A two-axle crossing's
+    share of the fusion depends on that crossing alone: it is computed here
+    (``FleetFusion.with_profile``: its evidence on the bridge's candidate grid, a few kB) and
+    the arrays stay on the worker; a single-axle crossing's needs the bridge's other crossings
+    (the learned road), so its CP, times and positions travel (tens of kB). The bag is not
+    fused on the worker: the archive is fused once, in time order, on the client."""
     from cp_estimator.bags.reader import BagError
     from cp_estimator.estimator_config import build_configs
     from cp_estimator.commands.replay import replay_bag
+    from cp_estimator.fusion.monitor import BridgeMonitor
     start = time.perf_counter()
     config = build_configs(values)
     try:
@@ -131,8 +139,9 @@ def process_bag(path: str, values: dict, evidence: bool = True) -> dict:
                 else text}
     except Exception as exc:  # noqa: BLE001 - one bad bag must not end the archive run
         return {'bag': path, 'error': f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'}
+    fusion = BridgeMonitor.from_config(config).fusion   # the client's bridge settings, as it fuses
     return {'bag': path, 'records': [crossing_record(r) for r, _ in results],
-            'evidence': info['evidence'] if evidence else None,
+            'evidence': [fusion.with_profile(e) for e in info['evidence']] if evidence else None,
             'problems': list(info.get('problems', [])), 'counts': dict(info.get('counts', {})),
             'elapsed_s': time.perf_counter() - start}
 
@@ -236,9 +245,30 @@ class Progress:
             self.stream.flush()
 
 
-def _warm_up() -> bool:
+def _warm_up() -> str:
+    """On each worker, before the clock starts: the imports, and the heap kept resident as in
+    the live node (nodes/resident_heap.py: a crossing's freed arrays stay mapped for the next
+    bag instead of being faulted in again). Returns what was done to the heap."""
     import cp_estimator.commands.replay  # noqa: F401
-    return True
+    from cp_estimator.nodes.resident_heap import keep_heap_resident
+    return keep_heap_resident(WORKER_HEAP_RESERVE_MB)
+
+
+def local_worker_config() -> dict:
+    """Dask settings of the local cluster's workers, against distributed's defaults:
+
+    * without the nanny's ``MALLOC_TRIM_THRESHOLD_=65536``: with it glibc hands every freed
+      block over 64 kB back to the kernel and the next bag faults it in again, and the warm-up's
+      ``keep_heap_resident`` takes it for the user's own setting and leaves it (measured, 60
+      two-axle bags on one worker: 2.36 M minor faults and 4.6 s of system time in the tasks,
+      against 93 k and 0.3 s for the same bags in one plain process). A user's own
+      ``MALLOC_*`` variables are inherited and kept;
+    * no statistical profiler (a thread sampling the task's stack every 10 ms, for a
+      dashboard this cluster does not start)."""
+    import dask
+    environ = {k: v for k, v in (dask.config.get('distributed.nanny.pre-spawn-environ', None) or {}).items()
+               if k != 'MALLOC_TRIM_THRESHOLD_'}
+    return {'distributed.nanny.pre-spawn-environ': environ, 'distributed.worker.profile.enabled': False}
 
 
 def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
@@ -248,6 +278,7 @@ def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
     'elapsed_s', 'cluster': 'local' | address}."""
     import logging
 
+    import dask
     from distributed import Client, LocalCluster, as_completed
     cluster = None
     start = time.perf_counter()
@@ -258,8 +289,9 @@ def run_fleet(bags: list[str], values: dict, scheduler: str | None = None,
             raise UsageError(f'--scheduler {scheduler}: cannot connect ({exc})') from None
     else:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        with dask.config.set(local_worker_config()):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         n_workers = len(client.scheduler_info().get('workers', {}))

@@ -170,7 +170,7 @@ def replay_bag(path, config, on_result=None, fuse=True, state_path="", zone_read
                 elif stream == "position":
                     p = parse_position(data)
                     counts["position"] += 1
-                    handle(vehicle.segmenter.add_position(p.stamp_ns, p.bridge_id, p.x_m))
+                    handle(vehicle.add_position(p.stamp_ns, p.bridge_id, p.x_m))
                     taken = _quiet_run(vehicle, ti, k, ev_topics, ev_data, runs, p.bridge_id, ev_log,
                                        clock, log_now)
                     counts["position"] += taken

@@ -2,7 +2,8 @@
 
 A vehicle's topics are cp_msgs_py.topics.vehicle_topic(stream, vehicle_id): body/axle (and
 rear_body/rear_axle of a two-axle vehicle) IMUs, vehicle/position, or vehicle/fix with a bridge
-registry (gnss.FixTracker turns the fixes into position samples). `Fleet.route(topic)` gives
+registry (gnss.FixTracker turns the fixes into position samples; a vehicle that publishes
+vehicle/position has its fixes ignored from then on). `Fleet.route(topic)` gives
 (vehicle, stream) for a topic, creating the vehicle on first sight; segments come back tagged
 with their vehicle_id.
 """
@@ -54,10 +55,22 @@ class Vehicle:
         self.segmenter = CrossingSegmenter(config, vehicle_id, silence_s)
         self.registry = registry
         self.tracker: Optional[FixTracker] = None
+        self.position_heard = False
         self._hold_pad_ns = int((config.gravity_window_s + 1.0) * 1e9)
 
+    def add_position(self, stamp_ns: int, bridge_id: str, x_m: float) -> List[CrossingSegment]:
+        """A vehicle/position sample. From the first one on, this vehicle's fixes are not
+        used: both streams would cut the same crossings (one position source per vehicle; a
+        positioning system that names the bridge is the better of the two)."""
+        if not self.position_heard:
+            self.position_heard = True
+            if self.tracker is not None:    # a GNSS zone open when the positions began: dropped
+                self.tracker = None
+                self.segmenter.hold(None)
+        return self.segmenter.add_position(stamp_ns, bridge_id, x_m)
+
     def add_fix(self, stamp_ns: int, lat: float, lon: float, status: int = 0) -> List[CrossingSegment]:
-        if not self.registry:
+        if not self.registry or self.position_heard:
             return []
         if self.tracker is None:
             two_axles = "rear_axle" in self.segmenter.streams or "rear_body" in self.segmenter.streams

@@ -7,7 +7,8 @@ pipeline's per-axle ``CrossingEstimate``):
 
 * two-axle: the road cancelled within the crossing (two_axle.py), residual
   r = c_r(t) − c_f(t − τ); its amplitude spectrum A_i(f) and the comb gain
-  G_i(f) = 2|sin(π f τ_i)| are kept.
+  G_i(f) = 2|sin(π f τ_i)| are kept. That part depends on the crossing alone
+  (``two_axle_profile``): the fleet command computes it where the bag is replayed.
 * single-axle: the road learned from the bridge's other single-axle crossings
   (road_learning.py, leave one out, aligned by the road's own signature);
   A_i(f) from the residual, G_i = 1. Recomputed for the crossings in the current
@@ -83,7 +84,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -263,11 +264,14 @@ class CrossingEvidence:
     # config, when the caller has it already (monitor.analyse_crossing: it goes into the
     # crossing report); None = computed here
     residual: object = None
+    # two_axle_profile of this crossing with its bridge's FusionConfig, when computed already
+    # (fleet: on the worker); then the arrays above may be dropped; None = computed in add
+    profile: dict | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"kind={self.kind!r}: must be one of {KINDS}")
-        if self.kind == "two_axle" and self.valid and (self.cp_rear is None or not self.wheelbase_m):
+        if self.kind == "two_axle" and self.valid and self.profile is None and (self.cp_rear is None or not self.wheelbase_m):
             raise ValueError("two_axle evidence needs cp_rear and wheelbase_m")
         if self.kind == "single_axle" and self.valid and self.x_m is None:
             raise ValueError("single_axle evidence needs x_m (positions of the CP samples)")
@@ -373,6 +377,67 @@ def pooled_peak(A: np.ndarray, G: np.ndarray, f: np.ndarray, counts: np.ndarray 
     return P, f[i] + np.clip(delta, -1, 1) * (f[1] - f[0])
 
 
+def _spectrum(cfg: FusionConfig, x: np.ndarray, fs: float, kind: str, speed: float) -> np.ndarray:
+    """The 'spectrum' method's evidence: |DFT| at the bias-corrected grid over its in-band RMS."""
+    beta = cfg.bias_frac(kind, speed)
+    a = _hann_dft(x, fs, cfg.grid_hz * (1.0 + beta))
+    rms = float(np.sqrt(np.mean(a * a)))
+    return a / rms if rms > 0 else a
+
+
+def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed) -> np.ndarray:
+    beta = cfg.bias_frac(kind, speed)
+    f_grid = cfg.grid_hz
+    d = best_offset(t, xs, Ps, tr, r, f_grid, length_m, tau, cfg.modal)
+    return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal)
+
+
+def _single_estimate(cfg: FusionConfig, fe: np.ndarray) -> tuple[float, bool, str]:
+    """(f, valid, reason) of one crossing's modal profile: interior maximum explaining
+    at least ``min_explained`` of the band energy."""
+    f_grid = cfg.grid_hz
+    i = int(np.argmax(fe))
+    if i == 0 or i == fe.size - 1:
+        return float("nan"), False, f"modal fit: best candidate on the band edge ({f_grid[i]:.2f} Hz)"
+    if fe[i] < cfg.min_explained:
+        return float("nan"), False, f"modal fit explains only {fe[i]:.3f} of the band energy (need {cfg.min_explained:g})"
+    y0, y1, y2 = np.log(np.maximum(fe[i - 1:i + 2], 1e-300))
+    den = y0 - 2 * y1 + y2
+    d = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    return float(f_grid[i] + d * (f_grid[1] - f_grid[0])), True, ""
+
+
+def two_axle_profile(ev: CrossingEvidence, cfg: FusionConfig, length_m: float) -> dict:
+    """What a valid two-axle crossing adds to its bridge's fusion: the residual's delay and
+    single-crossing estimate, its evidence A(f) on the candidate grid with the gain G(f), and
+    whether it is used. A function of the crossing and the bridge's FusionConfig alone (the
+    road cancels within the crossing), so ``fleet`` computes it on the worker that replayed the
+    bag (``CrossingEvidence.profile``) and the client only pools."""
+    t = np.asarray(ev.t_s, dtype=float)
+    fs = float(ev.fs_hz)
+    res = ev.residual if ev.residual is not None else two_axle_residual(
+        t, ev.cp_front, ev.cp_rear, ev.speed_mps, float(ev.wheelbase_m), fs, cfg.two_axle)
+    out = dict(tau=res.tau_s, f_res=res.f_residual_hz, res_valid=res.residual_valid, reason=res.reason)
+    if res.residual_mps2.size < 16:
+        out["reason"] = res.reason or "residual too short"
+        return out
+    trd, rd, fsd = _decimate(res.t_residual_s, res.residual_mps2, fs, cfg.store_fs_hz)
+    if cfg.method == "modal_fit" and ev.force_front is not None and ev.force_rear is not None \
+            and ev.x_m is not None:
+        td, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
+        _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
+        _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
+        fe = _modal(cfg, length_m, td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
+                    "two_axle", ev.speed_mps)
+        f_s, ok_s, why = _single_estimate(cfg, fe)
+        out.update(A=fe, G=np.ones_like(fe), f_res=f_s, res_valid=ok_s, reason=why)
+    else:
+        out.update(A=_spectrum(cfg, rd, fsd, "two_axle", ev.speed_mps),
+                   G=comb_gain(cfg.grid_hz * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s))
+    out["used"] = True
+    return out
+
+
 class BridgeFusion:
     """Fused state of one bridge; ``add(evidence)`` after every crossing."""
 
@@ -393,10 +458,7 @@ class BridgeFusion:
 
     # --- per crossing -------------------------------------------------------------
     def _spectrum(self, x: np.ndarray, fs: float, kind: str, speed: float) -> np.ndarray:
-        beta = self.config.bias_frac(kind, speed)
-        a = _hann_dft(x, fs, self.f_grid * (1.0 + beta))
-        rms = float(np.sqrt(np.mean(a * a)))
-        return a / rms if rms > 0 else a
+        return _spectrum(self.config, x, fs, kind, speed)
 
     def _single_axle_spectrum(self, key) -> np.ndarray | None:
         rec = self.records[key]
@@ -418,24 +480,10 @@ class BridgeFusion:
         return rec["A"]
 
     def _modal(self, t, xs, Ps, tr, r, tau, kind, speed) -> np.ndarray:
-        beta = self.config.bias_frac(kind, speed)
-        d = best_offset(t, xs, Ps, tr, r, self.f_grid, self.length_m, tau, self.config.modal)
-        self._last_offset = d
-        return modal_profile(t, [x + d for x in xs], Ps, tr, r, self.f_grid * (1.0 + beta), self.length_m, tau,
-                             self.config.modal)
+        return _modal(self.config, self.length_m, t, xs, Ps, tr, r, tau, kind, speed)
 
     def _single_estimate(self, fe: np.ndarray) -> tuple[float, bool, str]:
-        """(f, valid, reason) of one crossing's modal profile: interior maximum explaining
-        at least ``min_explained`` of the band energy."""
-        i = int(np.argmax(fe))
-        if i == 0 or i == fe.size - 1:
-            return float("nan"), False, f"modal fit: best candidate on the band edge ({self.f_grid[i]:.2f} Hz)"
-        if fe[i] < self.config.min_explained:
-            return float("nan"), False, f"modal fit explains only {fe[i]:.3f} of the band energy (need {self.config.min_explained:g})"
-        y0, y1, y2 = np.log(np.maximum(fe[i - 1:i + 2], 1e-300))
-        den = y0 - 2 * y1 + y2
-        d = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-        return float(self.f_grid[i] + d * (self.f_grid[1] - self.f_grid[0])), True, ""
+        return _single_estimate(self.config, fe)
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         """Take one crossing (valid or not) and return the new fused state."""
@@ -449,28 +497,7 @@ class BridgeFusion:
             t = np.asarray(ev.t_s, dtype=float)
             fs = float(ev.fs_hz)
             if ev.kind == "two_axle":
-                res = ev.residual if ev.residual is not None else two_axle_residual(
-                    t, ev.cp_front, ev.cp_rear, ev.speed_mps, float(ev.wheelbase_m), fs, cfg.two_axle)
-                rec.update(tau=res.tau_s, f_res=res.f_residual_hz, res_valid=res.residual_valid,
-                           reason=res.reason)
-                if res.residual_mps2.size >= 16:
-                    trd, rd, fsd = _decimate(res.t_residual_s, res.residual_mps2, fs, cfg.store_fs_hz)
-                    if cfg.method == "modal_fit" and ev.force_front is not None and ev.force_rear is not None \
-                            and ev.x_m is not None:
-                        td, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
-                        _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
-                        _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
-                        fe = self._modal(td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
-                                         "two_axle", ev.speed_mps)
-                        rec["A"], rec["G"] = fe, np.ones_like(fe)
-                        f_s, ok_s, why = self._single_estimate(fe)
-                        rec.update(f_res=f_s, res_valid=ok_s, reason=why)
-                    else:
-                        rec["A"] = self._spectrum(rd, fsd, "two_axle", ev.speed_mps)
-                        rec["G"] = comb_gain(self.f_grid * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s)
-                    rec["used"] = True
-                else:
-                    rec["reason"] = res.reason or "residual too short"
+                rec.update(ev.profile if ev.profile is not None else two_axle_profile(ev, cfg, self.length_m))
             else:
                 td, cd, fsd = _decimate(t, np.asarray(ev.cp_front, dtype=float), fs, cfg.store_fs_hz)
                 _, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
@@ -544,10 +571,13 @@ class BridgeFusion:
         P, fpk = pooled_peak(A, G, self.f_grid, None, cfg.comb_floor)
         f1 = float(fpk[0])
         m = cfg.min_peak_to_median
+        # the profile's main lobe is ~1/T = v/L wide (the fastest pooled crossing's): the
+        # background of the peak-to-median rule is the band outside it
+        res_hz = max(r["speed"] for k, r in self.records.items() if k in keys) / self.length_m
         scfg = SpectrumConfig(band_low_hz=float(self.f_grid[0]), band_high_hz=float(self.f_grid[-1]),
                               min_prominence_ratio=cfg.min_prominence,
-                              min_peak_to_median=max(1.0, 1.0 + (m - 1.0) / np.sqrt(n)))
-        res_hz = max(r["speed"] for k, r in self.records.items() if k in keys) / self.length_m
+                              min_peak_to_median=max(1.0, 1.0 + (m - 1.0) / np.sqrt(n)),
+                              background_excludes_hz=res_hz)
         est = identify_peak(Spectrum(self.f_grid, P[0], res_hz, 16), scfg)
         rng = np.random.default_rng([cfg.seed, salt, n])
         counts = rng.multinomial(n, np.full(n, 1.0 / n), size=cfg.n_bootstrap).astype(float)
@@ -680,6 +710,16 @@ class FleetFusion:
 
     def config_of(self, bridge_id: str) -> FusionConfig:
         return self.configs.get(bridge_id, self.config)
+
+    def with_profile(self, ev: CrossingEvidence) -> CrossingEvidence:
+        """A valid two-axle crossing's evidence with its ``two_axle_profile`` (its bridge's
+        config and length, as ``add`` would use) and without the arrays it came from; any
+        other evidence as it is. ``add`` of either gives the same state."""
+        if ev.kind != "two_axle" or not ev.valid or ev.profile is not None:
+            return ev
+        profile = two_axle_profile(ev, self.config_of(ev.bridge_id), self.lengths_m.get(ev.bridge_id, ev.length_m))
+        return replace(ev, profile=profile, t_s=np.empty(0), cp_front=np.empty(0), cp_rear=None, x_m=None,
+                       force_front=None, force_rear=None, residual=None)
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         b = self.bridges.get(ev.bridge_id)

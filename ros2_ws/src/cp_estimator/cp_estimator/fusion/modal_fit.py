@@ -212,7 +212,9 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     else:
         ph_r = mode_shape(np.interp(tr, t, np.asarray(x_axles[1], dtype=float)), length_m)
         ph_f = mode_shape(np.interp(tr - tau_s, t, np.asarray(x_axles[0], dtype=float)), length_m)
-    on_own_grid = tau_s is None and tr.size == t.size and np.array_equal(tr, t)
+    # one axle whose residual lies on (a trimmed run of) t's own samples: the spline through q
+    # at its own knots is q, so the samples are taken as they are
+    knots = _own_knots(t, tr) if tau_s is None else None
     f_grid = np.asarray(f_grid, dtype=float)
     num = np.empty(f_grid.size)
     den = np.empty(f_grid.size)
@@ -222,8 +224,8 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
         Q = np.array([_sdof(p, fs, float(f), config.damping_ratio) for f in fb])
         if k_parts:
             Q = Q.reshape(fb.size * k_parts, t.size)     # rows (f, part)
-        if on_own_grid:
-            U = ph_r * Q                       # the spline through q, at its own knots, is q
+        if knots is not None:
+            U = ph_r * Q[:, knots]
         else:
             qs = CubicSpline(t, Q, axis=1)
             U = ph_r * qs(tr)
@@ -238,6 +240,16 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
         num[lo:lo + fb.size] = (Sb @ rb) ** 2
         den[lo:lo + fb.size] = np.einsum("ij,ij->i", Sb, Sb) * er
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def _own_knots(t: np.ndarray, tr: np.ndarray) -> slice | None:
+    """The slice of t that is tr exactly (a contiguous run of its samples), or None."""
+    if tr.size == 0 or tr.size > t.size:
+        return None
+    i = int(np.searchsorted(t, tr[0]))
+    if i + tr.size > t.size or not np.array_equal(t[i:i + tr.size], tr):
+        return None
+    return slice(i, i + tr.size)
 
 
 def _explained_by_parts(Sb: np.ndarray, rb: np.ndarray, er: float) -> tuple[np.ndarray, np.ndarray]:

@@ -220,7 +220,7 @@ class Estimator(Node):
             self.counts["position"] += 1
             mine["position"] += 1
             heard["position"] = self.last_message = time.monotonic()
-            self._publish(vehicle.segmenter.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m), t0)
+            self._publish(vehicle.add_position(sample.stamp_ns, sample.bridge_id, sample.x_m), t0)
         return callback
 
     def _fix_callback(self, vehicle):

@@ -26,7 +26,7 @@ discards its 8–10 m/s predictions):
   * prominence = A(highest peak) / A(highest other peak at least
     ``min_separation_bins``/T away) ≥ ``min_prominence_ratio`` (default 2);
   * peak-to-median = A(peak) / median A over the band ≥ ``min_peak_to_median``
-    (default 8). For pure noise over ~300 independent bins (T = 15 s) the
+    (default 8; with ``background_excludes_hz`` the median leaves out the peak's own lobe). For pure noise over ~300 independent bins (T = 15 s) the
     Rayleigh-distributed maximum is ≈ 2.9 × the median and the two largest
     rarely differ by 2 ×, so noise alone is rejected.
 
@@ -59,6 +59,10 @@ class SpectrumConfig:
     min_prominence_ratio: float = 2.0
     min_peak_to_median: float = 8.0
     min_separation_bins: float = 2.0
+    # the median of the peak-to-median rule leaves out the lines within this many Hz of the
+    # peak (0: the whole band). A pooled profile of fast crossings has a main lobe ~v/L wide,
+    # a good part of a narrow band: the band median then measures the peak's own flank
+    background_excludes_hz: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -81,6 +85,8 @@ class SpectrumConfig:
             raise ValueError(f"min_peak_to_median={self.min_peak_to_median!r}: must be finite and >= 1")
         if not (np.isfinite(self.min_separation_bins) and self.min_separation_bins > 0.0):
             raise ValueError(f"min_separation_bins={self.min_separation_bins!r}: must be finite and > 0")
+        if not (np.isfinite(self.background_excludes_hz) and self.background_excludes_hz >= 0.0):
+            raise ValueError(f"background_excludes_hz={self.background_excludes_hz!r}: must be finite and >= 0 Hz")
 
 
 @dataclass(frozen=True)
@@ -279,6 +285,15 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
         prom, f2 = float(a[i1] / a[i2]), float(f[i2])
     else:
         prom, f2 = math.inf, nan
+    what = "the band median"
+    if config.background_excludes_hz > 0:
+        outside = np.abs(f[lo:hi] - f[i1]) >= config.background_excludes_hz
+        if not outside.any():
+            return result(False, f"no background: the band {config.band_low_hz:g}-{config.band_high_hz:g} Hz lies "
+                                 f"within {config.background_excludes_hz:.2f} Hz of the peak at {f1:.2f} Hz "
+                                 f"(narrower than the record resolves)", fc=f1, prom=prom, f2=f2, amp=float(a[i1]))
+        median = float(np.median(band[outside]))
+        what = f"the band median beyond +-{config.background_excludes_hz:.2f} Hz"
     p2m = float(a[i1] / median) if median > 0 else math.inf
     common = dict(fc=f1, prom=prom, p2m=p2m, f2=f2, amp=float(a[i1]))
     if prom < config.min_prominence_ratio:
@@ -291,7 +306,7 @@ def identify_peak(spec: Spectrum, config: SpectrumConfig = SpectrumConfig()) -> 
     if p2m < config.min_peak_to_median:
         return result(
             False,
-            f"no dominant peak: {f1:.2f} Hz is only {p2m:.2f}x the band median"
+            f"no dominant peak: {f1:.2f} Hz is only {p2m:.2f}x {what}"
             f" (need >= {config.min_peak_to_median:g})",
             **common,
         )

@@ -43,6 +43,13 @@ import numpy as np
 from cp_msgs_py import topics
 
 VEHICLES = ("quarter_car", "half_car", "mix")
+#: between two trips (payload_range): longer than calibration.new_drive_gap_s (600 s)
+TRIP_GAP_NS = 3600 * 1_000_000_000
+#: between two passes: longer than the segmenter's margin_s (5 s), so that a continuous stream
+#: of the passes (the trial's bag) keeps only a pass's own approach before its entry, as each
+#: pass cut alone does; bridge_pass's 1 s would put the last pass's run-out and the jump back to
+#: the approach into the margin the self-calibration learns from
+PASS_GAP_S = 10.0
 KNOWN = ("table1", "span", "depth")
 
 
@@ -81,6 +88,14 @@ class FleetTrialConfig:
     registry: Optional[dict] = None
     calibration: bool = True
     approach_m: float = 10.0
+    # a payload per trip: the two-axle body's mass and pitch inertia x U(payload_range) drawn
+    # per trip of crossings_per_trip crossings, the trips an hour apart (longer than
+    # calibration.new_drive_gap_s: each trip is a new drive to the self-calibration); () = none
+    payload_range: tuple = ()
+    crossings_per_trip: int = 1
+    # the estimator's segmentation.margin_s: the road kept before each entry, all the
+    # self-calibration sees of the drive (0 = the product's default, 5 s)
+    margin_s: float = 0.0
     # a year of weather (cp_sim.model.weather): crossings_per_day > 0 puts crossing i on day
     # start_day_of_year + i // crossings_per_day (crack from crossing n_baseline), the bridge's
     # E at that moment's air temperature, which the vehicle's thermometer reports; 0 = no weather
@@ -104,6 +119,12 @@ class FleetTrialConfig:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.body_mass_kg) and self.body_mass_kg >= 0):
             raise ValueError(f"body_mass_kg={self.body_mass_kg!r}: must be >= 0 (0 = the default)")
+        if self.payload_range and not (len(self.payload_range) == 2 and 0 < self.payload_range[0] <= self.payload_range[1] <= 5):
+            raise ValueError(f"payload_range={self.payload_range!r}: must be () or (low, high) with 0 < low <= high <= 5")
+        if not (isinstance(self.crossings_per_trip, (int, np.integer)) and self.crossings_per_trip >= 1):
+            raise ValueError(f"crossings_per_trip={self.crossings_per_trip!r}: must be an integer >= 1")
+        if not (np.isfinite(self.margin_s) and 0 <= self.margin_s <= 120):
+            raise ValueError(f"margin_s={self.margin_s!r}: must be in [0, 120] s (0 = the default)")
         if self.traffic_max not in (0, 1, 2):
             raise ValueError(f"traffic_max={self.traffic_max!r}: must be 0, 1 or 2")
         if self.known not in KNOWN:
@@ -173,6 +194,7 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
     from cp_sim.model.damage import Crack
     from cp_sim.model.road import RoadParams
     from cp_sim.model.vbi import Scenario
+    from cp_sim.model.vehicle import HalfCar
     from cp_sim.model.weather import bridge_at
     rng = np.random.default_rng([int(road_seed), 2026])
     n = cfg.n_baseline + cfg.n_after
@@ -195,6 +217,15 @@ def _scenarios(cfg: FleetTrialConfig, road_seed: int):
                             road=road,
                             noise_ratio=cfg.noise_ratio, noise_seed=int(noise_seeds[i]), fs_hz=cfg.fs_hz,
                             road_lateral_offset_m=float(wander[i]), approach_m=cfg.approach_m))
+    if cfg.payload_range:
+        # its own stream too: the trial's other draws stay as they were
+        trips = np.random.default_rng([int(road_seed), 2028]).uniform(*cfg.payload_range, -(-n // cfg.crossings_per_trip))
+        for i, sc in enumerate(scs):
+            if isinstance(sc.vehicle, HalfCar):
+                k = float(trips[i // cfg.crossings_per_trip])
+                J = sc.vehicle.pitch_inertia_kg_m2     # None: J = dynamic_index M a b, scaled with M
+                scs[i] = replace(sc, vehicle=replace(sc.vehicle, body_mass_kg=sc.vehicle.body_mass_kg * k,
+                                                     pitch_inertia_kg_m2=None if J is None else J * k))
     if cfg.traffic_max > 0:
         # drawn from its own stream so that the crossings without traffic stay as they were
         from cp_sim.model.traffic import random_traffic
@@ -241,26 +272,37 @@ def pass_messages(c, pos_err_m: float, index: int, start_ns: int, bridge_pass_cf
 
 
 def crossing_segment(c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
-                     start_ns: int, bridge_pass_cfg: dict):
+                     start_ns: int, bridge_pass_cfg: dict, previous_end_ns: Optional[int] = None,
+                     margin_s: float = 0.0):
     """The CrossingSegment the estimator cuts from the messages bridge_pass would publish
-    for this crossing (pass ``index``, first sample at ``start_ns``)."""
+    for this crossing (pass ``index``, first sample at ``start_ns``). previous_end_ns: the
+    stamp of the vehicle's previous pass's last sample, so that the segment's
+    ``imu_silence_s`` says what a segmenter fed both passes would (a new drive after a stop)."""
     from cp_estimator.crossing.recording import cut_recording
     from cp_estimator.crossing.segmentation import SegmenterConfig
     imu, position_ns, x_m = pass_messages(c, pos_err_m, index, start_ns, bridge_pass_cfg)
     config = SegmenterConfig(bridge_lengths_m={bridge_id: c.scenario.bridge.length_m},
-                             wheelbase_m=float(c.wheelbase_m or 0.0))
+                             wheelbase_m=float(c.wheelbase_m or 0.0),
+                             **({"margin_s": float(margin_s)} if margin_s > 0 else {}))
     segments = cut_recording(config, imu, position_ns, bridge_id, x_m, vehicle_id, first_index=index)
     if len(segments) != 1:
         raise RuntimeError(f"crossing {index}: the segmenter cut {len(segments)} crossings from one pass "
                            f"(position error {pos_err_m:+.2f} m)")
+    if previous_end_ns is not None:
+        from cp_estimator.crossing.segmentation import SILENCE_NOTE_NS
+        gap = int(start_ns) - int(previous_end_ns)
+        segments[0].stats["imu_silence_s"] = max(segments[0].stats.get("imu_silence_s", 0.0),
+                                                 gap * 1e-9 if gap > SILENCE_NOTE_NS else 0.0)
     return segments[0]
 
 
 def crossing_evidence(monitor, c, pos_err_m: float, bridge_id: str, vehicle_id: str, index: int,
-                      start_ns: int, bridge_pass_cfg: dict):
+                      start_ns: int, bridge_pass_cfg: dict, previous_end_ns: Optional[int] = None,
+                      margin_s: float = 0.0):
     """Cut the crossing as the product does and analyse it as the live node does (the
     crossing's ``fusion.monitor.CrossingOutcome``; the monitor's fusion not yet fed)."""
-    segment = crossing_segment(c, pos_err_m, bridge_id, vehicle_id, index, start_ns, bridge_pass_cfg)
+    segment = crossing_segment(c, pos_err_m, bridge_id, vehicle_id, index, start_ns, bridge_pass_cfg,
+                               previous_end_ns, margin_s)
     return monitor.analyse(segment)
 
 
@@ -278,8 +320,13 @@ def trial_settings(cfg: FleetTrialConfig, base):
     return settings_for(bridge, fusion=base)
 
 
-def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True) -> dict:
-    """Simulate one trial and feed it through the estimator; return its record (JSON-able)."""
+def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_states: bool = True,
+              bag_dir: Optional[str] = None) -> dict:
+    """Simulate one trial and feed it through the estimator; return its record (JSON-able).
+
+    bag_dir: also write the trial's messages as a bag (``bag_dir``/bag) and the registry files
+    of what its estimator knows (trial_bags.py); the record's ``replay`` then holds the
+    parameter values of a replay of that bag."""
     from cp_estimator.crossing.drive_calibration import DriveCalibrationConfig
     from cp_estimator.fusion.fleet_fusion import FusionConfig
     from cp_estimator.fusion.monitor import BridgeMonitor
@@ -287,7 +334,7 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
     from cp_sim.bridge_pass import config as bridge_pass_config, sim
     from cp_sim.model.vbi import simulate_batch
     pipeline, fc = trial_settings(cfg, fusion_config or FusionConfig())
-    bp_cfg = bridge_pass_config.validate({})     # bridge_pass's default sensors and pass gap
+    bp_cfg = bridge_pass_config.validate({"pass_gap_s": PASS_GAP_S})   # bridge_pass's default sensors
     scs, pos_err = _scenarios(cfg, road_seed)
     days, temps = weather_of(cfg, road_seed)
     if days.size:   # a year: one crossing at a time (hundreds do not fit in memory at once)
@@ -308,12 +355,27 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
                             vehicles=vehicles if vehicles is not None else vehicle_registry(cfg),
                             calibration=DriveCalibrationConfig(enabled=cfg.calibration))
     per, states = [], []
-    start_ns = 0
+    start_ns, previous_end_ns = 0, {}    # per vehicle, its last pass's last sample
+    bag = None
+    if bag_dir is not None:
+        from cp_sim.bridge_pass.trial_bags import TrialBag
+        if days.size:
+            raise ValueError("bag_dir: a year of weather is not written as a bag (no thermometer stream)")
+        bag = TrialBag(os.path.join(bag_dir, "bag"), vehicle_of(cfg, 0)).__enter__()
     for i, c in enumerate(crossings):
+        if bag is not None:
+            if vehicle_of(cfg, i) != bag.vehicle_id:
+                raise ValueError("bag_dir: a trial of one vehicle only (not 'mix')")
+            bag.add_pass(c, float(pos_err[i]), i, start_ns, bp_cfg, "b1")
         if days.size:   # stamped at the crossing's moment of the year, as bridge_pass's stamp_origin:=weather
             start_ns = int(round(days[i] * 86400e9))
-        outcome = crossing_evidence(monitor, c, float(pos_err[i]), "b1", vehicle_of(cfg, i), i, start_ns, bp_cfg)
+        vehicle = vehicle_of(cfg, i)
+        outcome = crossing_evidence(monitor, c, float(pos_err[i]), "b1", vehicle, i, start_ns, bp_cfg,
+                                    previous_end_ns.get(vehicle), cfg.margin_s)
+        previous_end_ns[vehicle] = start_ns + (c.t_s.size - 1) * topics.SAMPLE_PERIOD_NS
         start_ns = sim.next_pass_start_ns(bp_cfg, start_ns, c.t_s.size)
+        if cfg.payload_range and (i + 1) % cfg.crossings_per_trip == 0:
+            start_ns += TRIP_GAP_NS     # the next trip: a new drive, another payload
         weather = dict(day=float(days[i]), temperature_c=float(temps[i])) if days.size else {}
         bs = monitor.fuse(outcome.evidence, *((temps[i], "vehicle") if days.size and cfg.thermometer else ()))
         fusion = monitor.fusion.bridges["b1"]
@@ -336,8 +398,13 @@ def run_trial(cfg: FleetTrialConfig, road_seed: int, fusion_config=None, keep_st
             s.update(weather, alarm_latched=bool(bs.alarm),
                      **{k: _jsonable(bs.extra.get(k)) for k in THERMAL_STATE_KEYS})
         states.append(s)
-    return dict(road_seed=int(road_seed), f_intact_hz=f_intact, f_after_hz=f_after, crossings=per,
-                states=states if keep_states else [states[-1]], config=asdict(cfg))
+    out = dict(road_seed=int(road_seed), f_intact_hz=f_intact, f_after_hz=f_after, crossings=per,
+               states=states if keep_states else [states[-1]], config=asdict(cfg))
+    if bag is not None:
+        from cp_sim.bridge_pass.trial_bags import registry_values
+        bag.__exit__(None, None, None)
+        out["replay"] = dict(bag=str(bag.path), values=registry_values(cfg, L, bag_dir))
+    return out
 
 
 THERMAL_STATE_KEYS = ("f1_expected_hz", "change_normalised_pct", "z_normalised", "baseline_covers_temperature",
