@@ -36,6 +36,7 @@ estimator:
       min_prominence_ratio: 2.0
       min_peak_to_median: 8.0
       min_separation_bins: 2.0
+      background_excludes_hz: 0.0
     pipeline:
       formula: eq5
       remove_discontinuities: true

@@ -98,6 +98,8 @@ _DESCRIPTIONS = {
     "derivative.cutoff_hz": "band limit of the derivatives, Hz (noise grows as (2 pi f)^2)",
     "spectrum.band_low_hz": "lowest frequency searched for the bridge peak, Hz",
     "spectrum.band_high_hz": "highest frequency searched for the bridge peak, Hz",
+    "spectrum.background_excludes_hz": "the peak-to-median rule's median leaves out the lines this close to the "
+                                        "peak, Hz; 0 = the whole band (the fusion's pooled rule uses v/L)",
     "pipeline.formula": "CP formula: eq5 (quarter car), summed, eq6 (sprung mass)",
     "bridges.ids": "bridge ids (header.frame_id of /vehicle/position)",
     "bridges.lengths_m": "bridge lengths in m, one per id",
