@@ -58,21 +58,31 @@ def test_overlapping_zones_each_give_a_whole_crossing_one_after_the_other():
     assert not tracker.problems
 
 
-def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
+def _drive(positions_from_s=None):
+    """(vehicle, its segments, the fixes): the drive along both bridges with 200 Hz IMUs and
+    10 Hz fixes; from ``positions_from_s`` on also 50 Hz vehicle/position samples."""
     config = SegmenterConfig(bridge_lengths_m={k: b - a for k, (a, b) in BRIDGES.items()})
     vehicle = Vehicle("bus", config, parse_registry(_registry(BRIDGES)))
     rng = np.random.default_rng(4)
-    imu_hz, segments = 200, []
     fixes = list(_fixes(rng))
-    step = NS // imu_hz
-    k = 0
-    for stamp in range(0, fixes[-1][0] + 1, step):
+    k, segments = 0, []
+    for stamp in range(0, fixes[-1][0] + 1, NS // 200):
         for stream in ("body", "axle"):
             vehicle.segmenter.add_imu(stream, stamp, (0.0, 0.0, 9.81 + rng.normal(0, 0.01)))
         while k < len(fixes) and fixes[k][0] <= stamp:
             segments += vehicle.add_fix(*fixes[k])
             k += 1
-    segments += vehicle.flush()
+        if positions_from_s is not None and stamp * 1e-9 >= positions_from_s and stamp % (NS // 50) == 0:
+            x = -60.0 + SPEED * stamp * 1e-9
+            for bridge_id, (a, b) in BRIDGES.items():
+                if a - 5.0 <= x <= b + 5.0:
+                    segments += vehicle.add_position(stamp, bridge_id, x - a)
+                    break
+    return vehicle, segments + vehicle.flush(), fixes
+
+
+def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
+    _, segments, _ = _drive()
     assert [s.bridge_id for s in segments] == ["b1", "b2"]
     for s in segments:
         a, b = BRIDGES[s.bridge_id]
@@ -86,26 +96,8 @@ def test_vehicle_cuts_both_crossings_complete_from_fixes_and_held_imu():
 def test_a_vehicle_with_positions_and_fixes_cuts_each_crossing_once(positions_from_s):
     """The simulator's route publishes vehicle/position and vehicle/fix: the positions are the
     vehicle's source from the first one on, its fixes are dropped (an open GNSS zone too), and
-    each bridge is cut once, as from the positions alone. Without the rule: 4 crossings."""
-    config = SegmenterConfig(bridge_lengths_m={k: b - a for k, (a, b) in BRIDGES.items()})
-    vehicle = Vehicle("bus", config, parse_registry(_registry(BRIDGES)))
-    rng = np.random.default_rng(4)
-    fixes = list(_fixes(rng))
-    step, k, segments = NS // 200, 0, []
-    for stamp in range(0, fixes[-1][0] + 1, step):
-        for stream in ("body", "axle"):
-            vehicle.segmenter.add_imu(stream, stamp, (0.0, 0.0, 9.81 + rng.normal(0, 0.01)))
-        while k < len(fixes) and fixes[k][0] <= stamp:
-            segments += vehicle.add_fix(*fixes[k])
-            k += 1
-        t = stamp * 1e-9
-        if t >= positions_from_s and stamp % (NS // 50) == 0:      # 50 Hz positions on the bridge driven
-            x = -60.0 + SPEED * t
-            for bridge_id, (a, b) in BRIDGES.items():
-                if a - 5.0 <= x <= b + 5.0:
-                    segments += vehicle.add_position(stamp, bridge_id, x - a)
-                    break
-    segments += vehicle.flush()
+    each bridge is cut once, as from the positions alone (without the rule: 5 segments)."""
+    vehicle, segments, fixes = _drive(positions_from_s)
     assert [s.bridge_id for s in segments] == ["b1", "b2"]
     assert all(s.complete for s in segments) and vehicle.position_heard and vehicle.tracker is None
     assert vehicle.add_fix(*fixes[0]) == []
