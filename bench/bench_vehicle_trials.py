@@ -19,7 +19,11 @@ crossings then 24 with a 20 % midspan crack (FE f1 -5.1 %). Cases:
   (``segmentation.margin_s``) for the calibration;
 * ``urban`` / ``highway``: the default two-axle vehicle (identical ends), the product's
   defaults, 8-15 m/s (24 intact) / 15-25 m/s (48 intact);
-* ``traffic``: ``known`` with 0-2 other vehicles on the bridge (cars and trucks, both ways).
+* ``traffic``: ``known`` with 0-2 other vehicles on the bridge (cars and trucks, both ways);
+* ``hop``: the case that once reported the truck's rear axle hop (11.8 Hz) as f1: a 25 m bridge
+  known by its span alone (candidates 1.9-11.8 Hz), the truck with the empty truck's data sheet
+  and self-calibrating, 11.5-12.5 m/s, 30 m of road before the bridge (too little to calibrate
+  on); the product must not give a wrong valid number (docs/vehicle_frequency.md).
 
 Per trial: the fused f1 after the intact crossings against FE (within 1 %, or 2 % for the
 highway), whether its 95 % CI covers FE, any alarm on the intact bridge (its crossings), and
@@ -64,7 +68,7 @@ def empty_truck() -> dict:
         return yaml.safe_load(fh)["truck1"]
 
 
-CASES = ("known", "selfcal", "trip", "trip4", "trip_road", "urban", "highway", "traffic")
+CASES = ("known", "selfcal", "trip", "trip4", "trip_road", "urban", "highway", "traffic", "hop")
 TOLERANCE_PCT = {"highway": 2.0}
 
 
@@ -84,6 +88,10 @@ def config(case: str, seed: int):
         # the last 25 s (segmentation.margin_s): the road one trip gives the calibration
         return FleetTrialConfig(**base, truck=TRUCK, registry=empty_truck(), calibration=True, approach_m=150.0,
                                 payload_range=(0.5, 1.5), crossings_per_trip=1, margin_s=25.0), None
+    if case == "hop":
+        return FleetTrialConfig(**base, truck=TRUCK, registry=empty_truck(), calibration=True, approach_m=30.0,
+                                span_m=25.0, deck_depth_m=1.25, known="span", speed_min_mps=11.5,
+                                speed_max_mps=12.5), None
     if case == "selfcal":
         payload = float(np.random.default_rng([seed, 21]).uniform(0.5, 1.5))
         truck = dict(TRUCK, body_mass_kg=TRUCK["body_mass_kg"] * payload,
@@ -96,12 +104,37 @@ def config(case: str, seed: int):
     return FleetTrialConfig(**dict(base, n_baseline=n), speed_min_mps=speeds[0], speed_max_mps=speeds[1]), 1.0
 
 
-def trial_line(case: str, seed: int, bags: str | None = None) -> dict:
+def _value(key: str, text: str):
+    """--fusion's value, typed as the config field it sets."""
+    from cp_estimator.fusion.fleet_fusion import FusionConfig
+    section, _, name = key.rpartition(".")
+    default = getattr(getattr(FusionConfig(), section) if section else FusionConfig(), name)
+    if isinstance(default, bool):
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{text!r}: must be true or false")
+        return text.lower() in ("true", "1")
+    return type(default)(text)
+
+
+def fusion_config(overrides: dict):
+    """FusionConfig with --fusion's fields (modal.* into its ModalFitConfig)."""
+    from dataclasses import replace
+    from cp_estimator.fusion.fleet_fusion import FusionConfig
+    top = {k: v for k, v in overrides.items() if "." not in k}
+    modal = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("modal.")}
+    unknown = [k for k in overrides if "." in k and not k.startswith("modal.")]
+    if unknown:
+        raise ValueError(f"{unknown[0]}: only modal.* may be nested")
+    base = FusionConfig(**top)
+    return replace(base, modal=replace(base.modal, **modal)) if modal else base
+
+
+def trial_line(case: str, seed: int, bags: str | None = None, fusion: dict | None = None) -> dict:
     from cp_sim.study.fleet_trials import run_trial
     cfg, payload = config(case, seed)
     t0 = time.time()
     bag_dir = None if bags is None else os.path.join(bags, f"{case}_road{seed}")
-    tr = run_trial(cfg, seed, bag_dir=bag_dir)
+    tr = run_trial(cfg, seed, fusion_config=fusion_config(fusion) if fusion else None, bag_dir=bag_dir)
     n_b, f = cfg.n_baseline, tr["f_intact_hz"]
     s = tr["states"][n_b - 1]
     err = None if s["f1_hz"] is None else 100 * (s["f1_hz"] - f) / f
@@ -111,6 +144,11 @@ def trial_line(case: str, seed: int, bags: str | None = None) -> dict:
                 covers=bool(s["valid"] and s["f1_ci_low_hz"] <= f <= s["f1_ci_high_hz"]),
                 within=bool(err is not None and abs(err) < TOLERANCE_PCT.get(case, 1.0)),
                 alarms_intact=sum(bool(st["alarm"]) for st in tr["states"][:n_b]), n_intact=n_b,
+                # intact states with a valid f1 outside the tolerance: a wrong number reported
+                wrong_valid_states=sum(bool(st["valid"]) and abs(st["f1_hz"] / f - 1) * 100 >= TOLERANCE_PCT.get(case, 1.0)
+                                       for st in tr["states"][:n_b]),
+                worst_valid_err_pct=max((round(100 * (st["f1_hz"] / f - 1), 2) for st in tr["states"][:n_b] if st["valid"]),
+                                        key=abs, default=None),
                 crack_alarm_after=next((j + 1 for j, st in enumerate(tr["states"][n_b:]) if st["alarm"]), None),
                 calibrated_from=next((i + 1 for i, c in enumerate(cal) if c.startswith("calibrated")), None),
                 **(as_bag(tr, n_b, bag_dir, TOLERANCE_PCT.get(case, 1.0)) if bag_dir else {}),
@@ -128,8 +166,9 @@ def as_bag(tr, n_b, bag_dir, tol_pct):
 
 def table(rows: list) -> str:
     out = ["| case | trials | fused f1 within tolerance after the intact crossings | 95 % CI covers FE | "
-           "error (median, worst) % | intact trials with an alarm | 20 % crack alarmed within 24 | calibrated from crossing (median) |",
-           "|---|---|---|---|---|---|---|---|"]
+           "error (median, worst) % | intact trials with an alarm | 20 % crack alarmed within 24 | calibrated from crossing (median) | "
+           "trials with a wrong valid state (intact) |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for case in CASES:
         rs = [r for r in rows if r["case"] == case]
         if not rs:
@@ -143,7 +182,8 @@ def table(rows: list) -> str:
                    + (f"{np.median(errs):+.2f}, {worst:+.2f}" if errs else "—")
                    + f" | {sum(r['alarms_intact'] > 0 for r in rs)}/{n} | "
                    f"{sum(r['crack_alarm_after'] is not None for r in rs)}/{n} | "
-                   + (f"{int(np.median(cal))} ({len(cal)}/{n} calibrated)" if cal else "—") + " |")
+                   + (f"{int(np.median(cal))} ({len(cal)}/{n} calibrated)" if cal else "—") + " | "
+                   + (f"{sum(r['wrong_valid_states'] > 0 for r in rs)}/{n}" if "wrong_valid_states" in rs[0] else "—") + " |")
     return "\n".join(out) + "\n"
 
 
@@ -154,7 +194,18 @@ def main(argv=None) -> int:
     ap.add_argument("--table", nargs="+", metavar="JSONL", help="print the Markdown table of these results")
     ap.add_argument("--as-bags", metavar="DIR", help="also write each trial as a bag under DIR, replay it with "
                     "only the registry files and compare (replay_* fields; each bag is deleted after)")
+    ap.add_argument("--fusion", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a FusionConfig field for every trial (a number or true/false), modal.FIELD for its "
+                         "ModalFitConfig, e.g. modal.cp_error_terms=false")
     a = ap.parse_args(argv)
+    fusion = {}
+    for item in a.fusion:
+        key, _, value = item.partition("=")
+        try:
+            fusion[key] = _value(key, value)
+            fusion_config(fusion)
+        except (AttributeError, TypeError, ValueError) as exc:
+            ap.error(f"--fusion {item!r}: {exc}")
     if a.table:
         rows = [json.loads(line) for p in a.table for line in open(p) if line.strip()]
         print(table(rows))
@@ -163,7 +214,7 @@ def main(argv=None) -> int:
         if case not in CASES:
             ap.error(f"--cases: {case!r} not one of {CASES}")
         for seed in a.seeds:
-            print(json.dumps(trial_line(case, seed, a.as_bags)), flush=True)
+            print(json.dumps(dict(trial_line(case, seed, a.as_bags, fusion), **({"fusion": fusion} if fusion else {}))), flush=True)
     return 0
 
 

@@ -119,6 +119,25 @@ def test_nominal_then_calibrated_on_an_unequal_truck(truck):
     assert sum(len(x) for x in logs) == 2
 
 
+def test_masses_are_only_assumed_until_the_calibration_confirms_them(truck):
+    """While a registry vehicle is nominal (calibration on, not identified yet) the tyre force goes
+    to the modal fit as its body and axle parts, each with a scale of its own (the masses are a
+    starting point); once calibrated, or with the calibration off, as one force from the masses.
+    Measured on the 'trip' trials (docs/self_calibration.md): the three roads off by -1.0 ...
+    -1.5 % with the data sheet's masses gave +0.27, +0.41 and -0.31 %."""
+    cfg, crossings, segments = truck
+    monitor = _monitor(cfg, crossings, wrong_entry())
+    shapes = []
+    for seg in segments:
+        out = monitor.analyse(seg)
+        monitor.fuse(out.evidence)
+        shapes.append((out.report.extra["calibration"].split(" ")[0], np.shape(out.evidence.force_front)))
+    n = segments[0].window_t_s.size
+    assert shapes[0] == (NOMINAL, (2, n)) and shapes[-1][0] == CALIBRATED and len(shapes[-1][1]) == 1
+    off = _monitor(cfg, crossings, wrong_entry(), enabled=False).analyse(segments[0]).evidence
+    assert np.shape(off.force_front) == (n,) and np.shape(off.force_rear) == (n,)
+
+
 def test_the_summed_form_uses_the_coefficients_themselves(truck):
     cfg, crossings, segments = truck
     monitor = _monitor(cfg, crossings, wrong_entry(), cp_formula="summed")

@@ -259,3 +259,16 @@ def test_tyre_forces_are_the_simulators(truck_crossings, which):
     for j, truth in enumerate((c.tyre_force_n, c.rear_tyre_force_n)):
         assert np.abs(P[j] - truth).max() < 1e-8 * np.abs(truth - W[j]).max()
         assert P[j][0] == pytest.approx(W[j], rel=1e-12)  # the lever rule, from Mb's row sums
+
+
+def test_tyre_force_parts_sum_to_the_tyre_forces(truck_crossings):
+    """The body and axle parts the modal fit scales separately while the masses are assumed."""
+    from cp_estimator.crossing.rigid_body_cp import tyre_force_parts, tyre_forces
+    c = truck_crossings[2]
+    v = _estimator_vehicle(c.scenario.vehicle)
+    aw, ab = np.stack([c.axle_acc_mps2, c.rear_axle_acc_mps2]), np.stack([c.body_acc_mps2, c.rear_body_acc_mps2])
+    parts = tyre_force_parts(aw, ab, v, G)
+    assert parts.shape == (2, 2, aw.shape[1])
+    assert np.allclose(parts.sum(axis=1), tyre_forces(aw, ab, v, G), rtol=1e-12, atol=1e-9)
+    # the axle part is the axle's own: its mass times (g + its acceleration)
+    assert np.allclose(parts[1, 1], 1400.0 * (G + c.rear_axle_acc_mps2), rtol=1e-12)

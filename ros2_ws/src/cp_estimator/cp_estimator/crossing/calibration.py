@@ -460,12 +460,22 @@ def stretch_statistics(t_s, axle_front, body_front, axle_rear, body_rear, fs_hz:
 # combination
 # ---------------------------------------------------------------------------
 
+def _reasons_summary(reasons: Sequence[str]) -> str:
+    """One line for many stretches' reasons, whatever their number: per kind (the text before
+    its first ':'), the count and the newest one ('too short x24, the last: 1.64 s of ...')."""
+    kinds: dict = {}
+    for r in reasons:
+        kinds.setdefault(r.split(":", 1)[0], []).append(r)
+    return "; ".join(rs[0] if len(rs) == 1 else f"{k} x{len(rs)}, the last:{rs[-1].split(':', 1)[1]}"
+                     if ":" in rs[-1] else f"{k} x{len(rs)}" for k, rs in kinds.items())
+
+
 def combine(stretches: Sequence[Stretch], config: CalibrationConfig = CalibrationConfig()) -> Calibration:
     """θ and its covariance from the blocks of every valid stretch (module docstring)."""
     used = [s for s in stretches if s.valid]
     nan6 = np.full(6, np.nan)
     if not used:
-        why = "; ".join(sorted({s.reason for s in stretches})) or "no stretches"
+        why = _reasons_summary([s.reason for s in stretches]) or "no stretches"
         return Calibration(nan6, np.full((6, 6), np.nan), False, f"no usable road ({why})", 0, 0.0,
                            nan6, nan6)
     # parameters: θ (6) and one τ correction per stretch whose τ is free
@@ -613,7 +623,7 @@ class DriveCalibration:
 
     def coefficients(self) -> Calibration:
         if self._result is None:
-            pending = self._stretches or [_refused("; ".join(self.refused) or "no road yet")]
+            pending = self._stretches or [_refused(_reasons_summary(self.refused) or "no road yet")]
             self._result = combine(pending, self.config)
         return self._result
 

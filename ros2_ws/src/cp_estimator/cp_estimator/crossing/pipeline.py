@@ -134,6 +134,9 @@ class CrossingEstimate:
     cp_spectrum: np.ndarray = field(repr=False)
     axle_spectrum: np.ndarray = field(repr=False)
     body_spectrum: np.ndarray = field(repr=False)
+    # the axle's band-limited snap (d²/dt² of its acceleration, m/s⁴): Eq. 5's Mw/kT term,
+    # what a wrong tyre or axle mass leaves in the CP (fusion: ModalFitConfig.cp_error_terms)
+    axle_snap_mps4: np.ndarray = field(repr=False, default_factory=lambda: _EMPTY)
 
 
 def _invalid(reason: str, n: int, speed_mps: float, formula: str, t_s: np.ndarray | None = None) -> CrossingEstimate:
@@ -266,4 +269,5 @@ def process_crossing(
         t_start_s=float(t[0]), t_end_s=float(t[-1]), formula=f, discontinuities_replaced=n_rep,
         t_s=t, cp_acc_mps2=cp, axle_acc_mps2=axle_f, body_acc_mps2=body_f,
         spectrum_frequencies_hz=fq, cp_spectrum=a_cp, axle_spectrum=a_ax, body_spectrum=a_bd,
+        axle_snap_mps4=axle_d[2],
     )

@@ -191,3 +191,15 @@ def tyre_forces(axle_acc, body_acc, vehicle: TwoAxleVehicle, gravity_mps2: float
     mw = np.array([x.axle_mass_kg for x in vehicle.axles])
     static = (mw + Mb.sum(axis=1)) * gravity_mps2
     return static[:, None] + mw[:, None] * aw + Mb @ av
+
+
+def tyre_force_parts(axle_acc, body_acc, vehicle: TwoAxleVehicle, gravity_mps2: float = 9.80665) -> np.ndarray:
+    """`tyre_forces` as its body and axle parts, (2 axles, 2 parts, n): [Σ_k Mb[j, k] (g + ÿ_k),
+    Mw_j (g + ẅ_j)]; their sum over the parts is `tyre_forces`. The modal fit then gives each
+    part a scale of its own (fusion.modal_fit.tyre_force_parts: masses only assumed)."""
+    aw, av = _pair("axle_acc", axle_acc), _pair("body_acc", body_acc)
+    Mb = vehicle.body_mass_matrix()
+    mw = np.array([x.axle_mass_kg for x in vehicle.axles])
+    body = Mb.sum(axis=1)[:, None] * gravity_mps2 + Mb @ av
+    axle = mw[:, None] * (gravity_mps2 + aw)
+    return np.stack([body, axle], axis=1)

@@ -267,6 +267,10 @@ class CrossingEvidence:
     # two_axle_profile of this crossing with its bridge's FusionConfig, when computed already
     # (fleet: on the worker); then the arrays above may be dropped; None = computed in add
     profile: dict | None = None
+    # each axle's band-limited snap on t_s (CrossingEstimate.axle_snap_mps4): the CP error's
+    # regressors of ModalFitConfig.cp_error_terms; None = not projected out
+    snap_front: np.ndarray | None = None
+    snap_rear: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -299,6 +303,10 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
     if ok and kind == "single_axle" and (x_m is None or np.size(x_m) != front.cp_acc_mps2.size):
         ok, reason = False, "positions x_m missing or of another length than the CP"
 
+    def snap(est):
+        s = getattr(est, "axle_snap_mps4", None)
+        return s if ok and s is not None and s.size == est.cp_acc_mps2.size else None
+
     def force(est):
         if not ok or est.body_acc_mps2.size != est.cp_acc_mps2.size or est.axle_acc_mps2.size != est.cp_acc_mps2.size:
             return None
@@ -310,7 +318,8 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
         fs_hz=float(front.fs_hz) if ok else float("nan"), t_s=front.t_s, cp_front=front.cp_acc_mps2,
         cp_rear=rear.cp_acc_mps2 if rear is not None else None, wheelbase_m=wheelbase_m,
         x_m=None if x_m is None else np.asarray(x_m, dtype=float), valid=bool(ok), reason=reason,
-        length_m=float(length_m), force_front=force(front), force_rear=force(rear) if rear is not None else None)
+        length_m=float(length_m), force_front=force(front), force_rear=force(rear) if rear is not None else None,
+        snap_front=snap(front), snap_rear=snap(rear) if rear is not None else None)
 
 
 @dataclass
@@ -385,11 +394,11 @@ def _spectrum(cfg: FusionConfig, x: np.ndarray, fs: float, kind: str, speed: flo
     return a / rms if rms > 0 else a
 
 
-def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed) -> np.ndarray:
+def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed, nuisance=None) -> np.ndarray:
     beta = cfg.bias_frac(kind, speed)
     f_grid = cfg.grid_hz
     d = best_offset(t, xs, Ps, tr, r, f_grid, length_m, tau, cfg.modal)
-    return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal)
+    return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal, nuisance)
 
 
 def _single_estimate(cfg: FusionConfig, fe: np.ndarray) -> tuple[float, bool, str]:
@@ -427,8 +436,14 @@ def two_axle_profile(ev: CrossingEvidence, cfg: FusionConfig, length_m: float) -
         td, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
         _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
         _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
+        nuisance = None
+        if cfg.modal.cp_error_terms and ev.snap_front is not None and ev.snap_rear is not None:
+            # the CP error's regressors on the residual's own samples: rear at t, front at t − τ
+            tr_full = np.asarray(res.t_residual_s, dtype=float)
+            X = np.stack([np.interp(tr_full, t, ev.snap_rear), np.interp(tr_full - res.tau_s, t, ev.snap_front)])
+            nuisance = _decimate(tr_full, X, fs, cfg.store_fs_hz)[1]
         fe = _modal(cfg, length_m, td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
-                    "two_axle", ev.speed_mps)
+                    "two_axle", ev.speed_mps, nuisance)
         f_s, ok_s, why = _single_estimate(cfg, fe)
         out.update(A=fe, G=np.ones_like(fe), f_res=f_s, res_valid=ok_s, reason=why)
     else:
@@ -719,7 +734,7 @@ class FleetFusion:
             return ev
         profile = two_axle_profile(ev, self.config_of(ev.bridge_id), self.lengths_m.get(ev.bridge_id, ev.length_m))
         return replace(ev, profile=profile, t_s=np.empty(0), cp_front=np.empty(0), cp_rear=None, x_m=None,
-                       force_front=None, force_rear=None, residual=None)
+                       force_front=None, force_rear=None, residual=None, snap_front=None, snap_rear=None)
 
     def add(self, ev: CrossingEvidence) -> BridgeState:
         b = self.bridges.get(ev.bridge_id)

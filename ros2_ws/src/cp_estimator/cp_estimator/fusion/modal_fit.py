@@ -58,6 +58,19 @@ monitor._axle_masses), each axle's force comes as its two parts ``tyre_force_par
 fraction the best combination of the parts explains (a k-regressor projection), free of both
 masses (shared by the axles).
 
+CP error. A CP computed with a wrong tyre or axle mass is off by δ(Mw/kT) times the axle's
+snap (Eq. 5's first term; the suspension terms are smaller), so each axle's own motion, largest
+at its hop, stays in its CP; two unequal axles do not cancel it in the residual. The model at
+a candidate at the hop, driven by a tyre force that carries the same axle motion, then explains
+it: a truck with its data sheet's tyres (−11/−13 %) gave a valid f1 at its rear axle hop
+(11.6 Hz) on a 25 m bridge known by its span (docs/vehicle_frequency.md). With
+``cp_error_terms`` the two-axle residual and every model are projected off the axles' own
+snaps (rear at t, front at t − τ, band-passed like them; a 2-regressor least squares), and
+FE(f) is the fraction of what is left that mode 1 explains. Below the hops the snap is the
+axle following its contact point, the bridge under the tyre as much as error, so the
+projection costs some bridge signal too; the relative-motion terms of Eq. 5 carry more of it
+and are not projected (docs/vehicle_frequency.md).
+
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
 low).
@@ -116,6 +129,10 @@ class ModalFitConfig:
     # tyre force's body and axle parts with a scale each (tyre_force_parts) instead of trusting
     # the assumed body-to-axle mass ratio (module docstring, 'Vehicle masses')
     fit_mass_ratio: bool = True
+    # the part of a two-axle residual that each axle's own snap explains is the CP's parameter
+    # error (Eq. 5's Mw/kT term: largest at the axle hops), not the bridge: residual and model
+    # are compared in its complement (module docstring, 'CP error')
+    cp_error_terms: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
@@ -178,24 +195,37 @@ _BLOCK = 32
 
 
 def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
-                  tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig()) -> np.ndarray:
+                  tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig(),
+                  nuisance=None) -> np.ndarray:
     """FE(f) of one crossing (module docstring), on ``f_grid``.
 
     t_s: uniform time base of the window (front-axle entry onwards); x_axles, forces:
     per axle (front first) positions past the entry and tyre forces on t_s;
     residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
-    from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle).
+    from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle); nuisance:
+    (m, n) signals on residual_t_s whose share of the residual is not the bridge's (the
+    axles' snaps, 'CP error'): residual and model are compared in their complement.
     """
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)
     r = np.asarray(residual, dtype=float)
+    X = None if nuisance is None else np.atleast_2d(np.asarray(nuisance, dtype=float))
     if config.edge_trim_s > 0:
         # the CPs' own end transients (module docstring: Record ends) out before band-passing
         keep = (tr >= tr[0] + config.edge_trim_s) & (tr <= tr[-1] - config.edge_trim_s)
         if np.count_nonzero(keep) >= max(16, tr.size // 4):
             tr, r = tr[keep], r[keep]
+            X = None if X is None else X[:, keep]
     rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
+    basis = None
+    if X is not None:
+        Xb = zero_phase_butter(X - X.mean(axis=1, keepdims=True), fs, config.band_hz, axis=1)
+        u, sv, _ = np.linalg.svd(Xb.T, full_matrices=False)
+        rank = sv > 1e-9 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
+        basis = u[:, rank] if rank.any() else None           # (n, rank) orthonormal; none if all zero
+    if basis is not None:
+        rb = rb - basis @ (basis.T @ rb)
     er = float(rb @ rb)
     phis = [mode_shape(x, length_m) for x in x_axles]
     # a force per axle (n,), or its k parts (k, n) fitted with a scale each (tyre_force_parts)
@@ -234,6 +264,8 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
         S = np.gradient(np.gradient(U, dtr, axis=1), dtr, axis=1)
         S -= S.mean(axis=1, keepdims=True)
         Sb = zero_phase_butter(S, fs, config.band_hz, axis=1)
+        if basis is not None:
+            Sb -= (Sb @ basis) @ basis.T
         if k_parts:
             num[lo:lo + fb.size], den[lo:lo + fb.size] = _explained_by_parts(Sb.reshape(fb.size, k_parts, -1), rb, er)
             continue

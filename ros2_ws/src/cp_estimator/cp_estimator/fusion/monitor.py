@@ -13,13 +13,15 @@ Per crossing (`analyse_crossing`):
   axle's exit, all four IMU streams): the CP of each axle over that window, then the rear-minus-
   delayed-front residual (`two_axle.two_axle_residual`: the road cancels, the bridge stays with
   the factor 2|sin(pi f tau)|). Its `f_residual_hz`, `residual_valid` and `tau_s` go into the
-  crossing report; the residual rides along in the evidence so the fusion does not redo it;
+  crossing report; the residual rides along in the evidence so the fusion does not redo it,
+  with each axle's snap (what a CP of wrong parameters leaves: ``modal.cp_error_terms``);
 * a single-axle vehicle: the front CP on the bridge with its positions (x = v t since the
   entry: the fusion aligns it along the bridge by the road's own signature, so a per-pass
   position bias of metres is found there, not trusted here);
 * both: the tyre force of each axle from its own accelerations (the fusion's mode-1 fit is
   driven by it: `modal_fit`; a two-axle vehicle of the registry: the rigid body's, both body
-  IMUs, `rigid_body_cp.tyre_forces`).
+  IMUs, `rigid_body_cp.tyre_forces`; as its body and axle parts while the masses are only
+  assumed: no registry entry, or one the self-calibration has not confirmed yet).
 
 Per vehicle (`registry.vehicles`): each axle's CP uses that axle's own parameters and the
 vehicle's wheelbase; the report's ``vehicle_params`` is 'registry' or 'defaults' (``vehicle.*``).
@@ -56,14 +58,14 @@ import numpy as np
 from cp_msgs_py.report import BridgeState, CrossingReport
 
 from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
-from cp_estimator.crossing.drive_calibration import DriveCalibrationConfig, FleetCalibration
+from cp_estimator.crossing.drive_calibration import NOMINAL, DriveCalibrationConfig, FleetCalibration
 from cp_estimator.crossing.temperature import NONE as NO_TEMPERATURE, CrossingTemperature
 from cp_estimator.fusion.alarm import LATCHED, AlarmBook, AlarmConfig
 from cp_estimator.fusion.thermal_baseline import ThermalBook, ThermalConfig
 from cp_estimator.fusion.fleet_fusion import CrossingEvidence, FleetFusion, FusionConfig, evidence_from_estimates
 from cp_estimator.crossing.pipeline import CrossingEstimate, PipelineConfig, process_crossing
 from cp_estimator.crossing.segmentation import CrossingSegment
-from cp_estimator.crossing.rigid_body_cp import tyre_forces
+from cp_estimator.crossing.rigid_body_cp import tyre_force_parts as rigid_tyre_force_parts, tyre_forces
 from cp_estimator.crossing.two_axle import two_axle_residual
 from cp_estimator.registry.vehicles import (DEFAULTS, REGISTRY, VehicleParams, VehicleRegistry, rigid_body_of,
                                            two_axle_params)
@@ -92,13 +94,14 @@ def _invalid_evidence(segment: CrossingSegment, kind: str, reason: str, length_m
 
 
 def _axle_masses(pipeline: PipelineConfig, fusion: FusionConfig, vehicle: Optional[VehicleParams],
-                 two_axle: bool) -> dict:
+                 two_axle: bool, masses_assumed: Optional[bool] = None) -> dict:
     """The quarter car of each axle (the pipeline's vehicle): the tyre force the modal fit is
     driven by, P - W = Mv yV'' + Mw yW'', uses its masses. Masses the registry does not give are
     assumed: then (``modal.fit_mass_ratio``) a two-axle vehicle's body and axle parts go to the
     fit separately (measured there; on the single-axle learned-road path the parts were worse on
-    one road of three: docs/vehicle_mass_and_traffic.md)."""
-    assumed = vehicle is None or vehicle.source != REGISTRY
+    one road of three: docs/vehicle_mass_and_traffic.md). ``masses_assumed`` overrides where the
+    masses come from (the monitor: a registry entry that the self-calibration has yet to confirm)."""
+    assumed = (vehicle is None or vehicle.source != REGISTRY) if masses_assumed is None else bool(masses_assumed)
     return {"body_mass_kg": pipeline.vehicle.body_mass_kg, "axle_mass_kg": pipeline.vehicle.axle_mass_kg,
             "force_parts": bool(assumed and fusion.modal.fit_mass_ratio and two_axle)}
 
@@ -114,14 +117,17 @@ def _calibrated(theta, j: int, other_body) -> dict:
 
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
                      wheelbase_m: float, length_m: float,
-                     vehicle: Optional[VehicleParams] = None, theta=None) -> CrossingOutcome:
+                     vehicle: Optional[VehicleParams] = None, theta=None,
+                     masses_assumed: Optional[bool] = None) -> CrossingOutcome:
     """Report, estimate and fusion evidence of one crossing (see the module docstring).
 
     ``vehicle`` (`registry.vehicles.VehicleRegistry.of` the segment's vehicle): each axle's CP
     with that axle's own parameters, its wheelbase instead of ``wheelbase_m``, and the report's
     ``vehicle_params`` says where they came from; None: ``pipeline.vehicle`` for every axle.
     ``theta``: a two-axle vehicle's self-calibrated CP coefficients (`crossing.drive_calibration`):
-    each axle's CP is then `calibrated_cp` with them, both body IMUs."""
+    each axle's CP is then `calibrated_cp` with them, both body IMUs. ``masses_assumed``: the
+    tyre force's masses are only a starting point (True), known (False), or None: assumed
+    unless ``vehicle`` is the registry's (`_axle_masses`)."""
     rear_pipeline = pipeline
     if vehicle is not None:
         wheelbase_m = vehicle.wheelbase_m
@@ -154,14 +160,15 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     t, v = segment.window_t_s, segment.speed_mps
     front = process_crossing(t, w["body"], w["axle"], v, pipeline, **_calibrated(theta, 0, w["rear_body"]))
     rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline, **_calibrated(theta, 1, w["body"]))
+    masses = _axle_masses(pipeline, fusion, vehicle, True, masses_assumed)
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
-                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
-                                       **_axle_masses(pipeline, fusion, vehicle, True))
+                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m, **masses)
     evidence.t_exit_s = float(segment.t_exit_s)
     if vehicle is not None and vehicle.body is not None and evidence.force_rear is not None:
         # the rigid body's tyre forces: both body IMUs load each axle unless Mb is diagonal
-        forces = tyre_forces(np.stack([front.axle_acc_mps2, rear.axle_acc_mps2]),
-                             np.stack([front.body_acc_mps2, rear.body_acc_mps2]), vehicle.body)
+        split = rigid_tyre_force_parts if masses["force_parts"] else tyre_forces
+        forces = split(np.stack([front.axle_acc_mps2, rear.axle_acc_mps2]),
+                       np.stack([front.body_acc_mps2, rear.body_acc_mps2]), vehicle.body)
         evidence.force_front, evidence.force_rear = forces[0], forces[1]
     if evidence.valid:
         result = two_axle_residual(evidence.t_s, evidence.cp_front, evidence.cp_rear, v, wheelbase_m,
@@ -305,8 +312,11 @@ class BridgeMonitor:
         self.calibration_log = [cal.log_line(segment.vehicle_id)] if cal.changed else []
         if cal.vehicle is not None:
             vehicle = two_axle_params(segment.vehicle_id, cal.vehicle, nominal.source)
+        # a registry entry the self-calibration has not confirmed yet is a starting point: its
+        # masses are only assumed until then (docs/self_calibration.md, 'Before the calibration')
         outcome = analyse_crossing(segment, pipeline, fusion, self.wheelbase_m,
-                                   self.lengths.get(segment.bridge_id, 15.0), vehicle, cal.theta)
+                                   self.lengths.get(segment.bridge_id, 15.0), vehicle, cal.theta,
+                                   masses_assumed=True if cal.state == NOMINAL else None)
         outcome.report.extra.update(cal.report_keys())
         self.baseline.update(outcome.report)
         value, source = self.temperature.of_crossing(segment.vehicle_id, segment.bridge_id,

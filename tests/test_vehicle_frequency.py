@@ -1,0 +1,121 @@
+"""The vehicle's own frequency is not the bridge's: the CP error (each axle's snap, what a CP of
+wrong parameters leaves) projected out of the mode-1 fit (ModalFitConfig.cp_error_terms).
+
+The trial case is the one that reported the truck's rear axle hop as a valid f1: a 25 m span
+known by its span alone (candidates 1.9-11.8 Hz), the unequal truck with the empty truck's data
+sheet (tyres 11-13 % soft), 11.5-12.5 m/s, too little road for the self-calibration."""
+import numpy as np
+import pytest
+
+from cp_estimator.fusion.fleet_fusion import FusionConfig
+from cp_estimator.fusion.modal_fit import ModalFitConfig, modal_profile, mode_shape
+
+TRUCK = dict(body_mass_kg=15500.0, axle_mass_kg=700.0, suspension_stiffness_n_per_m=1.2e6,
+             suspension_damping_n_s_per_m=2.5e4, tyre_stiffness_n_per_m=1.8e6, wheelbase_m=4.0,
+             front_axle_to_cg_m=2.84, pitch_inertia_kg_m2=51000.0, rear_axle_mass_kg=1400.0,
+             rear_suspension_stiffness_n_per_m=3.0e6, rear_suspension_damping_n_s_per_m=5.0e4,
+             rear_tyre_stiffness_n_per_m=4.5e6)
+# scripts/demo/vehicles.yaml's truck1: the empty truck's data sheet
+DATA_SHEET = {"wheelbase_m": 4.0,
+              "body": {"mass_kg": 11000, "pitch_inertia_kg_m2": 36000, "cg_behind_front_axle_m": 2.4},
+              "axles": [{"axle_mass_kg": 700, "suspension_stiffness_n_per_m": 1.2e6,
+                         "suspension_damping_n_s_per_m": 2.5e4, "tyre_stiffness_n_per_m": 1.6e6},
+                        {"axle_mass_kg": 1400, "suspension_stiffness_n_per_m": 3.0e6,
+                         "suspension_damping_n_s_per_m": 5.0e4, "tyre_stiffness_n_per_m": 3.9e6}]}
+REAR_HOP_HZ = 11.77     # the truck on rigid ground (tests/test_unequal_truck.py)
+
+
+def _hop_trial(fusion=None, n=16):
+    from cp_sim.study.fleet_trials import FleetTrialConfig, run_trial
+    cfg = FleetTrialConfig(vehicle="half_car", n_baseline=n, n_after=0, span_m=25.0, deck_depth_m=1.25,
+                           known="span", truck=TRUCK, registry=DATA_SHEET, calibration=True, approach_m=30.0,
+                           speed_min_mps=11.5, speed_max_mps=12.5)
+    return run_trial(cfg, 5, fusion_config=fusion)
+
+
+@pytest.fixture(scope="module")
+def hop_trial():
+    return _hop_trial()
+
+
+def test_the_vehicles_axle_hop_is_not_reported_as_f1(hop_trial):
+    tr = hop_trial
+    fe = tr["f_intact_hz"]
+    assert fe == pytest.approx(3.39, abs=0.01)
+    # never a valid f1 away from the bridge's, nor a single-crossing fit at the hop
+    assert not any(s["valid"] and abs(s["f1_hz"] - fe) > 0.05 * fe for s in tr["states"])
+    assert not any(c["residual_valid"] and abs(c["f_residual_hz"] - REAR_HOP_HZ) < 0.05 * REAR_HOP_HZ
+                   for c in tr["crossings"])
+    # the CP kept the nominal (data sheet) parameters throughout: no road to calibrate on
+    assert all(c["calibration"].startswith("nominal") for c in tr["crossings"])
+
+
+def test_without_the_cp_error_terms_the_hop_passes_as_f1():
+    """What the test above guards against (and that it can fail)."""
+    fusion = FusionConfig(modal=ModalFitConfig(cp_error_terms=False))
+    tr = _hop_trial(fusion)
+    last = tr["states"][-1]
+    assert last["valid"] and abs(last["f1_hz"] / REAR_HOP_HZ - 1) < 0.03, last
+    assert sum(c["residual_valid"] and abs(c["f_residual_hz"] / REAR_HOP_HZ - 1) < 0.05 for c in tr["crossings"]) >= 8
+
+
+def test_the_calibration_reason_stays_one_line_over_a_drive(hop_trial):
+    """Every crossing of that trial adds a too-short stretch of road; the report names their kind,
+    count and the newest, not each one."""
+    reason = hop_trial["crossings"][-1]["calibration"]
+    assert "x16, the last:" in reason and len(reason) < 200, reason
+
+
+# --- the CP error, on a synthetic crossing -----------------------------------------------------
+
+def test_the_axles_own_snap_is_not_evidence_of_the_bridge():
+    """Residual = a 5.66 Hz bridge under the tyre force + a CP error that is the axle's snap (its
+    hop, narrow-band noise at 11.5 Hz, which the force carries too) 20x the bridge's RMS. Without
+    the nuisance the fit misses f1 (6.92 Hz); with the snap projected out it finds it."""
+    from scipy import signal
+    fs, v, L, f1, fh = 200.0, 12.0, 15.0, 5.66, 11.5
+    t = np.arange(0.0, L / v + 0.3, 1 / fs)
+    x = v * t
+    rng = np.random.default_rng(1)
+    b, a = signal.butter(2, [0.8 * fh, 1.2 * fh], btype="band", fs=fs)
+    hop = signal.filtfilt(b, a, rng.standard_normal(t.size))
+    hop /= hop.std()
+    P = 1.2e5 + 2.0e4 * hop + 3e3 * np.sin(2 * np.pi * 1.9 * t)
+    w = 2 * np.pi * f1
+    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), mode_shape(x, L) * P, t)
+    bridge = np.gradient(np.gradient(mode_shape(x, L) * q, t), t)
+    snap = np.gradient(np.gradient(hop, t), t)
+    r = bridge + 20 * np.std(bridge) * snap / np.std(snap) + 0.05 * np.std(bridge) * rng.standard_normal(t.size)
+    f = np.arange(3.0, 13.0, 0.02)
+    cfg = ModalFitConfig(band_hz=(2.5, 14.0))
+    plain = modal_profile(t, [x], [P], t, r, f, L, None, cfg)
+    clean = modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=snap[None, :])
+    assert abs(f[np.argmax(plain)] - f1) > 0.5
+    assert abs(f[np.argmax(clean)] - f1) < 0.05 and clean.max() > 0.9
+
+
+def test_a_nuisance_of_zeros_changes_nothing_and_the_evidence_carries_the_snaps():
+    """An all-zero regressor (nothing measured) leaves the profile as it is; the pipeline's
+    estimates hand each axle's snap to the evidence, and fleet's light evidence drops them."""
+    from cp_estimator.crossing.pipeline import process_crossing
+    from cp_estimator.fusion.fleet_fusion import FleetFusion, evidence_from_estimates
+    fs, L = 200.0, 15.0
+    t = np.arange(0.0, 2.0, 1 / fs)
+    x = 8.0 * t
+    P = 1.2e5 + 3e3 * np.sin(2 * np.pi * 1.9 * t)
+    r = np.sin(2 * np.pi * 5.66 * t) * mode_shape(x, L)
+    f = np.arange(4.0, 8.0, 0.05)
+    cfg = ModalFitConfig(band_hz=(3.0, 12.0))
+    plain = modal_profile(t, [x], [P], t, r, f, L, None, cfg)
+    assert np.array_equal(plain, modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=np.zeros((2, t.size))))
+    rng = np.random.default_rng(0)
+    n = 8000
+    tt = np.arange(n) / 2000.0
+    est = [process_crossing(tt, 9.81 + 0.1 * rng.standard_normal(n), 9.81 + 0.3 * rng.standard_normal(n), 8.0)
+           for _ in range(2)]
+    assert est[0].axle_snap_mps4.shape == est[0].cp_acc_mps2.shape
+    ev = evidence_from_estimates("b", "v", 0, est[0], est[1], x_m=8.0 * tt, wheelbase_m=4.0)
+    assert ev.snap_front is est[0].axle_snap_mps4 and ev.snap_rear is est[1].axle_snap_mps4
+    light = FleetFusion(FusionConfig()).with_profile(ev)
+    assert light.snap_front is None and light.snap_rear is None and light.profile is not None
+
