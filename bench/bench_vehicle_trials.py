@@ -196,7 +196,7 @@ def main(argv=None) -> int:
                     "only the registry files and compare (replay_* fields; each bag is deleted after)")
     ap.add_argument("--fusion", action="append", default=[], metavar="FIELD=VALUE",
                     help="a FusionConfig field for every trial (a number or true/false), modal.FIELD for its "
-                         "ModalFitConfig, e.g. modal.cp_error_terms=false")
+                         "ModalFitConfig, e.g. cp_error_terms=true")
     a = ap.parse_args(argv)
     fusion = {}
     for item in a.fusion:

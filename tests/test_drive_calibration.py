@@ -124,8 +124,7 @@ def test_masses_are_only_assumed_until_the_calibration_confirms_them(truck):
     to the modal fit as its body and axle parts, each with a scale of its own (the masses are a
     starting point); once calibrated, or with the calibration off, as one force from the masses.
     Measured on the 'trip' trials (docs/self_calibration.md): the three roads off by -1.0 ...
-    -1.5 % with the data sheet's masses gave +0.27, +0.41 and -0.31 % (+0.50, +0.46, +0.21 %
-    with the CP error projected out as well)."""
+    -1.5 % with the data sheet's masses gave +0.27, +0.41 and -0.31 %."""
     cfg, crossings, segments = truck
     monitor = _monitor(cfg, crossings, wrong_entry())
     shapes = []

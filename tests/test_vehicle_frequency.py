@@ -1,5 +1,6 @@
 """The vehicle's own frequency is not the bridge's: the CP error (each axle's snap, what a CP of
-wrong parameters leaves) projected out of the mode-1 fit (ModalFitConfig.cp_error_terms).
+wrong parameters leaves) projected out of the mode-1 fit (FusionConfig.cp_error_terms, off by
+default: docs/vehicle_frequency.md).
 
 The trial case is the one that reported the truck's rear axle hop as a valid f1: a 25 m span
 known by its span alone (candidates 1.9-11.8 Hz), the unequal truck with the empty truck's data
@@ -35,10 +36,10 @@ def _hop_trial(fusion=None, n=16):
 
 @pytest.fixture(scope="module")
 def hop_trial():
-    return _hop_trial()
+    return _hop_trial(FusionConfig(cp_error_terms=True))
 
 
-def test_the_vehicles_axle_hop_is_not_reported_as_f1(hop_trial):
+def test_with_the_cp_error_terms_the_axle_hop_is_not_reported_as_f1(hop_trial):
     tr = hop_trial
     fe = tr["f_intact_hz"]
     assert fe == pytest.approx(3.39, abs=0.01)
@@ -50,10 +51,10 @@ def test_the_vehicles_axle_hop_is_not_reported_as_f1(hop_trial):
     assert all(c["calibration"].startswith("nominal") for c in tr["crossings"])
 
 
-def test_without_the_cp_error_terms_the_hop_passes_as_f1():
-    """What the test above guards against (and that it can fail)."""
-    fusion = FusionConfig(modal=ModalFitConfig(cp_error_terms=False))
-    tr = _hop_trial(fusion)
+def test_by_default_the_hop_passes_as_f1():
+    """The known limit of the default fit (and that the test above can fail)."""
+    assert FusionConfig().cp_error_terms is False
+    tr = _hop_trial()
     last = tr["states"][-1]
     assert last["valid"] and abs(last["f1_hz"] / REAR_HOP_HZ - 1) < 0.03, last
     assert sum(c["residual_valid"] and abs(c["f_residual_hz"] / REAR_HOP_HZ - 1) < 0.05 for c in tr["crossings"]) >= 8

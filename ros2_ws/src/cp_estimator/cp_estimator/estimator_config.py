@@ -128,6 +128,9 @@ _DESCRIPTIONS = {
     "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
+    "fusion.cp_error_terms": "project each axle's snap (a CP of wrong parameters: the axle hop) out of the "
+                             "two-axle mode-1 fit; for vehicles that never calibrate on wide-band bridges "
+                             "(docs/vehicle_frequency.md)",
     "vehicles.file": "vehicle registry YAML: per vehicle id (namespace) wheelbase, body and axles "
                      "(docs/vehicles.md); vehicles not in it use vehicle.*",
     "gnss.registry_file": "deprecated: use bridges.file (the same registry; entry/exit for vehicle/fix)",

@@ -127,6 +127,10 @@ class FusionConfig:
     max_ci_halfwidth_pct: the fused estimate is invalid while z·σ* (robust bootstrap
         spread, with the systematic term) exceeds this (% of f1): an uncertain number is
         not reported as a bridge frequency.
+    cp_error_terms: project each axle's snap (the CP error of wrong parameters, largest at the
+        axle hops) out of the two-axle mode-1 fit (modal_fit.py, 'CP error'). Off by default:
+        it stops the fit from taking an uncalibrated truck's axle hop for f1, but it costs
+        bridge signal where the CP is right (docs/vehicle_frequency.md, measured both ways).
     min_single_valid: ... and, for a pool holding two-axle crossings, while fewer than this
         many pooled crossings have a valid single-crossing estimate (modal fit) — a two-axle
         fleet of only fast crossings (8–10 m/s) otherwise pooled to a confident-looking wrong
@@ -161,6 +165,7 @@ class FusionConfig:
     min_explained: float = 0.05
     max_ci_halfwidth_pct: float = 2.5
     min_single_valid: int = 2
+    cp_error_terms: bool = False
     modal: ModalFitConfig = field(default_factory=ModalFitConfig)
     two_axle: TwoAxleConfig = field(default_factory=TwoAxleConfig)
     road: RoadLearningConfig = field(default_factory=RoadLearningConfig)
@@ -211,6 +216,8 @@ class FusionConfig:
             raise ValueError(f"min_explained={self.min_explained!r}: must be in [0, 1)")
         if not (np.isfinite(self.max_ci_halfwidth_pct) and self.max_ci_halfwidth_pct > 0):
             raise ValueError(f"max_ci_halfwidth_pct={self.max_ci_halfwidth_pct!r}: must be > 0")
+        if not isinstance(self.cp_error_terms, (bool, np.bool_)):
+            raise ValueError(f"cp_error_terms={self.cp_error_terms!r}: must be true or false")
         if not (isinstance(self.min_single_valid, (int, np.integer)) and self.min_single_valid >= 0):
             raise ValueError(f"min_single_valid={self.min_single_valid!r}: must be an integer >= 0")
         if not isinstance(self.modal, ModalFitConfig):
@@ -437,7 +444,7 @@ def two_axle_profile(ev: CrossingEvidence, cfg: FusionConfig, length_m: float) -
         _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
         _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
         nuisance = None
-        if cfg.modal.cp_error_terms and ev.snap_front is not None and ev.snap_rear is not None:
+        if cfg.cp_error_terms and ev.snap_front is not None and ev.snap_rear is not None:
             # the CP error's regressors on the residual's own samples: rear at t, front at t − τ
             tr_full = np.asarray(res.t_residual_s, dtype=float)
             X = np.stack([np.interp(tr_full, t, ev.snap_rear), np.interp(tr_full - res.tau_s, t, ev.snap_front)])

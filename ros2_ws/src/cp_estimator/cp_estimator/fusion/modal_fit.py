@@ -64,12 +64,13 @@ at its hop, stays in its CP; two unequal axles do not cancel it in the residual.
 a candidate at the hop, driven by a tyre force that carries the same axle motion, then explains
 it: a truck with its data sheet's tyres (−11/−13 %) gave a valid f1 at its rear axle hop
 (11.6 Hz) on a 25 m bridge known by its span (docs/vehicle_frequency.md). With
-``cp_error_terms`` the two-axle residual and every model are projected off the axles' own
+``FusionConfig.cp_error_terms`` (``nuisance``) the two-axle residual and every model are projected off the axles' own
 snaps (rear at t, front at t − τ, band-passed like them; a 2-regressor least squares), and
 FE(f) is the fraction of what is left that mode 1 explains. Below the hops the snap is the
 axle following its contact point, the bridge under the tyre as much as error, so the
-projection costs some bridge signal too; the relative-motion terms of Eq. 5 carry more of it
-and are not projected (docs/vehicle_frequency.md).
+projection costs some bridge signal too (measured: the CI of light vehicles on 15 m stops
+covering, so it is off by default); the relative-motion terms of Eq. 5 carry more of it and
+are not projected (docs/vehicle_frequency.md).
 
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
@@ -129,10 +130,6 @@ class ModalFitConfig:
     # tyre force's body and axle parts with a scale each (tyre_force_parts) instead of trusting
     # the assumed body-to-axle mass ratio (module docstring, 'Vehicle masses')
     fit_mass_ratio: bool = True
-    # the part of a two-axle residual that each axle's own snap explains is the CP's parameter
-    # error (Eq. 5's Mw/kT term: largest at the axle hops), not the bridge: residual and model
-    # are compared in its complement (module docstring, 'CP error')
-    cp_error_terms: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.position_search_m) and 0 <= self.position_search_m <= 50):
