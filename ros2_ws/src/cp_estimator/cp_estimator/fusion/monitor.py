@@ -14,7 +14,7 @@ Per crossing (`analyse_crossing`):
   delayed-front residual (`two_axle.two_axle_residual`: the road cancels, the bridge stays with
   the factor 2|sin(pi f tau)|). Its `f_residual_hz`, `residual_valid` and `tau_s` go into the
   crossing report; the residual rides along in the evidence so the fusion does not redo it,
-  with each axle's snap (what a CP of wrong parameters leaves: ``modal.cp_error_terms``);
+  with each axle's snap (what a CP of wrong parameters leaves: ``fusion.cp_error_terms``);
 * a single-axle vehicle: the front CP on the bridge with its positions (x = v t since the
   entry: the fusion aligns it along the bridge by the road's own signature, so a per-pass
   position bias of metres is found there, not trusted here);
