@@ -135,7 +135,7 @@ class CrossingEstimate:
     axle_spectrum: np.ndarray = field(repr=False)
     body_spectrum: np.ndarray = field(repr=False)
     # the axle's band-limited snap (d²/dt² of its acceleration, m/s⁴): Eq. 5's Mw/kT term,
-    # what a wrong tyre or axle mass leaves in the CP (fusion: ModalFitConfig.cp_error_terms)
+    # what a wrong tyre or axle mass leaves in the CP (fusion: FusionConfig.cp_error_terms)
     axle_snap_mps4: np.ndarray = field(repr=False, default_factory=lambda: _EMPTY)
 
 

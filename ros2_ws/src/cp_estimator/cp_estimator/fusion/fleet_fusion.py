@@ -275,7 +275,7 @@ class CrossingEvidence:
     # (fleet: on the worker); then the arrays above may be dropped; None = computed in add
     profile: dict | None = None
     # each axle's band-limited snap on t_s (CrossingEstimate.axle_snap_mps4): the CP error's
-    # regressors of ModalFitConfig.cp_error_terms; None = not projected out
+    # regressors of FusionConfig.cp_error_terms; None = not projected out
     snap_front: np.ndarray | None = None
     snap_rear: np.ndarray | None = None
 

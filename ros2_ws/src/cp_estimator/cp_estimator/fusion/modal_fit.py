@@ -64,8 +64,9 @@ at its hop, stays in its CP; two unequal axles do not cancel it in the residual.
 a candidate at the hop, driven by a tyre force that carries the same axle motion, then explains
 it: a truck with its data sheet's tyres (−11/−13 %) gave a valid f1 at its rear axle hop
 (11.6 Hz) on a 25 m bridge known by its span (docs/vehicle_frequency.md). With
-``FusionConfig.cp_error_terms`` (``nuisance``) the two-axle residual and every model are projected off the axles' own
-snaps (rear at t, front at t − τ, band-passed like them; a 2-regressor least squares), and
+``FusionConfig.cp_error_terms`` (``nuisance``) the two-axle residual and every model are
+projected off the axles' own snaps (rear at t, front at t − τ, band-passed like them; a
+2-regressor least squares), and
 FE(f) is the fraction of what is left that mode 1 explains. Below the hops the snap is the
 axle following its contact point, the bridge under the tyre as much as error, so the
 projection costs some bridge signal too (measured: the CI of light vehicles on 15 m stops
