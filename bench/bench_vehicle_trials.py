@@ -104,29 +104,19 @@ def config(case: str, seed: int):
     return FleetTrialConfig(**dict(base, n_baseline=n), speed_min_mps=speeds[0], speed_max_mps=speeds[1]), 1.0
 
 
-def _value(key: str, text: str):
-    """--fusion's value, typed as the config field it sets."""
-    from cp_estimator.fusion.fleet_fusion import FusionConfig
-    section, _, name = key.rpartition(".")
-    default = getattr(getattr(FusionConfig(), section) if section else FusionConfig(), name)
-    if isinstance(default, bool):
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{text!r}: must be true or false")
-        return text.lower() in ("true", "1")
-    return type(default)(text)
-
-
 def fusion_config(overrides: dict):
-    """FusionConfig with --fusion's fields (modal.* into its ModalFitConfig)."""
-    from dataclasses import replace
+    """FusionConfig with --fusion's FIELD=VALUE texts, each typed as the field it sets."""
     from cp_estimator.fusion.fleet_fusion import FusionConfig
-    top = {k: v for k, v in overrides.items() if "." not in k}
-    modal = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("modal.")}
-    unknown = [k for k in overrides if "." in k and not k.startswith("modal.")]
-    if unknown:
-        raise ValueError(f"{unknown[0]}: only modal.* may be nested")
-    base = FusionConfig(**top)
-    return replace(base, modal=replace(base.modal, **modal)) if modal else base
+    typed = {}
+    for key, text in overrides.items():
+        default = getattr(FusionConfig(), key)
+        if isinstance(default, bool):
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"{text!r}: must be true or false")
+            typed[key] = text.lower() in ("true", "1")
+        else:
+            typed[key] = type(default)(text)
+    return FusionConfig(**typed)
 
 
 def trial_line(case: str, seed: int, bags: str | None = None, fusion: dict | None = None) -> dict:
@@ -195,14 +185,14 @@ def main(argv=None) -> int:
     ap.add_argument("--as-bags", metavar="DIR", help="also write each trial as a bag under DIR, replay it with "
                     "only the registry files and compare (replay_* fields; each bag is deleted after)")
     ap.add_argument("--fusion", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a FusionConfig field for every trial (a number or true/false), modal.FIELD for its "
-                         "ModalFitConfig, e.g. cp_error_terms=true")
+                    help="a scalar FusionConfig field for every trial (a number or true/false), "
+                         "e.g. cp_error_terms=true")
     a = ap.parse_args(argv)
     fusion = {}
     for item in a.fusion:
         key, _, value = item.partition("=")
         try:
-            fusion[key] = _value(key, value)
+            fusion[key] = value
             fusion_config(fusion)
         except (AttributeError, TypeError, ValueError) as exc:
             ap.error(f"--fusion {item!r}: {exc}")

@@ -466,8 +466,14 @@ def _reasons_summary(reasons: Sequence[str]) -> str:
     kinds: dict = {}
     for r in reasons:
         kinds.setdefault(r.split(":", 1)[0], []).append(r)
-    return "; ".join(rs[0] if len(rs) == 1 else f"{k} x{len(rs)}, the last:{rs[-1].split(':', 1)[1]}"
-                     if ":" in rs[-1] else f"{k} x{len(rs)}" for k, rs in kinds.items())
+    parts = []
+    for kind, rs in kinds.items():
+        if len(rs) == 1:
+            parts.append(rs[0])
+        else:
+            detail = rs[-1].partition(":")[2]
+            parts.append(f"{kind} x{len(rs)}" + (f", the last:{detail}" if detail else ""))
+    return "; ".join(parts)
 
 
 def combine(stretches: Sequence[Stretch], config: CalibrationConfig = CalibrationConfig()) -> Calibration:
