@@ -131,11 +131,16 @@ def test_masses_are_only_assumed_until_the_calibration_confirms_them(truck):
     for seg in segments:
         out = monitor.analyse(seg)
         monitor.fuse(out.evidence)
-        shapes.append((out.report.extra["calibration"].split(" ")[0], np.shape(out.evidence.force_front)))
+        shapes.append((out.report.extra["calibration"].split(" ")[0], np.shape(out.evidence.force_front),
+                       out.evidence.cp_assumed, out.evidence.snap_coef_s2))
     n = segments[0].window_t_s.size
-    assert shapes[0] == (NOMINAL, (2, n)) and shapes[-1][0] == CALIBRATED and len(shapes[-1][1]) == 1
+    assert shapes[0][:3] == (NOMINAL, (2, n), True) and shapes[-1][0] == CALIBRATED and len(shapes[-1][1]) == 1
+    # the CP's parameters are only assumed while nominal too (FusionConfig.cp_error_bound): the data
+    # entry's Mw/kT (700 kg on 0.86 x 1.8 MN/m in front), then the calibrated alpha, no longer assumed
+    assert shapes[0][3][0] == pytest.approx(700 / (0.86 * 1.8e6)) and not shapes[-1][2]
+    assert shapes[-1][3][0] == pytest.approx(700 / 1.8e6, rel=0.05)
     off = _monitor(cfg, crossings, wrong_entry(), enabled=False).analyse(segments[0]).evidence
-    assert np.shape(off.force_front) == (n,) and np.shape(off.force_rear) == (n,)
+    assert np.shape(off.force_front) == (n,) and np.shape(off.force_rear) == (n,) and not off.cp_assumed
 
 
 def test_the_summed_form_uses_the_coefficients_themselves(truck):

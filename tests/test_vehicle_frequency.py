@@ -1,6 +1,7 @@
 """The vehicle's own frequency is not the bridge's: the CP error (each axle's snap, what a CP of
-wrong parameters leaves) projected out of the mode-1 fit (FusionConfig.cp_error_terms, off by
-default: docs/vehicle_frequency.md).
+wrong parameters leaves) allowed for in the mode-1 fit, bounded (FusionConfig.cp_error_bound: a
+state whose peak moves under the allowance is refused; the default) or projected out
+(FusionConfig.cp_error_terms, off by default): docs/vehicle_frequency.md.
 
 The trial case is the one that reported the truck's rear axle hop as a valid f1: a 25 m span
 known by its span alone (candidates 1.9-11.8 Hz), the unequal truck with the empty truck's data
@@ -51,13 +52,20 @@ def test_with_the_cp_error_terms_the_axle_hop_is_not_reported_as_f1(hop_trial):
     assert all(c["calibration"].startswith("nominal") for c in tr["crossings"])
 
 
-def test_by_default_the_hop_passes_as_f1():
-    """The known limit of the default fit (and that the test above can fail)."""
-    assert FusionConfig().cp_error_terms is False
+def test_by_default_a_peak_that_needs_the_assumed_parameters_is_refused():
+    """The default fit still peaks at the hop (its single fits do), but the pooled state is
+    refused: allowing each CP ±30 % of its Mw/kT term (FusionConfig.cp_error_bound) moves the peak
+    away. Without that check (bound 0, the fit before it) the hop passes as a valid f1: the limit
+    the check removes, and proof that the assertions on the default can fail."""
+    assert FusionConfig().cp_error_terms is False and FusionConfig().cp_error_bound == 0.3
     tr = _hop_trial()
+    fe = tr["f_intact_hz"]
+    assert not any(s["valid"] and abs(s["f1_hz"] - fe) > 0.05 * fe for s in tr["states"])
     last = tr["states"][-1]
-    assert last["valid"] and abs(last["f1_hz"] / REAR_HOP_HZ - 1) < 0.03, last
+    assert not last["valid"] and "depends on the vehicle's assumed parameters" in last["reason"], last
     assert sum(c["residual_valid"] and abs(c["f_residual_hz"] / REAR_HOP_HZ - 1) < 0.05 for c in tr["crossings"]) >= 8
+    unchecked = _hop_trial(FusionConfig(cp_error_bound=0.0))["states"][-1]
+    assert unchecked["valid"] and abs(unchecked["f1_hz"] / REAR_HOP_HZ - 1) < 0.03, unchecked
 
 
 def test_the_calibration_reason_stays_one_line_over_a_drive(hop_trial):
@@ -117,6 +125,60 @@ def test_a_nuisance_of_zeros_changes_nothing_and_the_evidence_carries_the_snaps(
     assert est[0].axle_snap_mps4.shape == est[0].cp_acc_mps2.shape
     ev = evidence_from_estimates("b", "v", 0, est[0], est[1], x_m=8.0 * tt, wheelbase_m=4.0)
     assert ev.snap_front is est[0].axle_snap_mps4 and ev.snap_rear is est[1].axle_snap_mps4
+    # each CP's coefficient on its snap: Table 2's Mw/kT with the default parameters
+    assert ev.snap_coef_s2 == pytest.approx((1100 / 3.5e6, 1100 / 3.5e6)) and ev.cp_assumed is False
     light = FleetFusion(FusionConfig()).with_profile(ev)
     assert light.snap_front is None and light.snap_rear is None and light.profile is not None
 
+
+
+# --- the bounded CP error (FusionConfig.cp_error_bound, the default) ---------------------------
+
+def test_the_box_bounded_least_squares_is_scipys():
+    """`_box_qp` / `_explained_bounded` against scipy.optimize.lsq_linear on random problems, with
+    the unconstrained optimum inside the box and outside it."""
+    from scipy.optimize import lsq_linear
+    from cp_estimator.fusion.modal_fit import _explained_bounded
+    rng = np.random.default_rng(3)
+    for bound in (0.05, 0.3, 5.0):
+        S = rng.standard_normal((6, 2, 80))
+        X = rng.standard_normal((2, 80))
+        r = S[:, 0].sum(axis=0) + 0.7 * X[0] - 0.4 * X[1] + 0.3 * rng.standard_normal(80)
+        got = _explained_bounded(S, r, X, bound)
+        for b in range(S.shape[0]):
+            A = np.vstack([S[b], X]).T
+            lo = np.array([-np.inf, -np.inf, -bound, -bound])
+            ref = lsq_linear(A, r, bounds=(lo, -lo), tol=1e-12)
+            assert got[b] == pytest.approx(float(np.sum((A @ ref.x - r) ** 2)), rel=1e-8)
+
+
+def test_a_cp_error_inside_the_bound_is_removed_and_one_outside_it_is_not():
+    """The synthetic crossing above, its CP error now 0.2 of a CP's snap term (the term 100x the
+    bridge's RMS): allowed ±0.3 of the term the fit finds f1; allowed ±0.1 the 0.1 left over
+    (10x the bridge) still wins, as with no allowance; a bound of 1e6 is the projection."""
+    from scipy import signal
+    fs, v, L, f1, fh = 200.0, 12.0, 15.0, 5.66, 11.5
+    t = np.arange(0.0, L / v + 0.3, 1 / fs)
+    x = v * t
+    rng = np.random.default_rng(1)
+    b, a = signal.butter(2, [0.8 * fh, 1.2 * fh], btype="band", fs=fs)
+    hop = signal.filtfilt(b, a, rng.standard_normal(t.size))
+    hop /= hop.std()
+    P = 1.2e5 + 2.0e4 * hop + 3e3 * np.sin(2 * np.pi * 1.9 * t)
+    w = 2 * np.pi * f1
+    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), mode_shape(x, L) * P, t)
+    bridge = np.gradient(np.gradient(mode_shape(x, L) * q, t), t)
+    snap = np.gradient(np.gradient(hop, t), t)
+    term = 100 * np.std(bridge) * snap / np.std(snap)
+    other = np.zeros_like(t)                                  # the other axle: no error
+    r = bridge + 0.2 * term + 0.05 * np.std(bridge) * rng.standard_normal(t.size)
+    f = np.arange(3.0, 13.0, 0.02)
+    cfg = ModalFitConfig(band_hz=(2.5, 14.0))
+    X = np.stack([term, other])
+    inside = modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=X, nuisance_bound=0.3)
+    outside = modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=X, nuisance_bound=0.1)
+    assert abs(f[np.argmax(inside)] - f1) < 0.05 and inside.max() > 0.9
+    assert abs(f[np.argmax(outside)] - f1) > 0.5
+    huge = modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=X, nuisance_bound=1e6)
+    free = modal_profile(t, [x], [P], t, r, f, L, None, cfg, nuisance=term[None, :])
+    assert np.allclose(huge, free, atol=1e-6)

@@ -128,6 +128,10 @@ _DESCRIPTIONS = {
     "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
+    "fusion.cp_error_bound": "a vehicle whose CP parameters are only assumed (defaults, or not calibrated yet): "
+                             "a fused f1 that moves by more than max_ci_halfwidth_pct when each CP may be off "
+                             "by this fraction of its Mw/kT term is refused (an axle hop; "
+                             "docs/vehicle_frequency.md); 0: no check",
     "fusion.cp_error_terms": "project each axle's snap (a CP of wrong parameters: the axle hop) out of the "
                              "two-axle mode-1 fit; for vehicles that never calibrate on wide-band bridges "
                              "(docs/vehicle_frequency.md)",

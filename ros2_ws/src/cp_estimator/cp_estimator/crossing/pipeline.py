@@ -137,6 +137,9 @@ class CrossingEstimate:
     # the axle's band-limited snap (d²/dt² of its acceleration, m/s⁴): Eq. 5's Mw/kT term,
     # what a wrong tyre or axle mass leaves in the CP (fusion: FusionConfig.cp_error_terms)
     axle_snap_mps4: np.ndarray = field(repr=False, default_factory=lambda: _EMPTY)
+    # the coefficient this CP puts on that snap (s²: Mw/kT of the parameters used, or the
+    # calibrated α): the fusion bounds the CP error's share relative to it
+    axle_snap_coef_s2: float = float("nan")
 
 
 def _invalid(reason: str, n: int, speed_mps: float, formula: str, t_s: np.ndarray | None = None) -> CrossingEstimate:
@@ -270,4 +273,6 @@ def process_crossing(
         t_s=t, cp_acc_mps2=cp, axle_acc_mps2=axle_f, body_acc_mps2=body_f,
         spectrum_frequencies_hz=fq, cp_spectrum=a_cp, axle_spectrum=a_ax, body_spectrum=a_bd,
         axle_snap_mps4=axle_d[2],
+        axle_snap_coef_s2=float(coefficients[0]) if coefficients is not None
+        else config.vehicle.axle_mass_kg / config.vehicle.tyre_stiffness_n_per_m,
     )

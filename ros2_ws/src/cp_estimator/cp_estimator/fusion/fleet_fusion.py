@@ -127,10 +127,15 @@ class FusionConfig:
     max_ci_halfwidth_pct: the fused estimate is invalid while z·σ* (robust bootstrap
         spread, with the systematic term) exceeds this (% of f1): an uncertain number is
         not reported as a bridge frequency.
-    cp_error_terms: project each axle's snap (the CP error of wrong parameters, largest at the
-        axle hops) out of the two-axle mode-1 fit (modal_fit.py, 'CP error'). Off by default:
-        it stops the fit from taking an uncalibrated truck's axle hop for f1, but it costs
-        bridge signal where the CP is right (docs/vehicle_frequency.md, measured both ways).
+    cp_error_bound: while a two-axle vehicle's CP parameters are only assumed (the defaults, or a
+        registry entry the self-calibration has not confirmed: ``CrossingEvidence.cp_assumed``),
+        each crossing's profile is also computed allowing each axle's CP an error of up to this
+        fraction of its own Mw/kT term (its coefficient on the axle's snap: what a data sheet's
+        tyre can be off by), and a pooled peak that moves by more than max_ci_halfwidth_pct
+        under that allowance is refused: an uncalibrated truck's axle hop once came out as f1
+        (modal_fit.py, 'CP error'). The reported f1 is the plain profile's. 0: no check.
+    cp_error_terms: project each axle's snap out of every two-axle crossing's fit, unbounded
+        (measured: it costs bridge signal where the CP is right, docs/vehicle_frequency.md).
     min_single_valid: ... and, for a pool holding two-axle crossings, while fewer than this
         many pooled crossings have a valid single-crossing estimate (modal fit) — a two-axle
         fleet of only fast crossings (8–10 m/s) otherwise pooled to a confident-looking wrong
@@ -165,6 +170,7 @@ class FusionConfig:
     min_explained: float = 0.05
     max_ci_halfwidth_pct: float = 2.5
     min_single_valid: int = 2
+    cp_error_bound: float = 0.3
     cp_error_terms: bool = False
     modal: ModalFitConfig = field(default_factory=ModalFitConfig)
     two_axle: TwoAxleConfig = field(default_factory=TwoAxleConfig)
@@ -216,6 +222,8 @@ class FusionConfig:
             raise ValueError(f"min_explained={self.min_explained!r}: must be in [0, 1)")
         if not (np.isfinite(self.max_ci_halfwidth_pct) and self.max_ci_halfwidth_pct > 0):
             raise ValueError(f"max_ci_halfwidth_pct={self.max_ci_halfwidth_pct!r}: must be > 0")
+        if not (np.isfinite(self.cp_error_bound) and 0 <= self.cp_error_bound <= 1):
+            raise ValueError(f"cp_error_bound={self.cp_error_bound!r}: must be in [0, 1] (a fraction of Mw/kT)")
         if not isinstance(self.cp_error_terms, (bool, np.bool_)):
             raise ValueError(f"cp_error_terms={self.cp_error_terms!r}: must be true or false")
         if not (isinstance(self.min_single_valid, (int, np.integer)) and self.min_single_valid >= 0):
@@ -278,6 +286,10 @@ class CrossingEvidence:
     # regressors of FusionConfig.cp_error_terms; None = not projected out
     snap_front: np.ndarray | None = None
     snap_rear: np.ndarray | None = None
+    # (front, rear): each CP's coefficient on its snap (s², CrossingEstimate.axle_snap_coef_s2),
+    # and whether the parameters behind it are only assumed (FusionConfig.cp_error_bound)
+    snap_coef_s2: tuple | None = None
+    cp_assumed: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -291,7 +303,7 @@ class CrossingEvidence:
 def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int, front, rear=None,
                             x_m=None, wheelbase_m: float | None = None, length_m: float = 15.0,
                             body_mass_kg: float = 8900.0, axle_mass_kg: float = 1100.0,
-                            force_parts: bool = False) -> CrossingEvidence:
+                            force_parts: bool = False, cp_assumed: bool = False) -> CrossingEvidence:
     """CrossingEvidence from the pipeline's per-axle ``CrossingEstimate``(s).
 
     front (and rear) must come from ``process_crossing`` on the same samples; an
@@ -299,6 +311,7 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
     front axle's reported positions of those samples. body_mass_kg / axle_mass_kg: the
     quarter car of each axle (Table 2; the pipeline's ``PipelineConfig.vehicle``). force_parts:
     each force as its body and axle parts (modal_fit.tyre_force_parts: masses only assumed).
+    cp_assumed: the CPs' parameters are only assumed (FusionConfig.cp_error_bound).
     """
     kind = "two_axle" if rear is not None else "single_axle"
     ok = front.cp_acc_mps2.size > 0 and (rear is None or rear.cp_acc_mps2.size == front.cp_acc_mps2.size)
@@ -326,7 +339,9 @@ def evidence_from_estimates(bridge_id: str, vehicle_id: str, crossing_index: int
         cp_rear=rear.cp_acc_mps2 if rear is not None else None, wheelbase_m=wheelbase_m,
         x_m=None if x_m is None else np.asarray(x_m, dtype=float), valid=bool(ok), reason=reason,
         length_m=float(length_m), force_front=force(front), force_rear=force(rear) if rear is not None else None,
-        snap_front=snap(front), snap_rear=snap(rear) if rear is not None else None)
+        snap_front=snap(front), snap_rear=snap(rear) if rear is not None else None,
+        snap_coef_s2=(float(front.axle_snap_coef_s2), float(rear.axle_snap_coef_s2)) if rear is not None else None,
+        cp_assumed=bool(cp_assumed))
 
 
 @dataclass
@@ -401,11 +416,13 @@ def _spectrum(cfg: FusionConfig, x: np.ndarray, fs: float, kind: str, speed: flo
     return a / rms if rms > 0 else a
 
 
-def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed, nuisance=None) -> np.ndarray:
+def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed, nuisance=None,
+           nuisance_bound: float = np.inf) -> np.ndarray:
     beta = cfg.bias_frac(kind, speed)
     f_grid = cfg.grid_hz
     d = best_offset(t, xs, Ps, tr, r, f_grid, length_m, tau, cfg.modal)
-    return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal, nuisance)
+    return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal, nuisance,
+                         nuisance_bound)
 
 
 def _single_estimate(cfg: FusionConfig, fe: np.ndarray) -> tuple[float, bool, str]:
@@ -443,16 +460,25 @@ def two_axle_profile(ev: CrossingEvidence, cfg: FusionConfig, length_m: float) -
         td, xd, _ = _decimate(t, np.asarray(ev.x_m, dtype=float), fs, cfg.store_fs_hz)
         _, pf, _ = _decimate(t, ev.force_front, fs, cfg.store_fs_hz)
         _, pr, _ = _decimate(t, ev.force_rear, fs, cfg.store_fs_hz)
-        nuisance = None
-        if cfg.cp_error_terms and ev.snap_front is not None and ev.snap_rear is not None:
+        coef = np.asarray(ev.snap_coef_s2 if ev.snap_coef_s2 is not None else (np.nan, np.nan), dtype=float)
+        bounded = ev.cp_assumed and cfg.cp_error_bound > 0 and bool(np.all(np.isfinite(coef)))
+        X = None
+        if (cfg.cp_error_terms or bounded) and ev.snap_front is not None and ev.snap_rear is not None:
             # the CP error's regressors on the residual's own samples: rear at t, front at t − τ
             tr_full = np.asarray(res.t_residual_s, dtype=float)
             X = np.stack([np.interp(tr_full, t, ev.snap_rear), np.interp(tr_full - res.tau_s, t, ev.snap_front)])
-            nuisance = _decimate(tr_full, X, fs, cfg.store_fs_hz)[1]
-        fe = _modal(cfg, length_m, td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
-                    "two_axle", ev.speed_mps, nuisance)
+            X = _decimate(tr_full, X, fs, cfg.store_fs_hz)[1]
+
+        def profile(nuisance=None, bound=np.inf):
+            return _modal(cfg, length_m, td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
+                          "two_axle", ev.speed_mps, nuisance, bound)
+        fe = profile(X if cfg.cp_error_terms else None)
         f_s, ok_s, why = _single_estimate(cfg, fe)
         out.update(A=fe, G=np.ones_like(fe), f_res=f_s, res_valid=ok_s, reason=why)
+        if X is not None and not cfg.cp_error_terms:
+            # the same evidence with each CP allowed its parameters' error (its own snap term,
+            # coefficient times snap, within ±cp_error_bound): _pool checks f1 does not move
+            out["A_cp"] = profile(X * coef[::-1, None], cfg.cp_error_bound)
     else:
         out.update(A=_spectrum(cfg, rd, fsd, "two_axle", ev.speed_mps),
                    G=comb_gain(cfg.grid_hz * (1.0 + cfg.bias_frac("two_axle", ev.speed_mps)), res.tau_s))
@@ -566,7 +592,9 @@ class BridgeFusion:
                 self.learner.forget(k)
 
     def _stack(self, keys):
-        A, G = [], []
+        """(A, G, A_cp) of these crossings; A_cp: the profiles with the CP error allowed for
+        (two_axle_profile's 'A_cp', A itself where a crossing has none), None if none has one."""
+        A, G, A_cp = [], [], []
         for k in keys:
             r = self.records[k]
             if r["kind"] == "two_axle":
@@ -578,15 +606,18 @@ class BridgeFusion:
                 g = np.ones_like(a)
             A.append(a)
             G.append(g)
+            A_cp.append(r.get("A_cp"))
         if not A:
-            return None, None
-        return np.array(A), np.array(G)
+            return None, None, None
+        if all(a is None for a in A_cp):
+            return np.array(A), np.array(G), None
+        return np.array(A), np.array(G), np.array([a if c is None else c for a, c in zip(A, A_cp)])
 
     def _pool(self, keys, salt: int):
         """(f1, lo, hi, sigma, valid, reason, n) of the pooled spectrum of these crossings."""
         cfg = self.config
         nan = float("nan")
-        A, G = self._stack(keys)
+        A, G, A_cp = self._stack(keys)
         n = 0 if A is None else A.shape[0]
         if n < cfg.min_used:
             return nan, nan, nan, nan, False, f"{n} crossings with a residual, need {cfg.min_used}", n
@@ -626,6 +657,14 @@ class BridgeFusion:
               and any(self.records[k].get("kind") == "two_axle" for k in keys)):
             valid, reason = False, (f"only {n_single} pooled crossings with a valid single-crossing fit "
                                     f"(need {cfg.min_single_valid})")
+        if valid and A_cp is not None:
+            # a peak that only stands with the vehicle's assumed parameters exact (an axle hop
+            # the CP error leaves) is not the bridge's (FusionConfig.cp_error_bound)
+            f_cp = float(pooled_peak(A_cp, G, self.f_grid, None, cfg.comb_floor)[1][0])
+            if abs(f_cp - f1) > cfg.max_ci_halfwidth_pct / 100.0 * f1:
+                valid, reason = False, (f"depends on the vehicle's assumed parameters: the peak at {f1:.2f} Hz "
+                                        f"moves to {f_cp:.2f} Hz when each CP may be off by "
+                                        f"{100 * cfg.cp_error_bound:g} % of its Mw/kT term (calibrate the vehicle)")
         return f1, lo, hi, sigma, valid, reason, n
 
     def _evaluate(self, last) -> BridgeState:
@@ -703,7 +742,7 @@ class BridgeFusion:
         obj.baseline_keys = [int(k) for k in d["baseline_keys"]]
         for k, r in d["records"]:
             rr = dict(r)
-            for a in ("A", "G", "cp", "x", "P"):
+            for a in ("A", "A_cp", "G", "cp", "x", "P"):
                 if a in rr and rr[a] is not None:
                     rr[a] = np.asarray(rr[a], dtype=float)
             for a in ("tau", "f_res", "shift", "corr", "speed", "fs"):

@@ -194,7 +194,7 @@ _BLOCK = 32
 
 def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
                   tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig(),
-                  nuisance=None) -> np.ndarray:
+                  nuisance=None, nuisance_bound: float = np.inf) -> np.ndarray:
     """FE(f) of one crossing (module docstring), on ``f_grid``.
 
     t_s: uniform time base of the window (front-axle entry onwards); x_axles, forces:
@@ -202,7 +202,9 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     residual_t_s / residual: the road-free residual (on t_s itself for a single axle,
     from t0 + τ for two axles); tau_s: the two-axle delay (None for one axle); nuisance:
     (m, n) signals on residual_t_s whose share of the residual is not the bridge's (the
-    axles' snaps, 'CP error'): residual and model are compared in their complement.
+    axles' snaps, 'CP error'): residual and model are compared in their complement; with a
+    finite ``nuisance_bound`` each row may take only a coefficient in ±nuisance_bound instead
+    (a box-bounded least squares, `_explained_bounded`; rows scaled so that 1 is the whole term).
     """
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
@@ -216,9 +218,15 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
             tr, r = tr[keep], r[keep]
             X = None if X is None else X[:, keep]
     rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
-    basis = None
+    basis = Xb = None
     if X is not None:
         Xb = zero_phase_butter(X - X.mean(axis=1, keepdims=True), fs, config.band_hz, axis=1)
+    bounded = Xb is not None and np.isfinite(nuisance_bound)
+    if bounded:
+        if Xb.shape[0] != 2:
+            raise ValueError(f"nuisance: a bounded fit takes 2 rows (the axles' CP errors), got {Xb.shape[0]}")
+        e0 = float(rb @ rb) + float(_box_qp(Xb @ Xb.T, Xb @ rb, nuisance_bound))
+    elif Xb is not None:
         u, sv, _ = np.linalg.svd(Xb.T, full_matrices=False)
         rank = sv > 1e-9 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
         basis = u[:, rank] if rank.any() else None           # (n, rank) orthonormal; none if all zero
@@ -264,6 +272,11 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
         Sb = zero_phase_butter(S, fs, config.band_hz, axis=1)
         if basis is not None:
             Sb -= (Sb @ basis) @ basis.T
+        if bounded:
+            num[lo:lo + fb.size] = e0 - _explained_bounded(Sb.reshape(fb.size, max(k_parts, 1), -1), rb, Xb,
+                                                           nuisance_bound)
+            den[lo:lo + fb.size] = e0
+            continue
         if k_parts:
             num[lo:lo + fb.size], den[lo:lo + fb.size] = _explained_by_parts(Sb.reshape(fb.size, k_parts, -1), rb, er)
             continue
@@ -291,6 +304,44 @@ def _explained_by_parts(Sb: np.ndarray, rb: np.ndarray, er: float) -> tuple[np.n
     ridge = (1e-12 * np.trace(G, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(G.shape[1])
     c = np.linalg.solve(G + ridge, v[..., None])[..., 0]
     return np.einsum("bk,bk->b", c, v), np.full(v.shape[0], er)
+
+
+def _box_qp(H: np.ndarray, g: np.ndarray, bound: float) -> np.ndarray:
+    """min over |c_i| <= bound of cᵀHc − 2gᵀc, for H (..., 2, 2) positive semi-definite and
+    g (..., 2). Convex, so the minimum is the unconstrained one when it is inside the box, and
+    otherwise on an edge, where it is the clipped 1-D optimum: the least of those five."""
+    H = np.asarray(H, dtype=float)
+    g = np.asarray(g, dtype=float)
+    ridge = (1e-12 * (H[..., 0, 0] + H[..., 1, 1]) + 1e-300)[..., None, None] * np.eye(2)
+    inner = np.linalg.solve(H + ridge, g[..., None])[..., 0]
+    cands = [np.where(np.all(np.abs(inner) <= bound, axis=-1, keepdims=True), inner, np.nan)]
+    for i in (0, 1):
+        j = 1 - i
+        hjj = H[..., j, j]
+        for s in (-bound, bound):
+            cj = np.clip((g[..., j] - H[..., j, i] * s) / np.where(hjj > 0, hjj, 1.0), -bound, bound)
+            cj = np.where(hjj > 0, cj, 0.0)
+            c = np.empty_like(g)
+            c[..., i], c[..., j] = s, cj
+            cands.append(c)
+    vals = [np.einsum("...i,...ij,...j->...", c, H, c) - 2 * np.einsum("...i,...i->...", g, c) for c in cands]
+    return np.nanmin(np.stack(vals), axis=0)
+
+
+def _explained_bounded(Sb: np.ndarray, rb: np.ndarray, Xb: np.ndarray, bound: float) -> np.ndarray:
+    """min over a (free) and |c_i| <= bound of |rb − Sbᵀa − Xbᵀc|², per candidate, for the model
+    parts Sb (B, k, n) and the two nuisance rows Xb (2, n): a eliminated in closed form (its
+    normal equations given c), then the 2-variable box problem `_box_qp` on what is left."""
+    Gss = np.einsum("bkn,bln->bkl", Sb, Sb)
+    Gss = Gss + (1e-12 * np.trace(Gss, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(Gss.shape[1])
+    vs = Sb @ rb                                              # (B, k)
+    Gsx = Sb @ Xb.T                                           # (B, k, 2)
+    sol = np.linalg.solve(Gss, np.concatenate([vs[..., None], Gsx], axis=2))
+    w, W = sol[..., 0], sol[..., 1:]                          # Gss⁻¹ vs, Gss⁻¹ Gsx
+    H = (Xb @ Xb.T)[None] - np.einsum("bkm,bkl->bml", Gsx, W)
+    g = (Xb @ rb)[None] - np.einsum("bkm,bk->bm", Gsx, w)
+    e_s = float(rb @ rb) - np.einsum("bk,bk->b", vs, w)
+    return e_s + _box_qp(H, g, bound)
 
 
 def best_offset(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,

@@ -58,7 +58,7 @@ import numpy as np
 from cp_msgs_py.report import BridgeState, CrossingReport
 
 from cp_estimator.crossing.analysis import BaselineTracker, analyse_segment
-from cp_estimator.crossing.drive_calibration import NOMINAL, DriveCalibrationConfig, FleetCalibration
+from cp_estimator.crossing.drive_calibration import CALIBRATED, NOMINAL, DriveCalibrationConfig, FleetCalibration
 from cp_estimator.crossing.temperature import NONE as NO_TEMPERATURE, CrossingTemperature
 from cp_estimator.fusion.alarm import LATCHED, AlarmBook, AlarmConfig
 from cp_estimator.fusion.thermal_baseline import ThermalBook, ThermalConfig
@@ -118,7 +118,7 @@ def _calibrated(theta, j: int, other_body) -> dict:
 def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion: FusionConfig,
                      wheelbase_m: float, length_m: float,
                      vehicle: Optional[VehicleParams] = None, theta=None,
-                     masses_assumed: Optional[bool] = None) -> CrossingOutcome:
+                     masses_assumed: Optional[bool] = None, cp_assumed: Optional[bool] = None) -> CrossingOutcome:
     """Report, estimate and fusion evidence of one crossing (see the module docstring).
 
     ``vehicle`` (`registry.vehicles.VehicleRegistry.of` the segment's vehicle): each axle's CP
@@ -127,7 +127,9 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     ``theta``: a two-axle vehicle's self-calibrated CP coefficients (`crossing.drive_calibration`):
     each axle's CP is then `calibrated_cp` with them, both body IMUs. ``masses_assumed``: the
     tyre force's masses are only a starting point (True), known (False), or None: assumed
-    unless ``vehicle`` is the registry's (`_axle_masses`)."""
+    unless ``vehicle`` is the registry's (`_axle_masses`). ``cp_assumed``: the same for the CP's
+    parameters (the evidence's ``cp_assumed``: the fit allows for their error,
+    ``fusion.cp_error_bound``); None: assumed unless ``vehicle`` is the registry's."""
     rear_pipeline = pipeline
     if vehicle is not None:
         wheelbase_m = vehicle.wheelbase_m
@@ -161,8 +163,11 @@ def analyse_crossing(segment: CrossingSegment, pipeline: PipelineConfig, fusion:
     front = process_crossing(t, w["body"], w["axle"], v, pipeline, **_calibrated(theta, 0, w["rear_body"]))
     rear = process_crossing(t, w["rear_body"], w["rear_axle"], v, rear_pipeline, **_calibrated(theta, 1, w["body"]))
     masses = _axle_masses(pipeline, fusion, vehicle, True, masses_assumed)
+    if cp_assumed is None:
+        cp_assumed = vehicle is None or vehicle.source != REGISTRY
     evidence = evidence_from_estimates(segment.bridge_id, segment.vehicle_id, segment.crossing_index,
-                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m, **masses)
+                                       front, rear, x_m=v * t, wheelbase_m=wheelbase_m, length_m=length_m,
+                                       cp_assumed=cp_assumed, **masses)
     evidence.t_exit_s = float(segment.t_exit_s)
     if vehicle is not None and vehicle.body is not None and evidence.force_rear is not None:
         # the rigid body's tyre forces: both body IMUs load each axle unless Mb is diagonal
@@ -316,7 +321,8 @@ class BridgeMonitor:
         # masses are only assumed until then (docs/self_calibration.md, 'Before the calibration')
         outcome = analyse_crossing(segment, pipeline, fusion, self.wheelbase_m,
                                    self.lengths.get(segment.bridge_id, 15.0), vehicle, cal.theta,
-                                   masses_assumed=True if cal.state == NOMINAL else None)
+                                   masses_assumed=True if cal.state == NOMINAL else None,
+                                   cp_assumed={NOMINAL: True, CALIBRATED: False}.get(cal.state))
         outcome.report.extra.update(cal.report_keys())
         self.baseline.update(outcome.report)
         value, source = self.temperature.of_crossing(segment.vehicle_id, segment.bridge_id,
