@@ -100,3 +100,42 @@ def test_delay_estimate_ignores_end_transients_at_the_same_times():
     edge[-n:] = 20 * np.std(front) * np.hanning(2 * n)[:n] * np.cos(2 * np.pi * 15 * t[-n:])
     got, _ = estimate_delay(t, front + edge, rear + edge, tau * 1.05, fs, cfg)
     assert abs(got - tau) < 20e-6
+
+
+def test_the_delay_error_left_in_the_residual_is_projected_out():
+    """A two-axle residual at 20 m/s whose τ is 0.3 ms off: the road, 50x the bridge's RMS,
+    leaves c_f(t − τ) − c_f(t − τ − δ) in it. The fit alone peaks 3 % low (5.48 Hz); with the
+    delayed front CP's derivative projected out (FusionConfig.tau_error_term) it finds f1."""
+    from scipy import signal
+    from scipy.interpolate import CubicSpline
+    fs, v, d = 200.0, 20.0, 4.0
+    tau, delta = d / v, 3e-4
+    t = np.arange(0.0, (L + d) / v, 1 / fs)
+    x = v * t
+    rng = np.random.default_rng(2)
+    P = signal.filtfilt(*signal.butter(2, 20, fs=fs), 8e4 + 4e3 * rng.standard_normal(t.size))
+    w = 2 * np.pi * F1
+    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), (mode_shape(x, L) + mode_shape(x - d, L)) * P, t)
+    under = [CubicSpline(t, np.gradient(np.gradient(mode_shape(xa, L) * q, t), t)) for xa in (x, x - d)]
+    tr = t[t >= tau]
+    bridge = under[1](tr) - under[0](tr - tau)
+    road = signal.filtfilt(*signal.butter(4, [0.5, 25], btype="band", fs=fs), rng.standard_normal(3 * t.size))
+    c = CubicSpline(np.arange(road.size) / fs - 1.0, road * 50 * np.std(bridge) / np.std(road))
+    r = bridge + c(tr - tau) - c(tr - tau - delta)
+    f = np.arange(4.0, 8.0, 0.02)
+    plain = modal_profile(t, [x, x - d], [P, P], tr, r, f, L, tau, ModalFitConfig())
+    proj = modal_profile(t, [x, x - d], [P, P], tr, r, f, L, tau, ModalFitConfig(),
+                         projected=c(tr - tau - delta, 1)[None, :])
+    assert abs(f[np.argmax(plain)] / F1 - 1) > 0.02
+    assert abs(f[np.argmax(proj)] / F1 - 1) < 0.005 and proj.max() > 0.99
+
+
+def test_the_fused_ceiling_is_the_products_pooling_on_perfect_evidence():
+    """cp_sim.study.fused_ceiling on 6 two-axle crossings at 15–25 m/s: the noise-free bridge
+    share pooled by BridgeFusion gives a valid f1 within 1 % of FE (a CEILING, simulator truth)."""
+    from cp_sim.study.fleet_trials import FleetTrialConfig
+    from cp_sim.study.fused_ceiling import fused_ceiling
+    cfg = FleetTrialConfig(vehicle="half_car", speed_min_mps=15.0, speed_max_mps=25.0, n_baseline=6, n_after=0)
+    out = fused_ceiling(cfg, 0)
+    assert out["n"] == 6 and out["valid"], out["reason"]
+    assert abs(out["err_pct"]) < 1.0 and out["ci_hz"][0] < out["f1_hz"] < out["ci_hz"][1]

@@ -81,6 +81,7 @@ estimator:
       min_explained: 0.05
       max_ci_halfwidth_pct: 2.5
       min_single_valid: 2
+      tau_error_term: true
       cp_error_bound: 0.3
       cp_error_terms: false
     alarm:

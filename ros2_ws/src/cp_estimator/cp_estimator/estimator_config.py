@@ -128,6 +128,8 @@ _DESCRIPTIONS = {
     "fusion.z_alarm": "change test: alarm when the change exceeds z_alarm x its standard error ...",
     "fusion.min_change_pct": "... and this many % of the baseline",
     "fusion.alarm_direction": "decrease (damage lowers f1: one-sided test) or both",
+    "fusion.tau_error_term": "project what the error of the estimated axle delay leaves of the road (the "
+                             "front CP's derivative, delayed) out of the two-axle fit (docs/traffic_speeds.md)",
     "fusion.cp_error_bound": "a vehicle whose CP parameters are only assumed (defaults, or not calibrated yet): "
                              "a fused f1 that moves by more than max_ci_halfwidth_pct when each CP may be off "
                              "by this fraction of its Mw/kT term is refused (an axle hop; "

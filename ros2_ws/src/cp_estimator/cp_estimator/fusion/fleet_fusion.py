@@ -134,6 +134,10 @@ class FusionConfig:
         tyre can be off by), and a pooled peak that moves by more than max_ci_halfwidth_pct
         under that allowance is refused: an uncalibrated truck's axle hop once came out as f1
         (modal_fit.py, 'CP error'). The reported f1 is the plain profile's. 0: no check.
+    tau_error_term: project the front CP's derivative, delayed by the estimated τ, out of every
+        two-axle crossing's fit: to first order it is what the error of τ leaves of the road in
+        the residual (modal_fit.py, 'The delay's error'). At 15–25 m/s it took the highway trials
+        from 13 to 18 of 20 valid, the same as the exact τ; at 2–10 m/s the errors are unchanged.
     cp_error_terms: project each axle's snap out of every two-axle crossing's fit, unbounded
         (measured: it costs bridge signal where the CP is right, docs/vehicle_frequency.md).
     min_single_valid: ... and, for a pool holding two-axle crossings, while fewer than this
@@ -170,6 +174,7 @@ class FusionConfig:
     min_explained: float = 0.05
     max_ci_halfwidth_pct: float = 2.5
     min_single_valid: int = 2
+    tau_error_term: bool = True
     cp_error_bound: float = 0.3
     cp_error_terms: bool = False
     modal: ModalFitConfig = field(default_factory=ModalFitConfig)
@@ -224,8 +229,9 @@ class FusionConfig:
             raise ValueError(f"max_ci_halfwidth_pct={self.max_ci_halfwidth_pct!r}: must be > 0")
         if not (np.isfinite(self.cp_error_bound) and 0 <= self.cp_error_bound <= 1):
             raise ValueError(f"cp_error_bound={self.cp_error_bound!r}: must be in [0, 1] (a fraction of Mw/kT)")
-        if not isinstance(self.cp_error_terms, (bool, np.bool_)):
-            raise ValueError(f"cp_error_terms={self.cp_error_terms!r}: must be true or false")
+        for name in ("cp_error_terms", "tau_error_term"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name}={getattr(self, name)!r}: must be true or false")
         if not (isinstance(self.min_single_valid, (int, np.integer)) and self.min_single_valid >= 0):
             raise ValueError(f"min_single_valid={self.min_single_valid!r}: must be an integer >= 0")
         if not isinstance(self.modal, ModalFitConfig):
@@ -417,12 +423,12 @@ def _spectrum(cfg: FusionConfig, x: np.ndarray, fs: float, kind: str, speed: flo
 
 
 def _modal(cfg: FusionConfig, length_m: float, t, xs, Ps, tr, r, tau, kind, speed, nuisance=None,
-           nuisance_bound: float = np.inf) -> np.ndarray:
+           nuisance_bound: float = np.inf, projected=None) -> np.ndarray:
     beta = cfg.bias_frac(kind, speed)
     f_grid = cfg.grid_hz
     d = best_offset(t, xs, Ps, tr, r, f_grid, length_m, tau, cfg.modal)
     return modal_profile(t, [x + d for x in xs], Ps, tr, r, f_grid * (1.0 + beta), length_m, tau, cfg.modal, nuisance,
-                         nuisance_bound)
+                         nuisance_bound, projected)
 
 
 def _single_estimate(cfg: FusionConfig, fe: np.ndarray) -> tuple[float, bool, str]:
@@ -469,9 +475,17 @@ def two_axle_profile(ev: CrossingEvidence, cfg: FusionConfig, length_m: float) -
             X = np.stack([np.interp(tr_full, t, ev.snap_rear), np.interp(tr_full - res.tau_s, t, ev.snap_front)])
             X = _decimate(tr_full, X, fs, cfg.store_fs_hz)[1]
 
+        leak = None
+        if cfg.tau_error_term:
+            # what an error δ of the estimated τ leaves of the road: c_f(t − τ) − c_f(t − τ̂) ≈
+            # δ ċ_f(t − τ̂), projected out of the fit (modal_fit.py, 'The delay's error')
+            tr_full = np.asarray(res.t_residual_s, dtype=float)
+            dcf = np.gradient(np.asarray(ev.cp_front, dtype=float), t)
+            leak = _decimate(tr_full, np.interp(tr_full - res.tau_s, t, dcf)[None, :], fs, cfg.store_fs_hz)[1]
+
         def profile(nuisance=None, bound=np.inf):
             return _modal(cfg, length_m, td, [xd, xd - float(ev.wheelbase_m)], [pf, pr], trd, rd, res.tau_s,
-                          "two_axle", ev.speed_mps, nuisance, bound)
+                          "two_axle", ev.speed_mps, nuisance, bound, leak)
         fe = profile(X if cfg.cp_error_terms else None)
         f_s, ok_s, why = _single_estimate(cfg, fe)
         out.update(A=fe, G=np.ones_like(fe), f_res=f_s, res_valid=ok_s, reason=why)

@@ -63,15 +63,28 @@ snap (Eq. 5's first term; the suspension terms are smaller), so each axle's own 
 at its hop, stays in its CP; two unequal axles do not cancel it in the residual. The model at
 a candidate at the hop, driven by a tyre force that carries the same axle motion, then explains
 it: a truck with its data sheet's tyres (−11/−13 %) gave a valid f1 at its rear axle hop
-(11.6 Hz) on a 25 m bridge known by its span (docs/vehicle_frequency.md). With
-``FusionConfig.cp_error_terms`` (``nuisance``) the two-axle residual and every model are
-projected off the axles' own snaps (rear at t, front at t − τ, band-passed like them; a
-2-regressor least squares), and
-FE(f) is the fraction of what is left that mode 1 explains. Below the hops the snap is the
-axle following its contact point, the bridge under the tyre as much as error, so the
-projection costs some bridge signal too (measured: the CI of light vehicles on 15 m stops
-covering, so it is off by default); the relative-motion terms of Eq. 5 carry more of it and
-are not projected (docs/vehicle_frequency.md).
+(11.6 Hz) on a 25 m bridge known by its span (docs/vehicle_frequency.md). With a
+``nuisance`` (the axles' own snaps, rear at t and front at t − τ, band-passed like the
+residual) FE(f) is the fraction mode 1 explains of what the nuisance leaves: projected out
+(``FusionConfig.cp_error_terms``), or with each row's coefficient bounded (``nuisance_bound``:
+rows given as each CP's own snap term, coefficient times snap, and ±cp_error_bound of it, a
+box-bounded least squares). Below the hops the snap is the axle following its contact point,
+the bridge under the tyre as much as error (Mw/kT·snap ≈ (f/f_hop)² of the CP), so either
+costs bridge signal where the CP is right: a 4.2 t vehicle on 15 m came out −0.45 % (median)
+with ±30 % allowed and its CI covered 7 of 20 roads. So the default fusion reports the plain
+profile's f1 and uses the bounded one as a check: a state whose peak moves under the
+allowance is refused (fleet_fusion.BridgeFusion._pool).
+
+The delay's error. The two-axle residual is r(t) = c_r(t) − c_f(t − τ̂) with τ̂ estimated from
+the CPs (two_axle.py). An error δ = τ̂ − τ leaves δ ċ_f(t − τ̂) of the road in it (first order
+of c_f(t − τ) − c_f(t − τ̂)), and the road is 28–37 dB above the bridge in the CP. At 15–25 m/s
+τ̂ is off by ~0.1 ms (median, docs/traffic_speeds.md) on records of 0.6–1 s, and the leak then
+decides: the highway trials (20 roads, 48 crossings) gave 13 of 20 valid states, and 18 of 20
+with the exact τ (a ceiling: exact speed). ``projected`` rows are projected out of residual
+and models with any coefficient; with ċ_f(t − τ̂) as one (FusionConfig.tau_error_term) the
+same trials give 18 of 20 without the exact τ. The bridge's share of ċ_f is as far below
+its road as in the CP, so the projection takes little of it: the 2–45 t errors move by
+≤ 0.07 %.
 
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
@@ -194,7 +207,7 @@ _BLOCK = 32
 
 def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m: float,
                   tau_s: float | None = None, config: ModalFitConfig = ModalFitConfig(),
-                  nuisance=None, nuisance_bound: float = np.inf) -> np.ndarray:
+                  nuisance=None, nuisance_bound: float = np.inf, projected=None) -> np.ndarray:
     """FE(f) of one crossing (module docstring), on ``f_grid``.
 
     t_s: uniform time base of the window (front-axle entry onwards); x_axles, forces:
@@ -205,33 +218,45 @@ def modal_profile(t_s, x_axles, forces, residual_t_s, residual, f_grid, length_m
     axles' snaps, 'CP error'): residual and model are compared in their complement; with a
     finite ``nuisance_bound`` each row may take only a coefficient in ±nuisance_bound instead
     (a box-bounded least squares, `_explained_bounded`; rows scaled so that 1 is the whole term).
+    projected: (m, n) rows on residual_t_s projected out with any coefficient (the delay's
+    error, module docstring), before the nuisance.
     """
     t = np.asarray(t_s, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
     tr = np.asarray(residual_t_s, dtype=float)
     r = np.asarray(residual, dtype=float)
     X = None if nuisance is None else np.atleast_2d(np.asarray(nuisance, dtype=float))
+    Y = None if projected is None else np.atleast_2d(np.asarray(projected, dtype=float))
     if config.edge_trim_s > 0:
         # the CPs' own end transients (module docstring: Record ends) out before band-passing
         keep = (tr >= tr[0] + config.edge_trim_s) & (tr <= tr[-1] - config.edge_trim_s)
         if np.count_nonzero(keep) >= max(16, tr.size // 4):
             tr, r = tr[keep], r[keep]
             X = None if X is None else X[:, keep]
+            Y = None if Y is None else Y[:, keep]
+
+    def band(Z):
+        return zero_phase_butter(Z - Z.mean(axis=1, keepdims=True), fs, config.band_hz, axis=1)
     rb = zero_phase_butter(r - r.mean(), fs, config.band_hz)
-    basis = Xb = None
-    if X is not None:
-        Xb = zero_phase_butter(X - X.mean(axis=1, keepdims=True), fs, config.band_hz, axis=1)
+    Xb = None if X is None else band(X)
     bounded = Xb is not None and np.isfinite(nuisance_bound)
-    if bounded:
-        if Xb.shape[0] != 2:
-            raise ValueError(f"nuisance: a bounded fit takes 2 rows (the axles' CP errors), got {Xb.shape[0]}")
-        e0 = float(rb @ rb) + float(_box_qp(Xb @ Xb.T, Xb @ rb, nuisance_bound))
-    elif Xb is not None:
-        u, sv, _ = np.linalg.svd(Xb.T, full_matrices=False)
+    # rows projected out whatever their coefficient: ``projected``, and an unbounded nuisance
+    free = [band(Y)] if Y is not None else []
+    if Xb is not None and not bounded:
+        free.append(Xb)
+    basis = None
+    if free:
+        u, sv, _ = np.linalg.svd(np.vstack(free).T, full_matrices=False)
         rank = sv > 1e-9 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, bool)
         basis = u[:, rank] if rank.any() else None           # (n, rank) orthonormal; none if all zero
     if basis is not None:
         rb = rb - basis @ (basis.T @ rb)
+    if bounded:
+        if Xb.shape[0] != 2:
+            raise ValueError(f"nuisance: a bounded fit takes 2 rows (the axles' CP errors), got {Xb.shape[0]}")
+        if basis is not None:
+            Xb = Xb - (Xb @ basis) @ basis.T
+        e0 = float(rb @ rb) + float(_box_qp(Xb @ Xb.T, Xb @ rb, nuisance_bound))
     er = float(rb @ rb)
     phis = [mode_shape(x, length_m) for x in x_axles]
     # a force per axle (n,), or its k parts (k, n) fitted with a scale each (tyre_force_parts)
