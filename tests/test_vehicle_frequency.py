@@ -77,23 +77,33 @@ def test_the_calibration_reason_stays_one_line_over_a_drive(hop_trial):
 
 # --- the CP error, on a synthetic crossing -----------------------------------------------------
 
-def test_the_axles_own_snap_is_not_evidence_of_the_bridge():
-    """Residual = a 5.66 Hz bridge under the tyre force + a CP error that is the axle's snap (its
-    hop, narrow-band noise at 11.5 Hz, which the force carries too) 20x the bridge's RMS. Without
-    the nuisance the fit misses f1 (6.92 Hz); with the snap projected out it finds it."""
+F1, L_SYN = 5.66, 15.0
+
+
+def _synthetic_crossing():
+    """One axle at 12 m/s over a 15 m, 5.66 Hz bridge, driven by a tyre force that carries the
+    axle's hop (narrow-band noise at 11.5 Hz): (t, x, P, the bridge under the tyre, the hop's
+    snap, the generator for the noise)."""
     from scipy import signal
-    fs, v, L, f1, fh = 200.0, 12.0, 15.0, 5.66, 11.5
-    t = np.arange(0.0, L / v + 0.3, 1 / fs)
+    fs, v, fh = 200.0, 12.0, 11.5
+    t = np.arange(0.0, L_SYN / v + 0.3, 1 / fs)
     x = v * t
     rng = np.random.default_rng(1)
     b, a = signal.butter(2, [0.8 * fh, 1.2 * fh], btype="band", fs=fs)
     hop = signal.filtfilt(b, a, rng.standard_normal(t.size))
     hop /= hop.std()
     P = 1.2e5 + 2.0e4 * hop + 3e3 * np.sin(2 * np.pi * 1.9 * t)
-    w = 2 * np.pi * f1
-    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), mode_shape(x, L) * P, t)
-    bridge = np.gradient(np.gradient(mode_shape(x, L) * q, t), t)
-    snap = np.gradient(np.gradient(hop, t), t)
+    w = 2 * np.pi * F1
+    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), mode_shape(x, L_SYN) * P, t)
+    bridge = np.gradient(np.gradient(mode_shape(x, L_SYN) * q, t), t)
+    return t, x, P, bridge, np.gradient(np.gradient(hop, t), t), rng
+
+def test_the_axles_own_snap_is_not_evidence_of_the_bridge():
+    """Residual = a 5.66 Hz bridge under the tyre force + a CP error that is the axle's snap (its
+    hop, narrow-band noise at 11.5 Hz, which the force carries too) 20x the bridge's RMS. Without
+    the nuisance the fit misses f1 (6.92 Hz); with the snap projected out it finds it."""
+    t, x, P, bridge, snap, rng = _synthetic_crossing()
+    L, f1 = L_SYN, F1
     r = bridge + 20 * np.std(bridge) * snap / np.std(snap) + 0.05 * np.std(bridge) * rng.standard_normal(t.size)
     f = np.arange(3.0, 13.0, 0.02)
     cfg = ModalFitConfig(band_hz=(2.5, 14.0))
@@ -156,19 +166,8 @@ def test_a_cp_error_inside_the_bound_is_removed_and_one_outside_it_is_not():
     """The synthetic crossing above, its CP error now 0.2 of a CP's snap term (the term 100x the
     bridge's RMS): allowed ±0.3 of the term the fit finds f1; allowed ±0.1 the 0.1 left over
     (10x the bridge) still wins, as with no allowance; a bound of 1e6 is the projection."""
-    from scipy import signal
-    fs, v, L, f1, fh = 200.0, 12.0, 15.0, 5.66, 11.5
-    t = np.arange(0.0, L / v + 0.3, 1 / fs)
-    x = v * t
-    rng = np.random.default_rng(1)
-    b, a = signal.butter(2, [0.8 * fh, 1.2 * fh], btype="band", fs=fs)
-    hop = signal.filtfilt(b, a, rng.standard_normal(t.size))
-    hop /= hop.std()
-    P = 1.2e5 + 2.0e4 * hop + 3e3 * np.sin(2 * np.pi * 1.9 * t)
-    w = 2 * np.pi * f1
-    _, q, _ = signal.lsim(([1.0], [1.0, 2 * 0.02 * w, w * w]), mode_shape(x, L) * P, t)
-    bridge = np.gradient(np.gradient(mode_shape(x, L) * q, t), t)
-    snap = np.gradient(np.gradient(hop, t), t)
+    t, x, P, bridge, snap, rng = _synthetic_crossing()
+    L, f1 = L_SYN, F1
     term = 100 * np.std(bridge) * snap / np.std(snap)
     other = np.zeros_like(t)                                  # the other axle: no error
     r = bridge + 0.2 * term + 0.05 * np.std(bridge) * rng.standard_normal(t.size)

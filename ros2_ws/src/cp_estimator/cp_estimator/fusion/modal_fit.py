@@ -83,8 +83,9 @@ decides: the highway trials (20 roads, 48 crossings) gave 13 of 20 valid states,
 with the exact τ (a ceiling: exact speed). ``projected`` rows are projected out of residual
 and models with any coefficient; with ċ_f(t − τ̂) as one (FusionConfig.tau_error_term) the
 same trials give 18 of 20 without the exact τ. The bridge's share of ċ_f is as far below
-its road as in the CP, so the projection takes little of it: the 2–45 t errors move by
-≤ 0.07 %.
+its road as in the CP, so the projection takes little of it: the 2–45 t errors (8 and 15 m,
+20 roads each) moved by ≤ 0.14 %. With wander and position error the fleet trial's mean rose
+by 0.09 % (docs/fleet_trials.md).
 
 Discretisation: bilinear SDOF with the analogue frequency prewarped to tan(πf/fs)·fs/π so
 the digital resonance sits at f (at 200 Hz an unwarped bilinear filter resonates 0.24 %
