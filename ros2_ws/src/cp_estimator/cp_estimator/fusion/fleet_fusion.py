@@ -137,7 +137,7 @@ class FusionConfig:
     tau_error_term: project the front CP's derivative, delayed by the estimated τ, out of every
         two-axle crossing's fit: to first order it is what the error of τ leaves of the road in
         the residual (modal_fit.py, 'The delay's error'). At 15–25 m/s it took the highway trials
-        from 13 to 18 of 20 valid, the same as the exact τ; at 2–10 m/s the errors are unchanged.
+        from 13 to 18 of 20 valid, the same as the exact τ; at 2–10 m/s the errors moved by ≤ 0.14 %.
     cp_error_terms: project each axle's snap out of every two-axle crossing's fit, unbounded
         (measured: it costs bridge signal where the CP is right, docs/vehicle_frequency.md).
     min_single_valid: ... and, for a pool holding two-axle crossings, while fewer than this
